@@ -379,6 +379,14 @@ std::string SampleSweep(const std::string& dir) {
                : "-")
        << " |\n";
   }
+  Series bound;
+  bound.label = "the bound";
+  bound.x = {static_cast<double>(counts.front()),
+             static_cast<double>(counts.back())};
+  bound.y = {1.0, 1.0};
+  bound.colour = "#7f7f7f";
+  bound.dashed = true;
+  plot.series.push_back(bound);
   WriteOrDie(dir + "/fig3_samples.svg", RenderSvg(plot));
   return md.str();
 }

@@ -118,14 +118,20 @@ Series HistogramSeries(const std::string& label,
   return series;
 }
 
-Series CdfSeries(const std::string& label, std::vector<double> values) {
+Series CdfSeries(const std::string& label, std::vector<double> values,
+                 int max_points) {
   std::sort(values.begin(), values.end());
   Series series;
   series.label = label;
-  const double n = static_cast<double>(values.size());
-  for (size_t i = 0; i < values.size(); ++i) {
+  const size_t n = values.size();
+  const size_t step = std::max<size_t>(1, n / std::max(1, max_points));
+  for (size_t i = 0; i < n; i += step) {
     series.x.push_back(values[i]);
-    series.y.push_back((i + 1) / n);
+    series.y.push_back((i + 1) / static_cast<double>(n));
+  }
+  if (n > 0 && series.y.back() < 1.0) {
+    series.x.push_back(values.back());
+    series.y.push_back(1.0);
   }
   return series;
 }

@@ -33,8 +33,10 @@ Series HistogramSeries(const std::string& label,
                        const std::vector<double>& values, double lo, double hi,
                        int bins);
 
-/// Empirical cumulative distribution of `values` (sorted, y from 0 to 1).
-Series CdfSeries(const std::string& label, std::vector<double> values);
+/// Empirical cumulative distribution of `values` (sorted, y from 0 to 1),
+/// at most `max_points` of its points (evenly spaced in probability).
+Series CdfSeries(const std::string& label, std::vector<double> values,
+                 int max_points = 500);
 
 /// The plot as an SVG document.
 std::string RenderSvg(const Plot& plot);

@@ -246,7 +246,7 @@ RunRecord RunOne(const MonteCarloOptions& options, int run) {
     MethodRun method_run;
     if (estimate.status.ok()) {
       method_run.error =
-          CalibrationError(estimate.calibration, sim.truth, gauge);
+          ParameterError(estimate.calibration, sim.truth, gauge);
       const Uncertainty& u = estimate.uncertainty;
       method_run.nees = u.names.empty()
                             ? NAN
@@ -269,7 +269,7 @@ const std::vector<Scenario>& Scenarios() {
   static const std::vector<Scenario> kScenarios = {
       Make("seed_paper",
            "the seed paper's simulation: h = (0.8, 0, 0.6), g = (0, 0, 1), "
-           "sigma 0.01, uniform attitudes, N = 300",
+           "sigma 0.01, uniform attitudes",
            [](SimulationOptions*) {}),
       Make("tilt45", "attitudes within 45 degrees of level",
            [](SimulationOptions* o) { o->tilt_limit_deg = 45.0; }),
@@ -349,12 +349,6 @@ std::vector<Estimate> RunMethods(const Simulation& simulation,
   std::vector<Estimate> estimates;
   for (Method method : methods) estimates.push_back(chain.Run(method));
   return estimates;
-}
-
-Eigen::VectorXd CalibrationError(const Calibration& estimate,
-                                 const Calibration& truth, Gauge gauge) {
-  return CalibrationBlocks::FromCalibration(ToGauge(estimate, gauge)).Pack() -
-         CalibrationBlocks::FromCalibration(ToGauge(truth, gauge)).Pack();
 }
 
 double TriadAttitudeErrorDeg(const Calibration& calibration,

@@ -85,11 +85,6 @@ std::vector<Estimate> RunMethods(const Simulation& simulation,
                                  const std::vector<Method>& methods,
                                  const MethodOptions& options);
 
-/// Estimate minus truth over the free parameters, both moved into `gauge`
-/// (the only meaningful comparison: DESIGN.md §1).
-Eigen::VectorXd CalibrationError(const Calibration& estimate,
-                                 const Calibration& truth, Gauge gauge);
-
 /// RMS over the simulation's true attitudes of the angle (degrees) between
 /// the TRIAD attitude from `calibration` applied to noise-free readings and
 /// the true attitude, both in the frame of the truth's gauge.
@@ -116,7 +111,7 @@ struct MonteCarloOptions {
 
 struct MethodRun {
   Estimate estimate;
-  Eigen::VectorXd error;  ///< CalibrationError, in the options' gauge
+  Eigen::VectorXd error;  ///< ParameterError, in the options' gauge
   double nees = 0.0;      ///< error^T C^-1 error; NaN without a covariance
   double attitude_error_deg = 0.0;  ///< TriadAttitudeErrorDeg
 };

@@ -81,12 +81,12 @@ TEST(Methods, NamesRoundTrip) {
   EXPECT_FALSE(ParseMethod("best", &parsed));
 }
 
-TEST(CalibrationError, IsZeroForTheTruthInAnotherGauge) {
+TEST(ParameterError, IsZeroForTheTruthInAnotherGauge) {
   const Calibration truth = Simulate(SimulationOptions()).truth;
   for (Gauge gauge :
        {Gauge::kMagUpper, Gauge::kAccUpper, Gauge::kMagSymmetric}) {
     const Eigen::VectorXd e =
-        CalibrationError(ToGauge(truth, Gauge::kAccUpper), truth, gauge);
+        ParameterError(ToGauge(truth, Gauge::kAccUpper), truth, gauge);
     EXPECT_EQ(e.size(), 22);
     EXPECT_LT(e.lpNorm<Eigen::Infinity>(), kNoiseFreeTolerance)
         << GaugeName(gauge);
