@@ -8,6 +8,11 @@ add_library(fieldcal_io STATIC
 target_include_directories(fieldcal_io PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(fieldcal_io PUBLIC fieldcal::estimator nlohmann_json::nlohmann_json)
 
+# SVG plots, for the HTML report and the benchmark figures.
+add_library(fieldcal_plot STATIC report/svg.cc)
+target_include_directories(fieldcal_plot PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(fieldcal_plot PUBLIC Eigen3::Eigen PRIVATE glog::glog)
+
 add_executable(fieldcal
   main.cc
   calibrate.cc
@@ -15,7 +20,6 @@ add_executable(fieldcal
   diagnosis_output.cc
   report.cc
   report/page.cc
-  report/svg.cc
   sample_selection.cc
   summary.cc
   model_flags.cc
@@ -23,5 +27,5 @@ add_executable(fieldcal
   simulate.cc
   crlb.cc
   montecarlo.cc)
-target_link_libraries(fieldcal PRIVATE fieldcal_io gflags)
+target_link_libraries(fieldcal PRIVATE fieldcal_io fieldcal_plot gflags)
 install(TARGETS fieldcal RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

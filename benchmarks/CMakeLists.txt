@@ -8,4 +8,4 @@ target_link_libraries(speed_benchmark PRIVATE fieldcal::estimator fieldcal_io
 
 add_executable(paper_figures paper_figures.cc svg_plot.cc)
 target_link_libraries(paper_figures PRIVATE fieldcal::estimator fieldcal_io
-                      gflags)
+                      fieldcal_plot gflags)

@@ -1,4 +1,4 @@
-// A small SVG line-plot writer for the benchmark figures: axes with ticks,
+// The benchmark figures as line plots (drawn by apps/report/svg.h): axes with ticks,
 // several named series, a legend. Output is a self-contained SVG file any
 // browser shows.
 #pragma once

@@ -4,6 +4,8 @@
 #include <cmath>
 #include <cstdio>
 
+#include <glog/logging.h>
+
 namespace fieldcal::apps::report {
 namespace {
 
@@ -82,8 +84,17 @@ Plot::Plot(int width, int height, Range x, Range y, bool equal_aspect)
   y_ = {cy - 0.5 * scale * h, cy + 0.5 * scale * h};
 }
 
+void Plot::LogX() {
+  CHECK(body_.empty()) << "LogX() after drawing";
+  CHECK_GT(x_.min, 0.0) << "a logarithmic axis needs a positive range";
+  log_x_ = true;
+}
+
 double Plot::Px(double x) const {
-  return kLeft + (x - x_.min) / (x_.max - x_.min) * (width_ - kLeft - kRight);
+  const double t =
+      log_x_ ? std::log(x / x_.min) / std::log(x_.max / x_.min)
+             : (x - x_.min) / (x_.max - x_.min);
+  return kLeft + t * (width_ - kLeft - kRight);
 }
 
 double Plot::Py(double y) const {
@@ -137,8 +148,9 @@ void Plot::Rect(double x0, double y0, double x1, double y1,
            stroke + "\" stroke-width=\"0.5\"/>\n";
 }
 
-void Plot::Legend(const std::string& label, const std::string& color) {
-  legend_.emplace_back(label, color);
+void Plot::Legend(const std::string& label, const std::string& color,
+                  const std::string& dash) {
+  legend_.push_back({label, color, dash});
 }
 
 void Plot::Text(double x, double y, const std::string& text,
@@ -148,8 +160,10 @@ void Plot::Text(double x, double y, const std::string& text,
            Escape(text) + "</text>\n";
 }
 
-std::string Plot::Svg() const {
-  std::string s = "<svg width=\"" + std::to_string(width_) + "\" height=\"" +
+std::string Plot::Svg(bool standalone) const {
+  std::string s = std::string("<svg ") +
+                  (standalone ? "xmlns=\"http://www.w3.org/2000/svg\" " : "") +
+                  "width=\"" + std::to_string(width_) + "\" height=\"" +
                   std::to_string(height_) + "\" viewBox=\"0 0 " +
                   std::to_string(width_) + " " + std::to_string(height_) +
                   "\" font-family=\"sans-serif\">\n";
@@ -159,14 +173,25 @@ std::string Plot::Svg() const {
        Number(right - left) + "\" height=\"" + Number(bottom - top) +
        "\" fill=\"#fcfcfc\" stroke=\"#999\"/>\n";
   // Ticks and grid.
-  const double x_step = TickStep(x_.max - x_.min, 5);
-  for (double v = std::ceil(x_.min / x_step) * x_step; v <= x_.max;
-       v += x_step) {
+  std::vector<std::pair<double, std::string>> x_ticks;
+  if (log_x_) {
+    for (double v = std::pow(10.0, std::ceil(std::log10(x_.min) - 1e-9));
+         v <= x_.max * (1 + 1e-9); v *= 10) {
+      x_ticks.emplace_back(v, TickLabel(v, 1.0));
+    }
+  } else {
+    const double x_step = TickStep(x_.max - x_.min, 5);
+    for (double v = std::ceil(x_.min / x_step) * x_step; v <= x_.max;
+         v += x_step) {
+      x_ticks.emplace_back(v, TickLabel(v, x_step));
+    }
+  }
+  for (const auto& [v, label] : x_ticks) {
     s += "<line x1=\"" + Number(Px(v)) + "\" y1=\"" + Number(top) + "\" x2=\"" +
          Number(Px(v)) + "\" y2=\"" + Number(bottom) +
          "\" stroke=\"#e4e4e4\"/><text x=\"" + Number(Px(v)) + "\" y=\"" +
          Number(bottom + 12) + "\" text-anchor=\"middle\" font-size=\"9\">" +
-         TickLabel(v, x_step) + "</text>\n";
+         label + "</text>\n";
   }
   const double y_step = TickStep(y_.max - y_.min, 5);
   for (double v = std::ceil(y_.min / y_step) * y_step; v <= y_.max;
@@ -196,17 +221,35 @@ std::string Plot::Svg() const {
   s += "<text transform=\"translate(12," + Number(0.5 * (top + bottom)) +
        ") rotate(-90)\" text-anchor=\"middle\" font-size=\"10\">" +
        Escape(y_label_) + "</text>\n";
+  // Legend: a box as wide as the longest label (about 6 px a character).
+  size_t longest = 0;
+  for (const LegendEntry& entry : legend_) {
+    longest = std::max(longest, entry.label.size());
+  }
+  const double box_width = 30 + 6.0 * longest, x0 = right - box_width - 2;
   if (!legend_.empty()) {
-    s += "<rect x=\"" + Number(right - 114) + "\" y=\"" + Number(top + 1) +
-         "\" width=\"112\" height=\"" + Number(13.0 * legend_.size() + 4) +
+    s += "<rect x=\"" + Number(x0) + "\" y=\"" + Number(top + 1) +
+         "\" width=\"" + Number(box_width) + "\" height=\"" +
+         Number(13.0 * legend_.size() + 4) +
          "\" fill=\"#ffffff\" fill-opacity=\"0.85\"/>\n";
   }
   for (size_t k = 0; k < legend_.size(); ++k) {
+    const LegendEntry& entry = legend_[k];
     const double y = top + 12 + 13 * k;
-    s += "<rect x=\"" + Number(right - 110) + "\" y=\"" + Number(y - 8) +
-         "\" width=\"9\" height=\"9\" fill=\"" + legend_[k].second +
-         "\"/><text x=\"" + Number(right - 97) + "\" y=\"" + Number(y) +
-         "\" font-size=\"10\">" + Escape(legend_[k].first) + "</text>\n";
+    if (entry.dash.empty()) {
+      s += "<rect x=\"" + Number(x0 + 8) + "\" y=\"" + Number(y - 8) +
+           "\" width=\"9\" height=\"9\" fill=\"" + entry.color + "\"/>";
+    } else {
+      s += "<line x1=\"" + Number(x0 + 4) + "\" y1=\"" + Number(y - 4) +
+           "\" x2=\"" + Number(x0 + 22) + "\" y2=\"" + Number(y - 4) +
+           "\" stroke=\"" + entry.color + "\" stroke-width=\"2\"" +
+           (entry.dash == "solid"
+                ? ""
+                : " stroke-dasharray=\"" + entry.dash + "\"") +
+           "/>";
+    }
+    s += "<text x=\"" + Number(x0 + 26) + "\" y=\"" + Number(y) +
+         "\" font-size=\"10\">" + Escape(entry.label) + "</text>\n";
   }
   return s + "</svg>\n";
 }

@@ -1,6 +1,7 @@
-// A small inline-SVG plot: data coordinates mapped into a pixel frame with
-// axes, ticks and labels. Enough for the calibration report's scatter plots,
-// outlines, histograms, time series and coverage maps; nothing interactive.
+// A small SVG plot: data coordinates mapped into a pixel frame with axes,
+// ticks, labels and a legend. Enough for the calibration report's scatter
+// plots, outlines, histograms, time series and coverage maps, and for the
+// benchmark figures (a logarithmic x axis); nothing interactive.
 #pragma once
 
 #include <Eigen/Core>
@@ -27,6 +28,10 @@ class Plot {
   /// to fill the frame), so spheres look round.
   Plot(int width, int height, Range x, Range y, bool equal_aspect = false);
 
+  /// Makes the x axis logarithmic (ticks at powers of ten); `x` must then be
+  /// positive. Call before drawing anything.
+  void LogX();
+
   void Title(const std::string& title) { title_ = title; }
   void Labels(const std::string& x_label, const std::string& y_label);
   /// Small dots.
@@ -39,13 +44,17 @@ class Plot {
   /// Axis-aligned rectangle in data coordinates.
   void Rect(double x0, double y0, double x1, double y1, const std::string& fill,
             const std::string& stroke = "none");
-  /// A legend entry, listed in the top-right corner.
-  void Legend(const std::string& label, const std::string& color);
+  /// A legend entry, listed in the top-right corner: a square, or a line
+  /// sample when `dash` is given (an SVG dash array; "solid" for none).
+  void Legend(const std::string& label, const std::string& color,
+              const std::string& dash = "");
   /// Text at a data position.
   void Text(double x, double y, const std::string& text,
             const std::string& anchor = "middle");
 
-  std::string Svg() const;
+  /// The SVG element; `standalone` adds the SVG namespace, which a file of
+  /// its own needs (inline in HTML it is implied).
+  std::string Svg(bool standalone = false) const;
 
  private:
   double Px(double x) const;
@@ -53,9 +62,13 @@ class Plot {
 
   int width_, height_;
   Range x_, y_;
+  bool log_x_ = false;
   std::string title_, x_label_, y_label_;
   std::string body_;
-  std::vector<std::pair<std::string, std::string>> legend_;
+  struct LegendEntry {
+    std::string label, color, dash;
+  };
+  std::vector<LegendEntry> legend_;
 };
 
 }  // namespace fieldcal::apps::report
