@@ -109,10 +109,12 @@ void PackMatrix(MatrixForm form, const Eigen::Matrix3d& K, double* block) {
     block[0] = K.trace() / 3.0;
     return;
   }
+  // The upper triangle holds every entry of the upper, symmetric and
+  // diagonal forms; the full form also has the lower one.
   for (int r = 0; r < 3; ++r) {
-    for (int c = r; c < 3; ++c) block[EntryParameter(form, r, c)] = K(r, c);
-    if (form == MatrixForm::kFull) {
-      for (int c = 0; c < r; ++c) block[EntryParameter(form, r, c)] = K(r, c);
+    for (int c = 0; c < 3; ++c) {
+      const int k = EntryParameter(form, r, c);
+      if (k >= 0 && (c >= r || form == MatrixForm::kFull)) block[k] = K(r, c);
     }
   }
 }
