@@ -19,6 +19,7 @@
 #include "estimator/linear.h"
 #include "estimator/ml.h"
 #include "estimator/models.h"
+#include "estimator/sample_ranges.h"
 #include "apps/model_flags.h"
 
 DEFINE_string(output, "", "Output file (calibrate: the calibration JSON; "
@@ -113,6 +114,19 @@ std::string RejectedCsv(const io::Recording& recording,
   return out.str();
 }
 
+SampleOrigin OriginOf(const SelectedSamples& fit,
+                      const io::Recording& recording) {
+  SampleOrigin origin;
+  origin.index = fit.source;
+  if (recording.time.size()) {
+    origin.time.resize(fit.source.size());
+    for (size_t i = 0; i < fit.source.size(); ++i) {
+      origin.time[i] = recording.time[fit.source[i]];
+    }
+  }
+  return origin;
+}
+
 }  // namespace
 
 int RunCalibrate() {
@@ -129,10 +143,11 @@ int RunCalibrate() {
   StatusOr<ModelSetup> setup = ModelSetupFromFlags(two_step_options.gauge);
   if (!setup.ok()) return Fail(setup.status());
   const bool restricted = setup->models.mag_model != SensorModel::kFull ||
-                          setup->models.acc_model != SensorModel::kFull;
+                          setup->models.acc_model != SensorModel::kFull ||
+                          setup->choosing();
   if (FLAGS_method == "two_step" && (restricted || !setup->prior_path.empty())) {
-    return Fail(InvalidInput("restricted models and priors need --method "
-                             "joint or ml"));
+    return Fail(InvalidInput("restricted or auto models and priors need "
+                             "--method joint or ml"));
   }
   if (FLAGS_input.empty()) return Fail(InvalidInput("--input is required"));
   StatusOr<io::Recording> recording = io::LoadRecording(InputOptionsFromFlags());
@@ -146,19 +161,31 @@ int RunCalibrate() {
   // and only for a failure.
   if (!selection->note.empty()) VLOG(1) << selection->note;
   const SelectedSamples& fit = selection->fit;
+  const SampleOrigin origin = OriginOf(fit, *recording);
+  setup->robust.origin = origin;
 
   StatusOr<RobustTwoStep> robust = CalibrateTwoStepRobust(
       fit.mag, fit.acc, fit.acc_used, two_step_options, setup->robust);
   if (!robust.ok()) return Fail(robust.status());
-  const int init_rejected = static_cast<int>(std::count(
-      robust->mag_inlier.begin(), robust->mag_inlier.end(), false));
-  if (robust->robust) {
-    VLOG(1) << "robust initialisation (" << robust->reason << "): "
-                 << init_rejected << " magnetometer readings outside the "
-                 << "consensus ellipsoid left out";
+  std::vector<bool> init_rejected(robust->mag_inlier.size());
+  for (size_t i = 0; i < init_rejected.size(); ++i) {
+    init_rejected[i] = !robust->mag_inlier[i];
   }
-  StatusOr<Calibration> two_step =
-      InitializeModels(robust->calibration, fit.mag, fit.acc, setup->models);
+  joint_options.acc_used = fit.acc_used;
+  if (robust->robust) joint_options.mag_used = robust->mag_inlier;
+  std::optional<ModelChoice> choice;
+  if (setup->choosing()) {
+    VLOG(1) << "choosing the models";
+    StatusOr<ModelChoice> chosen =
+        ChooseModels(fit.mag, fit.acc, robust->calibration, setup->models,
+                     setup->choice, joint_options);
+    if (!chosen.ok()) return Fail(chosen.status());
+    choice = *chosen;
+    setup->models = chosen->models;
+  }
+  StatusOr<Calibration> two_step = InitializeModels(
+      robust->calibration, fit.mag, fit.acc, robust->mag_inlier, fit.acc_used,
+      setup->models);
   if (!two_step.ok()) return Fail(two_step.status());
   if (!setup->prior_path.empty()) {
     StatusOr<ParameterPrior> prior =
@@ -166,7 +193,6 @@ int RunCalibrate() {
     if (!prior.ok()) return Fail(prior.status());
     joint_options.prior = *prior;
   }
-  if (robust->robust) joint_options.mag_used = robust->mag_inlier;
 
   CalibrationReport report;
   std::vector<io::OutputFile> outputs;  // written together at the end
@@ -180,23 +206,29 @@ int RunCalibrate() {
   report.selection_note = selection->note;
   report.before = ComputeResidualRms(fit, robust->calibration);
   report.init_note = robust->reason;
-  report.init_rejected = init_rejected;
+  report.init_rejected = static_cast<int>(
+      std::count(init_rejected.begin(), init_rejected.end(), true));
+  report.init_rejected_ranges = FlaggedRanges(init_rejected, origin);
+  report.model_choice = choice;
   report.after = report.before;
   if (FLAGS_method != "two_step") {
     VLOG(1) << "joint refinement of the two-step solution";
-    joint_options.acc_used = fit.acc_used;
     StatusOr<JointResult> joint =
         CalibrateJoint(fit.mag, fit.acc, *two_step, joint_options);
     if (!joint.ok()) return Fail(joint.status());
-    for (int& i : joint->rejected) i = fit.source[i];  // recording samples
     if (FLAGS_method == "ml") {
       VLOG(1) << "latent-attitude maximum likelihood from the joint solution";
       StatusOr<MlResult> ml =
           CalibrateMl(fit.mag, fit.acc, joint->calibration, MlOptionsFrom(joint_options));
       if (!ml.ok()) return Fail(ml.status());
-      for (int& i : ml->rejected) i = fit.source[i];
       CopyRefinement(*ml, &*joint);
     }
+    std::vector<bool> rejected(fit.mag.cols(), false);
+    for (int& i : joint->rejected) {
+      rejected[i] = true;
+      i = fit.source[i];  // recording samples
+    }
+    report.rejected_ranges = FlaggedRanges(rejected, origin);
     report.joint = *joint;
     report.calibration = joint->calibration;
     report.after = ComputeResidualRms(fit, joint->calibration);

@@ -13,12 +13,14 @@
 namespace fieldcal::apps {
 
 struct ModelSetup {
-  ModelOptions models;
+  ModelOptions models;  ///< a sensor left to `choice` holds kFull till then
+  ModelChoiceOptions choice;
+  bool choosing() const { return choice.choose_mag || choice.choose_acc; }
   RobustTwoStepOptions robust;
   std::string prior_path;  ///< empty: no prior
 };
 
-/// --mag_model, --acc_model, --mag_calibration, --acc_calibration, --prior,
+/// --model, --mag_model, --acc_model, --mag_calibration, --acc_calibration, --prior,
 /// --robust_init; `gauge` is the --gauge already parsed.
 StatusOr<ModelSetup> ModelSetupFromFlags(Gauge gauge);
 

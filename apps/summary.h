@@ -11,6 +11,8 @@
 #include "estimator/calibration.h"
 #include "estimator/diagnosis.h"
 #include "estimator/joint.h"
+#include "estimator/models.h"
+#include "estimator/sample_ranges.h"
 
 namespace fieldcal::apps {
 
@@ -26,6 +28,9 @@ struct CalibrationReport {
   std::optional<JointResult> joint;  ///< set for joint and ml
   std::string init_note;  ///< how the two-step started (plain or robust)
   int init_rejected = 0;  ///< magnetometer readings the robust start left out
+  std::vector<SampleRange> init_rejected_ranges;  ///< where they lie
+  std::vector<SampleRange> rejected_ranges;  ///< of the loss's rejections
+  std::optional<ModelChoice> model_choice;   ///< set for --model auto
   ResidualRms before;  ///< of the two-step solution
   ResidualRms after;   ///< of the reported solution
   std::string loss;

@@ -13,6 +13,7 @@ add_library(fieldcal_estimator
   montecarlo.cc
   parameters.cc
   robust.cc
+  sample_ranges.cc
   selection.cc
   simulate.cc)
 add_library(fieldcal::estimator ALIAS fieldcal_estimator)

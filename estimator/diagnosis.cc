@@ -12,6 +12,11 @@ namespace fieldcal {
 namespace {
 
 constexpr double kDeg = 180.0 / M_PI;
+// Advice when parameters are weak, whatever the motion.
+constexpr char kFewerParameters[] =
+    "or estimate fewer parameters: --model auto keeps what the data "
+    "determines; --acc_model bias --acc_calibration FILE holds a factory "
+    "matrix";
 const char* const kAxes[3] = {"x", "y", "z"};
 
 std::string Printf(const char* format, double a, double b = 0.0) {
@@ -250,7 +255,9 @@ std::vector<ParameterDetermination> RankParameters(
 void Diagnosis::AddConcern(Verdict level, const std::string& reason,
                            const std::string& what_to_do) {
   verdict = std::max(verdict, level);
-  reasons.push_back(std::string(VerdictName(level)) + ": " + reason);
+  if (!reason.empty()) {  // empty: advice only
+    reasons.push_back(std::string(VerdictName(level)) + ": " + reason);
+  }
   if (!what_to_do.empty() &&
       std::find(advice.begin(), advice.end(), what_to_do) == advice.end()) {
     advice.push_back(what_to_do);
@@ -302,6 +309,7 @@ Diagnosis Diagnose(const Samples3& mag, const Samples3& acc,
                                    "relative to its scale)",
                                    100 * p.relative_stddev),
                    p.advice);
+      d.AddConcern(level, "", kFewerParameters);
     }
   }
   const Consistency& c = d.consistency;

@@ -267,6 +267,8 @@ StatusOr<JointResult> CalibrateJoint(const Samples3& mag, const Samples3& acc,
     }
   }
   result.solve_seconds = Seconds(start);
+  joint.problem()->Evaluate(ceres::Problem::EvaluateOptions(), &result.cost,
+                            nullptr, nullptr, nullptr);
   result.calibration = joint.calibration();
   result.mag_noise = noise.mag_sigma;
   result.acc_noise = noise.acc_sigma;

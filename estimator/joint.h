@@ -66,6 +66,9 @@ struct JointResult {
   bool noise_estimated = false;
   Uncertainty uncertainty;  ///< empty names when not computed
   std::vector<int> rejected;  ///< samples the loss treated as outliers
+  /// Ceres' cost at the solution with the final weights: half the sum of
+  /// the robust loss of the normalised residuals, the prior's included.
+  double cost = 0.0;
   int iterations = 0;         ///< LM iterations over all solves
   int solves = 0;             ///< solves (one per noise re-estimate)
   double solve_seconds = 0.0;

@@ -380,10 +380,14 @@ StatusOr<RobustTwoStep> CalibrateTwoStepRobust(
     out.mag_inlier = Inliers(FieldNormErrors(mag, consensus, options.field_norm));
     const int count = std::count(out.mag_inlier.begin(), out.mag_inlier.end(), true);
     if (2 * count < n) {
+      std::vector<bool> outside(n);
+      for (int i = 0; i < n; ++i) outside[i] = !out.mag_inlier[i];
       return FitFailed(
           "no consistent ellipsoid: the largest set of magnetometer readings "
           "that agree is " + std::to_string(count) + " of " +
-          std::to_string(n) + "; the field changed during the recording");
+          std::to_string(n) + "; the field changed during the recording; "
+          "readings that disagree with it: " +
+          DescribeRanges(FlaggedRanges(outside, robust.origin), 5));
     }
     StatusOr<SensorCalibration> refit =
         FitEllipsoid(Select(mag, out.mag_inlier), options.field_norm);

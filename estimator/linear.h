@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "estimator/calibration.h"
+#include "estimator/sample_ranges.h"
 #include "estimator/status.h"
 
 namespace fieldcal {
@@ -52,6 +53,9 @@ struct RobustTwoStepOptions {
   RobustInit mode = RobustInit::kAuto;
   int trials = 500;   ///< random minimal ellipsoid fits
   uint64_t seed = 1;  ///< random subsets; same seed, same result
+  /// Where the samples lie in the recording, to name the stretches that
+  /// disagree when no consistent ellipsoid exists (empty: sample indices).
+  SampleOrigin origin;
 };
 
 struct RobustTwoStep {
@@ -69,7 +73,8 @@ struct RobustTwoStep {
 /// median of squares over random 10-sample ellipsoid fits (its median
 /// field-norm residual under half the plain fit's), inliers within 2.5
 /// robust sigmas, refitted on the inliers; the projection step uses the
-/// inliers only. Fails when no ellipsoid fits at least half the samples.
+/// inliers only. Fails when no ellipsoid fits at least half the samples,
+/// naming the stretches of readings outside the largest consensus.
 /// acc_used (empty: all) flags the samples whose accelerometer reading the
 /// projection step may use (still ones).
 StatusOr<RobustTwoStep> CalibrateTwoStepRobust(

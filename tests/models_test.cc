@@ -1,10 +1,15 @@
 // Restricted sensor models, priors and the robust initialisation.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <sstream>
+
+#include "estimator/diagnosis.h"
 #include "estimator/joint.h"
 #include "estimator/linear.h"
 #include "estimator/models.h"
 #include "estimator/parameters.h"
+#include "estimator/sample_ranges.h"
 #include "estimator/simulate.h"
 
 namespace fieldcal {
@@ -33,6 +38,25 @@ Calibration TruthWithAccModel(const Simulation& sim, SensorModel acc_model) {
   return truth;
 }
 
+// Tilt within 20 degrees: the accelerometer sees gravity only near +z.
+Simulation TiltLimited(uint64_t seed) {
+  SimulationOptions options;
+  options.seed = seed;
+  options.samples = 600;
+  options.tilt_limit_deg = 20.0;
+  return Simulate(options);
+}
+
+// NEES of an estimate with the accelerometer matrix held at the truth's.
+double NeesWithHeldAccMatrix(const JointResult& result, const Simulation& sim) {
+  const Eigen::VectorXd error =
+      CalibrationBlocks::FromCalibration(result.calibration).Pack() -
+      CalibrationBlocks::FromCalibration(
+          TruthWithAccModel(sim, SensorModel::kBias))
+          .Pack();
+  return Nees(error, result.uncertainty);
+}
+
 TEST(Models, LayoutCountsFreeParameters) {
   struct Case {
     SensorModel mag, acc;
@@ -45,6 +69,8 @@ TEST(Models, LayoutCountsFreeParameters) {
       {SensorModel::kDiagonal, SensorModel::kFull, 3 + 3 + 9 + 3 + 1},
       {SensorModel::kSphere, SensorModel::kFull, 1 + 3 + 9 + 3 + 1},
       {SensorModel::kSymmetric, SensorModel::kFull, 22},
+      {SensorModel::kDiagonal, SensorModel::kBias, 3 + 3 + 3 + 1},
+      {SensorModel::kFull, SensorModel::kDiagonal, 9 + 3 + 3 + 3 + 1},
   };
   for (const Case& c : cases) {
     CalibrationBlocks blocks;
@@ -52,6 +78,14 @@ TEST(Models, LayoutCountsFreeParameters) {
     EXPECT_EQ(blocks.NumFree(), c.free)
         << SensorModelName(c.mag) << "/" << SensorModelName(c.acc);
     EXPECT_EQ(blocks.Names().size(), size_t(c.free));
+    // Packing a calibration keeps the layout (a diagonal form once wrote
+    // its off-diagonal entries before its block).
+    Calibration calibration = DefaultTruth(1.0, 1.0, 1.0);
+    calibration.mag_model = c.mag;
+    calibration.acc_model = c.acc;
+    calibration.gauge = ModelGauge(Gauge::kMagUpper, c.mag, c.acc);
+    EXPECT_EQ(CalibrationBlocks::FromCalibration(calibration).NumFree(), c.free)
+        << SensorModelName(c.mag) << "/" << SensorModelName(c.acc);
   }
 }
 
@@ -59,11 +93,7 @@ TEST(Models, LayoutCountsFreeParameters) {
 // direction. Holding its (factory) matrix and fitting its bias gives an
 // estimate consistent with its own covariance.
 TEST(Models, HeldAccelerometerMatrixUnderLimitedTilt) {
-  SimulationOptions options;
-  options.seed = 4;
-  options.samples = 600;
-  options.tilt_limit_deg = 20.0;
-  const Simulation sim = Simulate(options);
+  const Simulation sim = TiltLimited(4);
   StatusOr<Calibration> two_step =
       CalibrateTwoStep(sim.mag, sim.acc, TwoStepFor(sim));
   ASSERT_TRUE(two_step.ok()) << two_step.status().message();
@@ -71,7 +101,7 @@ TEST(Models, HeldAccelerometerMatrixUnderLimitedTilt) {
   models.acc_model = SensorModel::kBias;
   models.acc_given = sim.truth.acc;  // the factory's matrix
   StatusOr<Calibration> start =
-      InitializeModels(*two_step, sim.mag, sim.acc, models);
+      InitializeModels(*two_step, sim.mag, sim.acc, {}, {}, models);
   ASSERT_TRUE(start.ok()) << start.status().message();
   EXPECT_EQ(start->gauge, Gauge::kAccFrame);
   JointOptions joint;
@@ -80,13 +110,7 @@ TEST(Models, HeldAccelerometerMatrixUnderLimitedTilt) {
   ASSERT_TRUE(result.ok()) << result.status().message();
   EXPECT_EQ(result->uncertainty.names.size(), 16u);
   EXPECT_EQ(result->calibration.acc.K, sim.truth.acc.K);  // held
-  const Eigen::VectorXd error =
-      CalibrationBlocks::FromCalibration(result->calibration).Pack() -
-      CalibrationBlocks::FromCalibration(
-          TruthWithAccModel(sim, SensorModel::kBias))
-          .Pack();
-  EXPECT_LT(Nees(error, result->uncertainty), kChi2_16_999)
-      << error.transpose();
+  EXPECT_LT(NeesWithHeldAccMatrix(*result, sim), kChi2_16_999);
 }
 
 TEST(Models, HeldIdentityInWrongUnitsIsRefused) {
@@ -102,7 +126,7 @@ TEST(Models, HeldIdentityInWrongUnitsIsRefused) {
   ModelOptions models;
   models.acc_model = SensorModel::kFixed;
   StatusOr<Calibration> start =
-      InitializeModels(unit_output, sim.mag, sim.acc, models);
+      InitializeModels(unit_output, sim.mag, sim.acc, {}, {}, models);
   ASSERT_FALSE(start.ok());
   EXPECT_NE(start.status().message().find("units"), std::string::npos)
       << start.status().message();
@@ -131,11 +155,7 @@ ParameterPrior AccMatrixPrior(const Calibration& mean, double sigma) {
 // accelerometer matrix, and the result is consistent with the truth.
 TEST(Models, PriorDecidesWhereTheDataIsWeak) {
   constexpr double kPriorSigma = 0.0005;
-  SimulationOptions options;
-  options.seed = 8;
-  options.samples = 600;
-  options.tilt_limit_deg = 20.0;
-  const Simulation sim = Simulate(options);
+  const Simulation sim = TiltLimited(8);
   StatusOr<Calibration> two_step =
       CalibrateTwoStep(sim.mag, sim.acc, TwoStepFor(sim));
   ASSERT_TRUE(two_step.ok()) << two_step.status().message();
@@ -236,6 +256,24 @@ TEST(RobustInit, RecoversTheMajorityAcrossAHardIronJump) {
   EXPECT_GT(jump_rejected, 0.85 * (jump_end - jump_begin));
   EXPECT_LT(others_rejected, 0.05 * (options.samples - (jump_end - jump_begin)));
 
+  // The rejections point at the jump's stretch of time.
+  constexpr double kRate = 50.0;  // Hz
+  constexpr int kSlack = 5;       // samples either side
+  std::vector<bool> rejected(options.samples);
+  for (int i = 0; i < options.samples; ++i) rejected[i] = !robust->mag_inlier[i];
+  SampleOrigin origin;
+  origin.time = Eigen::VectorXd::LinSpaced(options.samples, 0.0,
+                                           (options.samples - 1) / kRate);
+  const std::vector<SampleRange> ranges = FlaggedRanges(rejected, origin);
+  const SampleRange& largest = *std::max_element(
+      ranges.begin(), ranges.end(),
+      [](const SampleRange& a, const SampleRange& b) { return a.count < b.count; });
+  EXPECT_NEAR(largest.first_time, jump_begin / kRate, kSlack / kRate)
+      << DescribeRanges(ranges, 5);
+  EXPECT_NEAR(largest.last_time, (jump_end - 1) / kRate, kSlack / kRate)
+      << DescribeRanges(ranges, 5);
+  EXPECT_GE(largest.count, 0.85 * (jump_end - jump_begin));
+
   JointOptions joint;
   joint.loss = LossType::kCauchy;
   joint.mag_used = robust->mag_inlier;
@@ -250,6 +288,125 @@ TEST(RobustInit, RecoversTheMajorityAcrossAHardIronJump) {
     EXPECT_LT(error.norm(),
               ParameterError(*plain_two_step, sim.truth, Gauge::kMagUpper).norm());
   }
+}
+
+TEST(SampleRanges, MergesShortGapsAndNamesTimes) {
+  std::vector<bool> flagged(40, false);
+  for (int i : {3, 4, 6, 9, 30}) flagged[i] = true;  // gaps 1, 2; then 20
+  SampleOrigin origin;
+  for (int i = 0; i < 40; ++i) origin.index.push_back(100 + i);
+  std::vector<SampleRange> ranges = FlaggedRanges(flagged, origin, 2);
+  ASSERT_EQ(ranges.size(), 2u);
+  EXPECT_EQ(ranges[0].first, 103);
+  EXPECT_EQ(ranges[0].last, 109);
+  EXPECT_EQ(ranges[0].count, 4);
+  EXPECT_EQ(ranges[1].first, 130);
+  EXPECT_EQ(DescribeRanges(ranges, 1), "samples 103-109 (4), and 1 more (1 samples)");
+  origin.time = Eigen::VectorXd::LinSpaced(40, 0.0, 3.9);  // 0.1 s apart
+  ranges = FlaggedRanges(flagged, origin, 1);
+  ASSERT_EQ(ranges.size(), 3u);
+  EXPECT_EQ(DescribeRanges(ranges, 5), "t 0.30-0.60 s (3), t 0.90 s, t 3.00 s");
+}
+
+const ModelCandidate& Chosen(const ModelChoice& choice) {
+  return choice.candidates[choice.chosen];
+}
+
+std::string Table(const ModelChoice& choice) {
+  std::ostringstream out;
+  for (const ModelCandidate& c : choice.candidates) {
+    out << SensorModelName(c.mag_model) << "/" << SensorModelName(c.acc_model)
+        << " k=" << c.parameters << " bic=" << c.bic << " " << c.weakest << " "
+        << c.weakest_relative_stddev << " " << c.note << "\n";
+  }
+  return out.str();
+}
+
+// The two-step solution (into *two_step), then both sensors' models chosen.
+StatusOr<ModelChoice> ChooseBoth(const Simulation& sim,
+                                 const ModelOptions& models,
+                                 Calibration* two_step) {
+  StatusOr<Calibration> start =
+      CalibrateTwoStep(sim.mag, sim.acc, TwoStepFor(sim));
+  if (!start.ok()) return start.status();
+  *two_step = *start;
+  ModelChoiceOptions choice;
+  choice.choose_mag = true;
+  choice.choose_acc = true;
+  return ChooseModels(sim.mag, sim.acc, *start, models, choice, JointOptions());
+}
+
+// Uniform attitudes determine everything: full models for both sensors.
+TEST(ModelChoice, UniformAttitudesChooseFullModels) {
+  SimulationOptions options;
+  options.seed = 3;
+  Calibration two_step;
+  StatusOr<ModelChoice> choice =
+      ChooseBoth(Simulate(options), ModelOptions(), &two_step);
+  ASSERT_TRUE(choice.ok()) << choice.status().message();
+  EXPECT_EQ(Chosen(*choice).mag_model, SensorModel::kFull) << Table(*choice);
+  EXPECT_EQ(Chosen(*choice).acc_model, SensorModel::kFull) << Table(*choice);
+  EXPECT_EQ(choice->candidates.size(), 24u);
+  EXPECT_NEAR(choice->mag_noise, options.mag_noise, 0.2 * options.mag_noise);
+}
+
+// Tilt within 20 degrees: the full accelerometer model is undetermined.
+// With a factory calibration whose matrix is right and whose bias has
+// drifted, auto keeps the matrix and refits the bias, as a person would,
+// and the estimate is consistent with that model's covariance.
+TEST(ModelChoice, LimitedTiltKeepsTheFactoryMatrix) {
+  const Simulation sim = TiltLimited(4);
+  ModelOptions models;
+  models.acc_given = sim.truth.acc;
+  models.acc_given->b += Eigen::Vector3d(0.02, -0.02, 0.02);  // drifted
+  Calibration two_step;
+  StatusOr<ModelChoice> choice = ChooseBoth(sim, models, &two_step);
+  ASSERT_TRUE(choice.ok()) << choice.status().message();
+  const ModelCandidate& full = choice->candidates.front();
+  ASSERT_EQ(full.acc_model, SensorModel::kFull);
+  EXPECT_FALSE(full.determined) << Table(*choice);
+  EXPECT_EQ(full.weakest.rfind("acc.", 0), 0u) << Table(*choice);
+  EXPECT_EQ(Chosen(*choice).mag_model, SensorModel::kFull) << Table(*choice);
+  EXPECT_EQ(Chosen(*choice).acc_model, SensorModel::kBias) << Table(*choice);
+
+  StatusOr<Calibration> start = InitializeModels(
+      two_step, sim.mag, sim.acc, {}, {}, choice->models);
+  ASSERT_TRUE(start.ok()) << start.status().message();
+  StatusOr<JointResult> result =
+      CalibrateJoint(sim.mag, sim.acc, *start, JointOptions());
+  ASSERT_TRUE(result.ok()) << result.status().message();
+  EXPECT_LT(NeesWithHeldAccMatrix(*result, sim), kChi2_16_999);
+}
+
+// Without a factory calibration at 20 degrees of tilt nothing determines the
+// accelerometer matrix: auto holds the nominal K = I (the simulated readings
+// are in output units) and fits the bias, the magnetometer full. (The held
+// matrix is then as good as the nominal one: 2-3 % off here.)
+TEST(ModelChoice, LimitedTiltWithoutFactoryCalibration) {
+  const Simulation sim = TiltLimited(4);
+  Calibration two_step;
+  StatusOr<ModelChoice> choice = ChooseBoth(sim, ModelOptions(), &two_step);
+  ASSERT_TRUE(choice.ok()) << choice.status().message();
+  EXPECT_FALSE(choice->candidates.front().determined) << Table(*choice);
+  EXPECT_EQ(Chosen(*choice).mag_model, SensorModel::kFull) << Table(*choice);
+  EXPECT_EQ(Chosen(*choice).acc_model, SensorModel::kBias) << Table(*choice);
+
+  // Calibrated with the full model, the diagnosis names the weak
+  // accelerometer parameter and suggests fewer parameters.
+  StatusOr<JointResult> full =
+      CalibrateJoint(sim.mag, sim.acc, two_step, JointOptions());
+  ASSERT_TRUE(full.ok()) << full.status().message();
+  const Diagnosis diagnosis =
+      Diagnose(sim.mag, sim.acc, {}, full->calibration, &full->uncertainty, 0,
+               DiagnosisOptions());
+  EXPECT_NE(diagnosis.verdict, Verdict::kGood);
+  EXPECT_EQ(diagnosis.weakest.front().name.rfind("acc.", 0), 0u)
+      << diagnosis.weakest.front().name;
+  EXPECT_NE(std::find_if(diagnosis.advice.begin(), diagnosis.advice.end(),
+                         [](const std::string& a) {
+                           return a.find("--model auto") != std::string::npos;
+                         }),
+            diagnosis.advice.end());
 }
 
 TEST(RobustInit, KeepsThePlainFitOnCleanData) {
