@@ -83,6 +83,8 @@ MlOptions MlOptionsFrom(const JointOptions& joint) {
   ml.mag_noise = joint.mag_noise;
   ml.acc_noise = joint.acc_noise;
   ml.num_threads = joint.num_threads;
+  ml.mag_used = joint.mag_used;
+  ml.acc_used = joint.acc_used;
   return ml;
 }
 

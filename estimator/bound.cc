@@ -195,42 +195,51 @@ StatusOr<Uncertainty> BoundInGauge(
     return InvalidInput(std::string("the bound in ") + GaugeName(gauge) +
                         " needs a truth with that gauge's sensor models");
   }
+  StatusOr<PoseCounts> counts =
+      CountPoses(static_cast<int>(attitudes.size()), pose);
+  if (!counts.ok()) return counts.status();
   const Calibration in_gauge = frame ? truth : ToGauge(truth, gauge);
   StatusOr<LatentInformation> information = ComputeLatentInformation(
       in_gauge,
       frame ? attitudes : MoveAttitudes(attitudes, GaugeRotation(truth, gauge)),
-      pose, mag_noise, acc_noise);
+      *counts, mag_noise, acc_noise);
   if (!information.ok()) return information.status();
   return InvertInformation(information->reduced, in_gauge);
 }
 
 }  // namespace
 
+StatusOr<PoseCounts> CountPoses(int num_attitudes,
+                                const std::vector<int>* pose) {
+  PoseCounts counts;
+  counts.mag.assign(num_attitudes, pose == nullptr ? 1 : 0);
+  if (pose != nullptr) {
+    for (int p : *pose) {
+      if (p < 0 || p >= num_attitudes) {
+        return InvalidInput("pose index " + std::to_string(p) +
+                            " outside the " + std::to_string(num_attitudes) +
+                            " attitudes");
+      }
+      ++counts.mag[p];
+    }
+  }
+  counts.acc = counts.mag;
+  return counts;
+}
+
 StatusOr<LatentInformation> ComputeLatentInformation(
     const Calibration& calibration,
-    const std::vector<Eigen::Quaterniond>& attitudes,
-    const std::vector<int>* pose, double mag_noise, double acc_noise) {
+    const std::vector<Eigen::Quaterniond>& attitudes, const PoseCounts& counts,
+    double mag_noise, double acc_noise) {
   if (!(mag_noise > 0.0) || !(acc_noise > 0.0) || !std::isfinite(mag_noise) ||
       !std::isfinite(acc_noise)) {
     return InvalidInput("the noise levels must be positive and finite");
   }
   const int num_poses = static_cast<int>(attitudes.size());
-  // Samples per pose: all with the same Jacobian, since the readings do not
-  // enter it.
-  std::vector<int> count(num_poses, pose == nullptr ? 1 : 0);
-  if (pose != nullptr) {
-    for (int p : *pose) {
-      if (p < 0 || p >= num_poses) {
-        return InvalidInput("pose index " + std::to_string(p) +
-                            " outside the " + std::to_string(num_poses) +
-                            " attitudes");
-      }
-      ++count[p];
-    }
-  }
+  CHECK_EQ(counts.mag.size(), attitudes.size());
+  CHECK_EQ(counts.acc.size(), attitudes.size());
   const LatentJacobian latent(calibration, mag_noise, acc_noise);
   const int num_free = latent.num_free();
-  const char* pose_word = pose == nullptr ? "sample " : "pose ";
   Eigen::MatrixXd mag_rows(3 * kPosesPerFlush, num_free);
   Eigen::MatrixXd acc_rows(3 * kPosesPerFlush, num_free);
   LatentInformation information;
@@ -247,31 +256,39 @@ StatusOr<LatentInformation> ComputeLatentInformation(
   };
   PoseJacobian J;
   for (int p = 0; p < num_poses; ++p) {
-    if (count[p] == 0) continue;
+    const int n_m = counts.mag[p], n_a = counts.acc[p];
+    if (n_m == 0 && n_a == 0) continue;
     if (!attitudes[p].coeffs().allFinite()) {
-      return InvalidInput(std::string("the attitude of ") + pose_word +
-                          std::to_string(p) + " is not finite");
+      return InvalidInput("attitude " + std::to_string(p) +
+                          " is not finite");
     }
+    // The readings at one attitude all have the same Jacobian (the readings
+    // do not enter it): n of them weigh sqrt(n) times one.
     latent.Evaluate(attitudes[p], &J);
-    const Eigen::HouseholderQR<Eigen::Matrix<double, kResiduals, kTangent>> qr(
+    J.topRows<3>() *= std::sqrt(static_cast<double>(n_m));
+    J.bottomRows<3>() *= std::sqrt(static_cast<double>(n_a));
+    Eigen::ColPivHouseholderQR<Eigen::Matrix<double, kResiduals, kTangent>> qr(
         J.leftCols<kTangent>());
-    const Eigen::Vector3d diagonal = qr.matrixQR().diagonal().cwiseAbs();
-    if (!(diagonal.minCoeff() > kAttitudeRankTolerance * diagonal.maxCoeff())) {
-      return Degenerate(std::string("the attitude of ") + pose_word +
-                        std::to_string(p) +
+    qr.setThreshold(kAttitudeRankTolerance);
+    const int rank = n_m > 0 && n_a > 0 ? kTangent : kTangent - 1;
+    if (qr.rank() < rank) {
+      return Degenerate("attitude " + std::to_string(p) +
                         " is not determined: the field is parallel to "
                         "gravity, so the rotation about it is unobservable");
     }
-    const Eigen::Matrix<double, kResiduals, kTangent> Q =
-        qr.householderQ() *
-        Eigen::Matrix<double, kResiduals, kTangent>::Identity();
+    // Orthonormal basis of the determined attitude directions' columns.
+    const Eigen::Matrix<double, kResiduals, Eigen::Dynamic, 0, kResiduals,
+                        kTangent>
+        Q = (qr.householderQ() *
+             Eigen::Matrix<double, kResiduals, kTangent>::Identity())
+                .leftCols(rank);
     const FreeJacobian J_c = J.rightCols(num_free);
     // The calibration Jacobian with the attitude eliminated: (1 - Q Q^T) J_c.
     const FreeJacobian E = J_c - Q * (Q.transpose() * J_c);
-    const double weight = std::sqrt(static_cast<double>(count[p]));
-    mag_rows.middleRows<3>(3 * filled) = weight * E.topRows<3>();
-    acc_rows.middleRows<3>(3 * filled) = weight * E.bottomRows<3>();
-    // The pose's three attitude parameters, split by the rows' leverage.
+    mag_rows.middleRows<3>(3 * filled) = E.topRows<3>();
+    acc_rows.middleRows<3>(3 * filled) = E.bottomRows<3>();
+    // The pose's determined attitude parameters, split by the rows'
+    // leverage.
     information.mag_attitude_share += Q.topRows<3>().squaredNorm();
     information.acc_attitude_share += Q.bottomRows<3>().squaredNorm();
     if (++filled == kPosesPerFlush) flush();

@@ -64,7 +64,8 @@ std::vector<Eigen::Quaterniond> TriadAttitudes(const Calibration& calibration,
 /// sensor for variance
 /// components: reduced = mag_reduced + acc_reduced (each sum_i E_i,s^T E_i,s
 /// over that sensor's rows), and the traces of the attitude part of the hat
-/// matrix over each sensor's rows (they add up to 3 per pose).
+/// matrix over each sensor's rows (they add up to the determined attitude
+/// parameters: 3 per attitude seen by both sensors, 2 by one).
 struct LatentInformation {
   Eigen::MatrixXd reduced;
   Eigen::MatrixXd mag_reduced;
@@ -73,15 +74,30 @@ struct LatentInformation {
   double acc_attitude_share = 0.0;
 };
 
-/// The information of samples at `attitudes` (pose null: one sample per
-/// attitude; else sample i at attitudes[pose[i]]) for `calibration` in its
-/// own gauge and models (held blocks are not parameters). InvalidInput for bad
-/// noise levels or pose indices; Degenerate when some attitude is not
+/// Readings held at each attitude that enter: mag[p] magnetometer and
+/// acc[p] accelerometer readings at attitudes[p] (both sizes
+/// attitudes.size()).
+struct PoseCounts {
+  std::vector<int> mag;
+  std::vector<int> acc;
+};
+
+/// One reading of each sensor per attitude (pose null), or sample i at
+/// attitudes[pose[i]]; InvalidInput for a pose index outside the attitudes.
+StatusOr<PoseCounts> CountPoses(int num_attitudes,
+                                const std::vector<int>* pose);
+
+/// The information of the readings `counts` places at `attitudes` for
+/// `calibration` in its own gauge and models (held blocks are not
+/// parameters). An attitude seen by one sensor only is determined up to the
+/// rotation about that sensor's vector, which no residual depends on: only
+/// its two determined directions are eliminated. InvalidInput for bad noise
+/// levels; Degenerate when an attitude seen by both sensors is not
 /// determined (field parallel to gravity).
 StatusOr<LatentInformation> ComputeLatentInformation(
     const Calibration& calibration,
-    const std::vector<Eigen::Quaterniond>& attitudes,
-    const std::vector<int>* pose, double mag_noise, double acc_noise);
+    const std::vector<Eigen::Quaterniond>& attitudes, const PoseCounts& counts,
+    double mag_noise, double acc_noise);
 
 /// The inverse of a reduced information of `calibration`'s free parameters,
 /// named. Goes through ComputeCovariance (a linear cost whose Jacobian is a

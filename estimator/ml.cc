@@ -20,6 +20,17 @@ namespace {
 
 constexpr int kSensorResiduals = 3;  // residuals per sensor and sample
 constexpr int kAttitudeSize = 4;     // quaternion (x, y, z, w)
+// Readings beyond this many loss scales (normalised norm or dot-product
+// residual) are left out of the fit, not only down-weighted by the loss:
+// such a reading's loss, applied by Ceres to its 3-vector, gives the
+// Levenberg-Marquardt model too much curvature (the loss's second derivative
+// is negative, and Ceres then only reweights), and where it alone holds an
+// attitude direction (the rotation about the other sensor's vector) the fit
+// creeps, with 100 iterations not enough (benchmarks/RESULTS.md). At twice
+// the scale no clean reading of the default 3 sigma is lost (a 6 sigma
+// tail), which a cut at the scale itself does (it cost the clean seed-paper
+// scenario 2 % in RMSE and 8 % in NEES).
+constexpr double kLeaveOutScale = 2.0;
 // Smallest noise level, relative to the RMS raw reading, so that noise-free
 // data still gives finite normalised residuals.
 constexpr double kNoiseFloor = 1e-12;
@@ -80,25 +91,46 @@ struct NoiseLevels {
   double acc = 0.0;
 };
 
+// Per sample, whether each sensor's reading enters the fit.
+struct ReadingUse {
+  std::vector<bool> mag;
+  std::vector<bool> acc;
+  bool operator==(const ReadingUse& other) const {
+    return mag == other.mag && acc == other.acc;
+  }
+};
+
+// Readings that enter at each attitude.
+PoseCounts CountReadings(const std::vector<int>& of_sample, int num_poses,
+                         const ReadingUse& use) {
+  PoseCounts counts;
+  counts.mag.assign(num_poses, 0);
+  counts.acc.assign(num_poses, 0);
+  for (size_t i = 0; i < of_sample.size(); ++i) {
+    counts.mag[of_sample[i]] += use.mag[i];
+    counts.acc[of_sample[i]] += use.acc[i];
+  }
+  return counts;
+}
+
 // The latent problem: calibration blocks, one attitude block per used pose,
 // a magnetometer and an accelerometer residual block per sample.
 class MlProblem {
  public:
   // initial: in its gauge's form. of_sample: sample -> attitude block.
+  // use: the readings the attitudes are first initialised from.
   MlProblem(const Samples3& mag, const Samples3& acc,
-            const Calibration& initial, std::vector<int> of_sample,
-            int num_poses, const MlOptions& options)
+            const Calibration& initial, const std::vector<int>& of_sample,
+            int num_poses, const ReadingUse& use, const MlOptions& options)
       : mag_(mag),
         acc_(acc),
         like_(initial),
         blocks_(CalibrationBlocks::FromCalibration(initial)),
-        of_sample_(std::move(of_sample)),
-        count_(num_poses, 0),
+        of_sample_(of_sample),
         options_(options),
         loss_(MakeLoss(options.loss, std::sqrt(double(kSensorResiduals)) *
                                          options.loss_scale)) {
-    for (int p : of_sample_) ++count_[p];
-    InitializeAttitudes();
+    InitializeAttitudes(num_poses, use);
   }
 
   Calibration calibration() const { return blocks_.ToCalibration(like_); }
@@ -106,7 +138,11 @@ class MlProblem {
     return attitudes_;
   }
 
-  void Build(const NoiseLevels& noise) {
+  // The problem of the readings `use` keeps; an attitude seen by no kept
+  // reading is left out and keeps its value.
+  void Build(const NoiseLevels& noise, const ReadingUse& use) {
+    const PoseCounts counts =
+        CountReadings(of_sample_, static_cast<int>(attitudes_.size()), use);
     ceres::Problem::Options problem_options;
     problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
     problem_options.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
@@ -116,7 +152,7 @@ class MlProblem {
     // of the free calibration parameters (22 x 22 with full models),
     // whatever the number of samples.
     for (size_t p = 0; p < attitudes_.size(); ++p) {
-      if (count_[p] == 0) continue;
+      if (counts.mag[p] + counts.acc[p] == 0) continue;
       double* q = attitudes_[p].coeffs().data();
       problem_->AddParameterBlock(q, kAttitudeSize, &quaternion_manifold_);
       ordering_->AddElementToGroup(q, 0);
@@ -132,12 +168,15 @@ class MlProblem {
     }
     for (int i = 0; i < mag_.cols(); ++i) {
       double* q = attitudes_[of_sample_[i]].coeffs().data();
-      problem_->AddResidualBlock(
-          MakeSensorCost<LatentFieldResidual, 1>(
-              blocks_.mag_form,
-              LatentFieldResidual(mag_.col(i), like_.field_norm, noise.mag)),
-          loss_.get(), q, blocks_.mag_matrix.data(), blocks_.mag_bias.data(),
-          blocks_.angle.data());
+      if (use.mag[i]) {
+        problem_->AddResidualBlock(
+            MakeSensorCost<LatentFieldResidual, 1>(
+                blocks_.mag_form,
+                LatentFieldResidual(mag_.col(i), like_.field_norm, noise.mag)),
+            loss_.get(), q, blocks_.mag_matrix.data(), blocks_.mag_bias.data(),
+            blocks_.angle.data());
+      }
+      if (!use.acc[i]) continue;
       problem_->AddResidualBlock(
           MakeSensorCost<LatentGravityResidual>(
               blocks_.acc_form,
@@ -186,20 +225,33 @@ class MlProblem {
   }
 
  private:
-  // TRIAD from the initial calibration, on the pose means for static poses
-  // (the mean reading of a pose is its best single reading).
-  void InitializeAttitudes() {
-    const int num_poses = static_cast<int>(count_.size());
+  // TRIAD from the initial calibration, on each pose's mean of the readings
+  // `use` keeps (the mean reading of a pose is its best single reading), of
+  // all its readings of a sensor when none is kept.
+  void InitializeAttitudes(int num_poses, const ReadingUse& use) {
+    const PoseCounts counts = CountReadings(of_sample_, num_poses, use);
     Samples3 mag_mean = Samples3::Zero(3, num_poses);
     Samples3 acc_mean = Samples3::Zero(3, num_poses);
+    std::vector<int> mag_taken(num_poses, 0), acc_taken(num_poses, 0);
     for (int i = 0; i < mag_.cols(); ++i) {
       const int p = of_sample_[i];
-      mag_mean.col(p) += mag_.col(i) / count_[p];
-      acc_mean.col(p) += acc_.col(i) / count_[p];
+      if (use.mag[i] || counts.mag[p] == 0) {
+        mag_mean.col(p) += mag_.col(i);
+        ++mag_taken[p];
+      }
+      if (use.acc[i] || counts.acc[p] == 0) {
+        acc_mean.col(p) += acc_.col(i);
+        ++acc_taken[p];
+      }
+    }
+    for (int p = 0; p < num_poses; ++p) {
+      if (mag_taken[p] == 0) continue;  // no sample at p
+      mag_mean.col(p) /= mag_taken[p];
+      acc_mean.col(p) /= acc_taken[p];
     }
     attitudes_ = TriadAttitudes(like_, mag_mean, acc_mean);
     for (int p = 0; p < num_poses; ++p) {
-      if (count_[p] == 0) attitudes_[p] = Eigen::Quaterniond::Identity();
+      if (mag_taken[p] == 0) attitudes_[p] = Eigen::Quaterniond::Identity();
     }
   }
 
@@ -207,8 +259,7 @@ class MlProblem {
   const Samples3& acc_;
   const Calibration like_;
   CalibrationBlocks blocks_;
-  const std::vector<int> of_sample_;
-  std::vector<int> count_;
+  const std::vector<int>& of_sample_;
   std::vector<Eigen::Quaterniond> attitudes_;
   const MlOptions options_;
   std::unique_ptr<ceres::LossFunction> loss_;
@@ -218,65 +269,80 @@ class MlProblem {
 };
 
 // Noise levels to start from: given, or the robust spread of the initial
-// calibration's Sampson-normalised norm residuals computed with unit sigmas
-// (which are then in raw units).
+// calibration's Sampson-normalised norm residuals of the allowed readings,
+// computed with unit sigmas (which are then in raw units).
 NoiseLevels InitialNoise(const Samples3& mag, const Samples3& acc,
                          const Calibration& calibration,
-                         const MlOptions& options) {
+                         const ReadingUse& allowed, const MlOptions& options) {
   const NoiseModel unit{1.0, 1.0, calibration.field_norm,
                         calibration.gravity_norm};
   const Eigen::Matrix<double, 3, Eigen::Dynamic> r =
       NormalizedResiduals(mag, acc, calibration, unit);
-  const double mag_floor =
-      kNoiseFloor * std::sqrt(mag.squaredNorm() / mag.cols());
-  const double acc_floor =
-      kNoiseFloor * std::sqrt(acc.squaredNorm() / acc.cols());
+  const auto spread = [&](ResidualFamily family, const std::vector<bool>& used,
+                          const Samples3& raw) {
+    std::vector<double> kept;
+    for (int i = 0; i < r.cols(); ++i) {
+      if (used[i]) kept.push_back(r(family, i));
+    }
+    const double floor = kNoiseFloor * std::sqrt(raw.squaredNorm() / raw.cols());
+    return std::max(floor, MadSigma(Eigen::Map<Eigen::VectorXd>(
+                               kept.data(), static_cast<int>(kept.size()))));
+  };
   NoiseLevels noise;
-  noise.mag = options.mag_noise > 0
-                  ? options.mag_noise
-                  : std::max(mag_floor, MadSigma(r.row(kFieldNorm)));
-  noise.acc = options.acc_noise > 0
-                  ? options.acc_noise
-                  : std::max(acc_floor, MadSigma(r.row(kGravityNorm)));
+  noise.mag = options.mag_noise > 0 ? options.mag_noise
+                                    : spread(kFieldNorm, allowed.mag, mag);
+  noise.acc = options.acc_noise > 0 ? options.acc_noise
+                                    : spread(kGravityNorm, allowed.acc, acc);
   return noise;
 }
 
-// Samples whose sensor residuals have an RMS over the three axes above
-// loss_scale sigma.
-std::vector<int> Rejected(const Eigen::Matrix<double, 6, Eigen::Dynamic>& r,
-                          const NoiseLevels& noise, double loss_scale) {
-  std::vector<int> rejected;
-  const double limit = std::sqrt(double(kSensorResiduals)) * loss_scale;
+// The readings `allowed` permits that are not outliers at `calibration`
+// (MlOptions::loss): normalised field-norm or gravity-norm residual beyond
+// `limit`, or, with both within it, a dot-product residual beyond it.
+ReadingUse Inliers(const Samples3& mag, const Samples3& acc,
+                   const Calibration& calibration, const NoiseLevels& noise,
+                   double limit, const ReadingUse& allowed) {
+  const NoiseModel model{noise.mag, noise.acc, calibration.field_norm,
+                         calibration.gravity_norm};
+  const Eigen::Matrix<double, 3, Eigen::Dynamic> r =
+      NormalizedResiduals(mag, acc, calibration, model);
+  ReadingUse use = allowed;
   for (int i = 0; i < r.cols(); ++i) {
-    if (r.col(i).head<3>().norm() > limit * noise.mag ||
-        r.col(i).tail<3>().norm() > limit * noise.acc) {
-      rejected.push_back(i);
-    }
+    const bool mag_in = std::abs(r(kFieldNorm, i)) <= limit;
+    const bool acc_in = std::abs(r(kGravityNorm, i)) <= limit;
+    const bool consistent = !(use.mag[i] && use.acc[i] && mag_in && acc_in) ||
+                            std::abs(r(kDotProduct, i)) <= limit;
+    use.mag[i] = use.mag[i] && mag_in && consistent;
+    use.acc[i] = use.acc[i] && acc_in && consistent;
   }
-  return rejected;
+  return use;
 }
 
-// Variance components: per sensor s, sigma_s^2 = sum_i |r_i,s|^2 / (3 n -
-// h_s) over the kept samples, with h_s the trace of the hat matrix over s's
+// Variance components: per sensor s, sigma_s^2 = sum_i |r_i,s|^2 / (3 n_s -
+// h_s) over its n_s used readings, with h_s the trace of the hat matrix over s's
 // rows: its share of the attitudes plus tr(C I_s), C the calibration
 // covariance and I_s the sensor's part of the reduced information.
 StatusOr<NoiseLevels> EstimateNoise(
-    const Eigen::Matrix<double, 6, Eigen::Dynamic>& r,
-    const std::vector<int>& kept, const std::vector<int>& kept_pose,
-    const Calibration& calibration,
+    const Eigen::Matrix<double, 6, Eigen::Dynamic>& r, const ReadingUse& use,
+    const PoseCounts& counts, const Calibration& calibration,
     const std::vector<Eigen::Quaterniond>& attitudes, const NoiseLevels& noise,
     const MlOptions& options) {
   StatusOr<LatentInformation> information = ComputeLatentInformation(
-      calibration, attitudes, &kept_pose, noise.mag, noise.acc);
+      calibration, attitudes, counts, noise.mag, noise.acc);
   if (!information.ok()) return information.status();
   StatusOr<Uncertainty> uncertainty =
       InvertInformation(information->reduced, calibration);
   if (!uncertainty.ok()) return uncertainty.status();
   const Eigen::MatrixXd& C = uncertainty->covariance;
-  const double n = kSensorResiduals * double(kept.size());
-  const double mag_redundancy = n - information->mag_attitude_share -
+  const auto residuals = [](const std::vector<int>& count) {
+    return kSensorResiduals *
+           double(std::accumulate(count.begin(), count.end(), 0));
+  };
+  const double mag_redundancy = residuals(counts.mag) -
+                                information->mag_attitude_share -
                                 (C * information->mag_reduced).trace();
-  const double acc_redundancy = n - information->acc_attitude_share -
+  const double acc_redundancy = residuals(counts.acc) -
+                                information->acc_attitude_share -
                                 (C * information->acc_reduced).trace();
   if (!(mag_redundancy > 0.0 && acc_redundancy > 0.0)) {
     return Degenerate(
@@ -284,9 +350,9 @@ StatusOr<NoiseLevels> EstimateNoise(
         "them, or record more samples");
   }
   double mag_squares = 0.0, acc_squares = 0.0;
-  for (int i : kept) {
-    mag_squares += r.col(i).head<3>().squaredNorm();
-    acc_squares += r.col(i).tail<3>().squaredNorm();
+  for (int i = 0; i < r.cols(); ++i) {
+    if (use.mag[i]) mag_squares += r.col(i).head<3>().squaredNorm();
+    if (use.acc[i]) acc_squares += r.col(i).tail<3>().squaredNorm();
   }
   NoiseLevels next = noise;
   if (!(options.mag_noise > 0)) {
@@ -326,6 +392,11 @@ Status CheckInputs(const Samples3& mag, const Samples3& acc,
   if (!(options.loss_scale > 0.0)) {
     return InvalidInput("the loss scale must be positive");
   }
+  for (const std::vector<bool>* used : {&options.mag_used, &options.acc_used}) {
+    if (!used->empty() && used->size() != size_t(mag.cols())) {
+      return InvalidInput("a sample-use vector must flag every sample");
+    }
+  }
   if (options.pose != nullptr) {
     if (static_cast<int>(options.pose->size()) != mag.cols()) {
       return InvalidInput(
@@ -356,41 +427,43 @@ StatusOr<MlResult> CalibrateMl(const Samples3& mag, const Samples3& acc,
     std::iota(of_sample.begin(), of_sample.end(), 0);
   }
   const Calibration in_gauge = InForm(initial);
-  MlProblem ml(mag, acc, in_gauge, of_sample, num_poses, options);
-  NoiseLevels noise = InitialNoise(mag, acc, in_gauge, options);
+  const ReadingUse allowed{
+      options.mag_used.empty() ? std::vector<bool>(n, true) : options.mag_used,
+      options.acc_used.empty() ? std::vector<bool>(n, true) : options.acc_used};
+  NoiseLevels noise = InitialNoise(mag, acc, in_gauge, allowed, options);
   const bool estimate_noise = !(options.mag_noise > 0 && options.acc_noise > 0);
   const bool robust = options.loss != LossType::kNone;
+  const auto inliers = [&](const Calibration& calibration,
+                           const NoiseLevels& levels) {
+    return robust ? Inliers(mag, acc, calibration, levels,
+                            kLeaveOutScale * options.loss_scale, allowed)
+                  : allowed;
+  };
+  ReadingUse use = inliers(in_gauge, noise);
+  MlProblem ml(mag, acc, in_gauge, of_sample, num_poses, use, options);
 
   MlResult result;
-  std::vector<int> kept, kept_pose;  // kept samples, and their poses
   for (int round = 0;; ++round) {
-    ml.Build(noise);
+    ml.Build(noise, use);
     StatusOr<int> iterations = ml.Solve();
     if (!iterations.ok()) return iterations.status();
     result.iterations += *iterations;
     ++result.solves;
-    const Eigen::Matrix<double, 6, Eigen::Dynamic> r = ml.RawResiduals();
-    result.rejected.clear();
-    if (robust) result.rejected = Rejected(r, noise, options.loss_scale);
-    kept.clear();
-    kept_pose.clear();
-    for (int i = 0, k = 0; i < n; ++i) {
-      if (k < static_cast<int>(result.rejected.size()) &&
-          result.rejected[k] == i) {
-        ++k;
-        continue;
-      }
-      kept.push_back(i);
-      kept_pose.push_back(of_sample[i]);
+    if (round + 1 >= options.max_noise_iterations) break;
+    NoiseLevels next = noise;
+    if (estimate_noise) {
+      StatusOr<NoiseLevels> estimate = EstimateNoise(
+          ml.RawResiduals(), use, CountReadings(of_sample, num_poses, use),
+          ml.calibration(), ml.attitudes(), noise, options);
+      if (!estimate.ok()) return estimate.status();
+      next = *estimate;
     }
-    if (!estimate_noise || round + 1 >= options.max_noise_iterations) break;
-    StatusOr<NoiseLevels> next = EstimateNoise(
-        r, kept, kept_pose, ml.calibration(), ml.attitudes(), noise, options);
-    if (!next.ok()) return next.status();
-    const double change = std::max(std::abs(next->mag / noise.mag - 1.0),
-                                   std::abs(next->acc / noise.acc - 1.0));
-    noise = *next;
-    if (change < options.noise_tolerance) break;
+    const double change = std::max(std::abs(next.mag / noise.mag - 1.0),
+                                   std::abs(next.acc / noise.acc - 1.0));
+    noise = next;
+    const ReadingUse next_use = inliers(ml.calibration(), noise);
+    if (change < options.noise_tolerance && next_use == use) break;
+    use = next_use;
   }
   result.solve_seconds = Seconds(start);
   result.calibration = ml.calibration();
@@ -398,6 +471,15 @@ StatusOr<MlResult> CalibrateMl(const Samples3& mag, const Samples3& acc,
   result.mag_noise = noise.mag;
   result.acc_noise = noise.acc;
   result.noise_estimated = estimate_noise;
+  if (robust) {
+    const ReadingUse within = Inliers(mag, acc, result.calibration, noise,
+                                      options.loss_scale, allowed);
+    for (int i = 0; i < n; ++i) {
+      if (within.mag[i] != allowed.mag[i] || within.acc[i] != allowed.acc[i]) {
+        result.rejected.push_back(i);
+      }
+    }
+  }
   for (const Eigen::Matrix3d* K :
        {&result.calibration.mag.K, &result.calibration.acc.K}) {
     if (!K->allFinite() || K->determinant() == 0.0) {
@@ -408,7 +490,8 @@ StatusOr<MlResult> CalibrateMl(const Samples3& mag, const Samples3& acc,
   if (options.compute_covariance) {
     const auto covariance_start = std::chrono::steady_clock::now();
     StatusOr<LatentInformation> information = ComputeLatentInformation(
-        result.calibration, result.attitudes, &kept_pose, noise.mag, noise.acc);
+        result.calibration, result.attitudes,
+        CountReadings(of_sample, num_poses, use), noise.mag, noise.acc);
     if (!information.ok()) return information.status();
     StatusOr<Uncertainty> uncertainty =
         InvertInformation(information->reduced, result.calibration);

@@ -19,17 +19,32 @@
 namespace fieldcal {
 
 struct MlOptions {
-  /// Robust loss on each sensor's residual 3-vector of each sample.
+  /// Robust loss on each sensor's residual 3-vector of each sample. With a
+  /// loss, gross outliers are also left out of the fit: readings whose
+  /// Sampson-normalised field-norm or gravity-norm residual
+  /// (estimator/joint_cost.h) exceeds twice loss_scale, and both readings
+  /// of a sample whose dot-product residual alone does (which of the two is
+  /// bad cannot be told). They are judged at the initial calibration and
+  /// again after each solve, re-solving until the choice settles.
   LossType loss = LossType::kHuber;
   /// Where the loss starts to down-weight a reading: the RMS of the sensor's
-  /// three normalised residuals, in sigma (3: three sigma per axis).
+  /// three normalised residuals, in sigma (3: three sigma per axis); for
+  /// the outliers above and in `rejected`, in sigma of the one residual.
   double loss_scale = 3.0;
+  /// Per sample: whether its magnetometer / accelerometer reading may be
+  /// used (as in JointOptions). Empty: all. A sample with one reading left
+  /// keeps the other: its attitude is then determined up to the rotation
+  /// about that reading's vector, which no residual depends on, and the
+  /// reading still carries its sensor's ellipsoid (norm) information.
+  std::vector<bool> mag_used;
+  std::vector<bool> acc_used;
   /// Raw-noise stddev per axis in raw units; 0 (default): estimated by
   /// variance components, sigma^2 = sum |r|^2 / redundancy, re-solving
   /// until stable.
   double mag_noise = 0.0;
   double acc_noise = 0.0;
-  /// Re-solves for the noise estimate before giving up on its settling.
+  /// Solves, for the noise estimate and the outlier choice to settle,
+  /// before stopping with the last.
   int max_noise_iterations = 8;
   /// Relative change of the noise estimate counted as settled.
   double noise_tolerance = 1e-3;
@@ -53,9 +68,12 @@ struct MlResult {
   /// eliminated, from the samples the loss kept; empty names when not
   /// computed.
   Uncertainty uncertainty;
-  std::vector<int> rejected;  ///< samples the loss treated as outliers
+  /// Samples the loss treats as outliers: a normalised residual of a
+  /// reading the use vectors allow beyond loss_scale at the estimate (as the
+  /// joint estimator reports them); those beyond twice it were left out.
+  std::vector<int> rejected;
   int iterations = 0;         ///< LM iterations over all solves
-  int solves = 0;             ///< solves (one per noise re-estimate)
+  int solves = 0;  ///< solves (one per noise re-estimate or outlier choice)
   double solve_seconds = 0.0;
   double covariance_seconds = 0.0;
 };

@@ -282,7 +282,9 @@ TEST(CramerRaoBound, RestrictedModelInItsFrame) {
 TEST(ComputeLatentInformation, SensorSharesAddUp) {
   const Simulation sim = NoiseFree(100, 14);
   StatusOr<LatentInformation> information =
-      ComputeLatentInformation(sim.truth, sim.attitude, nullptr, 0.02, 0.005);
+      ComputeLatentInformation(sim.truth, sim.attitude,
+                               *CountPoses(int(sim.attitude.size()), nullptr),
+                               0.02, 0.005);
   ASSERT_TRUE(information.ok()) << information.status().message();
   EXPECT_LT(
       RelativeDifference(information->mag_reduced + information->acc_reduced,
@@ -292,6 +294,47 @@ TEST(ComputeLatentInformation, SensorSharesAddUp) {
               3.0 * sim.attitude.size(), kExactTolerance * sim.attitude.size());
   // The quieter accelerometer takes the larger share of the attitudes.
   EXPECT_GT(information->acc_attitude_share, information->mag_attitude_share);
+}
+
+// An attitude seen by one sensor only: eliminating its two determined
+// directions gives the limit of the other sensor's reading becoming
+// worthless (its noise to infinity), and that sensor's share of the
+// attitude parameters is 2.
+TEST(ComputeLatentInformation, OneSensorAttitudeIsTheLimitOfAWorthlessOther) {
+  constexpr double kLimitTolerance = 1e-6;  // relative; the limit's 1/noise^2
+  const Simulation sim = NoiseFree(100, 15);
+  const int n = static_cast<int>(sim.attitude.size());
+  PoseCounts counts = *CountPoses(n, nullptr);
+  PoseCounts both = counts;  // the first ten without their accelerometer
+  std::vector<Eigen::Quaterniond> first(sim.attitude.begin(),
+                                        sim.attitude.begin() + 10);
+  for (int p = 0; p < 10; ++p) counts.acc[p] = 0;
+  StatusOr<LatentInformation> one =
+      ComputeLatentInformation(sim.truth, sim.attitude, counts, 0.02, 0.005);
+  ASSERT_TRUE(one.ok()) << one.status().message();
+  // The same readings, the ten accelerometer readings at noise 1e3: their
+  // own information in a separate problem, subtracted.
+  const PoseCounts ten = *CountPoses(10, nullptr);
+  StatusOr<LatentInformation> rest_both =
+      ComputeLatentInformation(sim.truth, sim.attitude, both, 0.02, 0.005);
+  StatusOr<LatentInformation> ten_clean =
+      ComputeLatentInformation(sim.truth, first, ten, 0.02, 0.005);
+  StatusOr<LatentInformation> ten_worthless =
+      ComputeLatentInformation(sim.truth, first, ten, 0.02, 1e3);
+  ASSERT_TRUE(rest_both.ok() && ten_clean.ok() && ten_worthless.ok());
+  const Eigen::MatrixXd limit =
+      rest_both->reduced - ten_clean->reduced + ten_worthless->reduced;
+  EXPECT_LT(RelativeDifference(one->reduced, limit), kLimitTolerance);
+  EXPECT_NEAR(one->mag_attitude_share + one->acc_attitude_share,
+              3.0 * n - 10, kExactTolerance * n);
+  // A one-sensor attitude's two parameters come out of that sensor.
+  StatusOr<LatentInformation> only_mag = ComputeLatentInformation(
+      sim.truth, first, PoseCounts{ten.mag, std::vector<int>(10, 0)}, 0.02,
+      0.005);
+  ASSERT_TRUE(only_mag.ok()) << only_mag.status().message();
+  EXPECT_NEAR(only_mag->mag_attitude_share, 20.0, kExactTolerance * 20);
+  EXPECT_EQ(only_mag->acc_attitude_share, 0.0);
+  EXPECT_EQ(only_mag->acc_reduced.norm(), 0.0);
 }
 
 TEST(CramerRaoBound, NamesWeakParametersOfPlanarRotation) {

@@ -221,9 +221,13 @@ TEST(CalibrateMl, EstimatesUnequalNoiseLevels) {
   EXPECT_LT(NormalizedError(*result, sim.truth), kChiSquare22Quantile999);
 }
 
-// 10 % of the samples disturbed (magnetometer) or moving (accelerometer):
-// the Cauchy loss finds them and the estimate stays within its covariance.
-TEST(CalibrateMl, RejectsDisturbedSamples) {
+// 10 % of the samples disturbed (magnetometer) or moving (accelerometer),
+// by 30 sigma: each loss finds them, the fit converges (the Huber loss used
+// to stall on the outliers' attitudes) and the estimate stays within its
+// covariance.
+class RejectsDisturbedSamples : public ::testing::TestWithParam<LossType> {};
+
+TEST_P(RejectsDisturbedSamples, WithinItsCovariance) {
   constexpr double kMinRecall = 0.9;        // outliers found
   constexpr double kMaxFalseAlarms = 0.03;  // clean samples rejected
   SimulationOptions options;
@@ -235,7 +239,7 @@ TEST(CalibrateMl, RejectsDisturbedSamples) {
   StatusOr<Calibration> initial = TwoStep(sim);
   ASSERT_TRUE(initial.ok()) << initial.status().message();
   MlOptions ml;
-  ml.loss = LossType::kCauchy;
+  ml.loss = GetParam();
   StatusOr<MlResult> result = CalibrateMl(sim.mag, sim.acc, *initial, ml);
   ASSERT_TRUE(result.ok()) << result.status().message();
   int outliers = 0, found = 0, false_alarms = 0;
@@ -249,6 +253,51 @@ TEST(CalibrateMl, RejectsDisturbedSamples) {
   EXPECT_GE(found, kMinRecall * outliers) << found << " of " << outliers;
   EXPECT_LE(false_alarms, kMaxFalseAlarms * (options.samples - outliers));
   EXPECT_LT(NormalizedError(*result, sim.truth), kChiSquare22Quantile999);
+}
+
+INSTANTIATE_TEST_SUITE_P(Losses, RejectsDisturbedSamples,
+                         ::testing::Values(LossType::kHuber,
+                                           LossType::kCauchy));
+
+// Readings the use vectors leave out do not enter: replacing them by
+// nonsense changes nothing, and their samples keep the other reading.
+TEST(CalibrateMl, LeftOutReadingsDoNotEnter) {
+  SimulationOptions options;
+  options.seed = 28;
+  const Simulation sim = Simulate(options);
+  MlOptions ml;
+  ml.loss = LossType::kNone;
+  ml.mag_noise = sim.mag_noise;
+  ml.acc_noise = sim.acc_noise;
+  ml.mag_used.assign(sim.mag.cols(), true);
+  ml.acc_used.assign(sim.mag.cols(), true);
+  Samples3 mag = sim.mag, acc = sim.acc;
+  for (int i = 0; i < 20; ++i) {
+    ml.acc_used[i] = false;
+    acc.col(i) *= 5.0;
+    ml.mag_used[20 + i] = false;
+    mag.col(20 + i) = -mag.col(20 + i);
+  }
+  StatusOr<MlResult> clean = CalibrateMl(sim.mag, sim.acc, sim.truth, ml);
+  StatusOr<MlResult> spoilt = CalibrateMl(mag, acc, sim.truth, ml);
+  ASSERT_TRUE(clean.ok()) << clean.status().message();
+  ASSERT_TRUE(spoilt.ok()) << spoilt.status().message();
+  const Eigen::VectorXd difference = ParameterError(
+      spoilt->calibration, clean->calibration, Gauge::kMagUpper);
+  EXPECT_LT(difference.cwiseAbs().maxCoeff(), kNoiseFreeTolerance)
+      << difference.transpose();
+  EXPECT_TRUE(spoilt->rejected.empty());
+  // The single readings still count: the covariance is smaller than
+  // without those 40 samples.
+  std::vector<int> rest;
+  for (int i = 40; i < sim.mag.cols(); ++i) rest.push_back(i);
+  ml.mag_used.clear();
+  ml.acc_used.clear();
+  StatusOr<MlResult> without = CalibrateMl(
+      sim.mag(Eigen::all, rest), sim.acc(Eigen::all, rest), sim.truth, ml);
+  ASSERT_TRUE(without.ok()) << without.status().message();
+  EXPECT_LT(spoilt->uncertainty.covariance.trace(),
+            without->uncertainty.covariance.trace());
 }
 
 // The seed paper's scenario (Simulate defaults: N = 300, sigma 0.01, full
