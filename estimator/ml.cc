@@ -192,7 +192,12 @@ class MlProblem {
     solver_options.linear_solver_ordering = ordering_;
     solver_options.max_num_iterations = options_.max_iterations;
     solver_options.num_threads = options_.num_threads;
-    solver_options.function_tolerance = 1e-12;
+    // The cost is half a chi-square of 6 N terms. Stopping at a relative
+    // change of 1e-8 leaves the estimate a few thousandths of its stddev
+    // from the optimum even at N = 10^6 (each step changed the cost by
+    // 1e-4 to 1e-3 of the one before, measured at 10^4), and saves the one
+    // or two last iterations that 1e-12 asked for.
+    solver_options.function_tolerance = 1e-8;
     solver_options.gradient_tolerance = 1e-14;
     solver_options.parameter_tolerance = 1e-12;
     solver_options.logging_type = ceres::SILENT;

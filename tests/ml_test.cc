@@ -260,8 +260,11 @@ INSTANTIATE_TEST_SUITE_P(Losses, RejectsDisturbedSamples,
                                            LossType::kCauchy));
 
 // Readings the use vectors leave out do not enter: replacing them by
-// nonsense changes nothing, and their samples keep the other reading.
+// nonsense changes nothing (beyond where the solver stops, the other start
+// of those attitudes), and their samples keep the other reading.
 TEST(CalibrateMl, LeftOutReadingsDoNotEnter) {
+  // A thousandth of the bound's stddev at N = 300 (about 1e-3).
+  constexpr double kSolverTolerance = 1e-6;
   SimulationOptions options;
   options.seed = 28;
   const Simulation sim = Simulate(options);
@@ -284,7 +287,7 @@ TEST(CalibrateMl, LeftOutReadingsDoNotEnter) {
   ASSERT_TRUE(spoilt.ok()) << spoilt.status().message();
   const Eigen::VectorXd difference = ParameterError(
       spoilt->calibration, clean->calibration, Gauge::kMagUpper);
-  EXPECT_LT(difference.cwiseAbs().maxCoeff(), kNoiseFreeTolerance)
+  EXPECT_LT(difference.cwiseAbs().maxCoeff(), kSolverTolerance)
       << difference.transpose();
   EXPECT_TRUE(spoilt->rejected.empty());
   // The single readings still count: the covariance is smaller than
