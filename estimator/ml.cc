@@ -35,51 +35,101 @@ constexpr double kLeaveOutScale = 2.0;
 // data still gives finite normalised residuals.
 constexpr double kNoiseFloor = 1e-12;
 
-// A latent residual over a matrix block in its form (upper, symmetric or
-// full): expands the block into the nine row-major entries the functor
-// takes and forwards the other arguments.
-template <typename Residual>
-class InMatrixForm {
+// A latent residual over one sensor's calibration as one parameter block:
+// its matrix's entries in their form (upper, symmetric or full), its bias,
+// then for the magnetometer (kWithAngle) the angle. One calibration block
+// per residual block, rather than one per matrix, bias and angle, leaves
+// the Schur eliminator two block products per sample instead of fifteen.
+template <typename Residual, bool kWithAngle>
+class OverSensorBlock {
  public:
-  InMatrixForm(MatrixForm form, const Residual& residual)
-      : form_(form), residual_(residual) {}
+  OverSensorBlock(MatrixForm form, const Residual& residual)
+      : form_(form), entries_(FreeEntries(form)), residual_(residual) {}
 
-  template <typename T, typename... Rest>
-  bool operator()(const T* attitude, const T* matrix_block,
-                  Rest... rest) const {
+  template <typename T>
+  bool operator()(const T* attitude, const T* sensor, T* residual) const {
     const Eigen::Matrix<T, 3, 3, Eigen::RowMajor> K =
-        ExpandMatrix(form_, matrix_block);
-    return residual_(attitude, K.data(), rest...);
+        ExpandMatrix(form_, sensor);
+    const T* bias = sensor + entries_;
+    if constexpr (kWithAngle) {
+      return residual_(attitude, K.data(), bias, bias + 3, residual);
+    } else {
+      return residual_(attitude, K.data(), bias, residual);
+    }
   }
 
  private:
   const MatrixForm form_;
+  const int entries_;
   const Residual residual_;
 };
 
-// One sensor's cost: blocks attitude, matrix (kMatrixSize entries in its
-// form), bias, then kMoreBlocks (the magnetometer's angle).
-template <typename Residual, int kMatrixSize, int... kMoreBlocks>
+template <bool kWithAngle, typename Residual, int kMatrixSize>
 ceres::CostFunction* SensorCost(MatrixForm form, const Residual& residual) {
-  using Functor = InMatrixForm<Residual>;
-  return new ceres::AutoDiffCostFunction<
-      Functor, kSensorResiduals, kAttitudeSize, kMatrixSize, 3, kMoreBlocks...>(
+  using Functor = OverSensorBlock<Residual, kWithAngle>;
+  return new ceres::AutoDiffCostFunction<Functor, kSensorResiduals,
+                                         kAttitudeSize,
+                                         kMatrixSize + 3 + kWithAngle>(
       new Functor(form, residual));
 }
 
-template <typename Residual, int... kMoreBlocks>
+template <bool kWithAngle, typename Residual>
 ceres::CostFunction* MakeSensorCost(MatrixForm form, const Residual& residual) {
   switch (FreeEntries(form)) {
     case 9:
-      return SensorCost<Residual, 9, kMoreBlocks...>(form, residual);
+      return SensorCost<kWithAngle, Residual, 9>(form, residual);
     case 6:
-      return SensorCost<Residual, 6, kMoreBlocks...>(form, residual);
+      return SensorCost<kWithAngle, Residual, 6>(form, residual);
     case 3:
-      return SensorCost<Residual, 3, kMoreBlocks...>(form, residual);
+      return SensorCost<kWithAngle, Residual, 3>(form, residual);
     default:
-      return SensorCost<Residual, 1, kMoreBlocks...>(form, residual);
+      return SensorCost<kWithAngle, Residual, 1>(form, residual);
   }
 }
+
+// The calibration blocks of one sensor (matrix, bias, for the magnetometer
+// the angle) gathered into the one parameter block OverSensorBlock takes;
+// the entries of blocks held constant stay constant (SubsetManifold).
+class SensorBlock {
+ public:
+  SensorBlock(CalibrationBlocks* blocks, std::vector<BlockIndex> parts) {
+    const std::vector<double*> pointers = blocks->Pointers();
+    const std::vector<int> sizes = blocks->Sizes();
+    std::vector<int> held;
+    for (BlockIndex b : parts) {
+      for (int k = 0; k < sizes[b]; ++k) {
+        if (blocks->constant[b]) held.push_back(static_cast<int>(entries_.size()));
+        entries_.push_back(pointers[b] + k);
+      }
+    }
+    values_.resize(entries_.size());
+    all_held_ = held.size() == entries_.size();
+    if (!held.empty() && !all_held_) {
+      manifold_ = std::make_unique<ceres::SubsetManifold>(
+          static_cast<int>(entries_.size()), held);
+    }
+  }
+
+  // Adds the block, constant when all of it is held, from the blocks' values.
+  double* Add(ceres::Problem* problem) {
+    for (size_t k = 0; k < entries_.size(); ++k) values_[k] = *entries_[k];
+    problem->AddParameterBlock(values_.data(), static_cast<int>(values_.size()),
+                               manifold_.get());
+    if (all_held_) problem->SetParameterBlockConstant(values_.data());
+    return values_.data();
+  }
+
+  // Writes the solved values back into the calibration blocks.
+  void Store() const {
+    for (size_t k = 0; k < entries_.size(); ++k) *entries_[k] = values_[k];
+  }
+
+ private:
+  std::vector<double*> entries_;
+  std::vector<double> values_;
+  bool all_held_ = false;
+  std::unique_ptr<ceres::Manifold> manifold_;
+};
 
 double Seconds(std::chrono::steady_clock::time_point since) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - since)
@@ -126,6 +176,8 @@ class MlProblem {
         acc_(acc),
         like_(initial),
         blocks_(CalibrationBlocks::FromCalibration(initial)),
+        mag_block_(&blocks_, {kMagMatrix, kMagBias, kAngle}),
+        acc_block_(&blocks_, {kAccMatrix, kAccBias}),
         of_sample_(of_sample),
         options_(options),
         loss_(MakeLoss(options.loss, std::sqrt(double(kSensorResiduals)) *
@@ -157,32 +209,25 @@ class MlProblem {
       problem_->AddParameterBlock(q, kAttitudeSize, &quaternion_manifold_);
       ordering_->AddElementToGroup(q, 0);
     }
-    const std::vector<double*> pointers = blocks_.Pointers();
-    const std::vector<int> sizes = blocks_.Sizes();
-    for (size_t b = 0; b < pointers.size(); ++b) {
-      problem_->AddParameterBlock(pointers[b], sizes[b]);
-      ordering_->AddElementToGroup(pointers[b], 1);
-    }
-    for (int b = 0; b < kNumBlocks; ++b) {
-      if (blocks_.constant[b]) problem_->SetParameterBlockConstant(pointers[b]);
-    }
+    double* mag_block = mag_block_.Add(problem_.get());
+    double* acc_block = acc_block_.Add(problem_.get());
+    ordering_->AddElementToGroup(mag_block, 1);
+    ordering_->AddElementToGroup(acc_block, 1);
     for (int i = 0; i < mag_.cols(); ++i) {
       double* q = attitudes_[of_sample_[i]].coeffs().data();
       if (use.mag[i]) {
         problem_->AddResidualBlock(
-            MakeSensorCost<LatentFieldResidual, 1>(
+            MakeSensorCost<true>(
                 blocks_.mag_form,
                 LatentFieldResidual(mag_.col(i), like_.field_norm, noise.mag)),
-            loss_.get(), q, blocks_.mag_matrix.data(), blocks_.mag_bias.data(),
-            blocks_.angle.data());
+            loss_.get(), q, mag_block);
       }
       if (!use.acc[i]) continue;
       problem_->AddResidualBlock(
-          MakeSensorCost<LatentGravityResidual>(
-              blocks_.acc_form,
-              LatentGravityResidual(acc_.col(i), like_.gravity_norm,
-                                    noise.acc)),
-          loss_.get(), q, blocks_.acc_matrix.data(), blocks_.acc_bias.data());
+          MakeSensorCost<false>(blocks_.acc_form,
+                                LatentGravityResidual(
+                                    acc_.col(i), like_.gravity_norm, noise.acc)),
+          loss_.get(), q, acc_block);
     }
   }
 
@@ -203,6 +248,8 @@ class MlProblem {
     solver_options.logging_type = ceres::SILENT;
     ceres::Solver::Summary summary;
     ceres::Solve(solver_options, problem_.get(), &summary);
+    mag_block_.Store();
+    acc_block_.Store();
     if (!summary.IsSolutionUsable() ||
         summary.termination_type != ceres::CONVERGENCE) {
       return FitFailed("the latent-attitude fit did not converge (" +
@@ -264,6 +311,8 @@ class MlProblem {
   const Samples3& acc_;
   const Calibration like_;
   CalibrationBlocks blocks_;
+  SensorBlock mag_block_;
+  SensorBlock acc_block_;
   const std::vector<int>& of_sample_;
   std::vector<Eigen::Quaterniond> attitudes_;
   const MlOptions options_;
