@@ -484,6 +484,14 @@ StatusOr<MlResult> CalibrateMl(const Samples3& mag, const Samples3& acc,
   const ReadingUse allowed{
       options.mag_used.empty() ? std::vector<bool>(n, true) : options.mag_used,
       options.acc_used.empty() ? std::vector<bool>(n, true) : options.acc_used};
+  for (const auto& [used, sensor] :
+       {std::pair(&allowed.mag, "magnetometer"),
+        std::pair(&allowed.acc, "accelerometer")}) {
+    if (std::none_of(used->begin(), used->end(), [](bool u) { return u; })) {
+      return Degenerate(std::string("no ") + sensor +
+                        " reading is left to fit: all are left out");
+    }
+  }
   NoiseLevels noise = InitialNoise(mag, acc, in_gauge, allowed, options);
   const bool estimate_noise = !(options.mag_noise > 0 && options.acc_noise > 0);
   const bool robust = options.loss != LossType::kNone;

@@ -347,6 +347,21 @@ TEST(CalibrateMl, MonteCarloAtTheBound) {
             << " (per parameter " << ratio.transpose() << ")\n";
 }
 
+// No accelerometer reading left: the accelerometer is not determined, and
+// the fit says so instead of returning a calibration.
+TEST(CalibrateMl, RefusesWithoutAnAccelerometerReading) {
+  const Simulation sim = Simulate(SimulationOptions());
+  MlOptions ml;
+  ml.acc_used.assign(sim.mag.cols(), false);
+  StatusOr<MlResult> result = CalibrateMl(sim.mag, sim.acc, sim.truth, ml);
+  ASSERT_FALSE(result.ok());
+  EXPECT_EQ(result.status().code(), StatusCode::kDegenerate)
+      << result.status().message();
+  EXPECT_NE(result.status().message().find("no accelerometer reading"),
+            std::string::npos)
+      << result.status().message();
+}
+
 TEST(CalibrateMl, RefusesMismatchedPoseColumn) {
   const Simulation sim = Simulate(SimulationOptions());
   const std::vector<int> pose(sim.mag.cols() - 1, 0);
