@@ -163,8 +163,8 @@ PoseCounts CountReadings(const std::vector<int>& of_sample, int num_poses,
   return counts;
 }
 
-// The latent problem: calibration blocks, one attitude block per used pose,
-// a magnetometer and an accelerometer residual block per sample.
+// The latent problem: one calibration block per sensor, one attitude block
+// per pose a kept reading sees, one residual block per kept reading.
 class MlProblem {
  public:
   // initial: in its gauge's form. of_sample: sample -> attitude block.
