@@ -6,17 +6,20 @@
 //   speed_benchmark --benchmark_filter=Joint --benchmark_min_time=0.2
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <map>
 #include <memory>
 #include <sstream>
 #include <string>
+#include <vector>
 
 #include "apps/io/atomic_file.h"
 #include "apps/io/recording.h"
 #include "estimator/bound.h"
 #include "estimator/joint.h"
+#include "estimator/joint_cost.h"
 #include "estimator/linear.h"
 #include "estimator/ml.h"
 #include "estimator/simulate.h"
@@ -122,6 +125,35 @@ void BM_TwoStep(benchmark::State& state) {
   SetItems(state);
 }
 
+// One evaluation of the joint cost's residuals and Jacobian over all samples
+// at the two-step start, batches as the solver has them: the work of one LM
+// iteration that autodiff does (count instructions with callgrind on this).
+void BM_JointJacobian(benchmark::State& state) {
+  const Simulation& sim = SimulationOf(state.range(0));
+  CalibrationBlocks blocks =
+      CalibrationBlocks::FromCalibration(TwoStepOf(state.range(0)));
+  const NoiseModel noise{sim.mag_noise, sim.acc_noise, 1.0, 1.0};
+  const int n = static_cast<int>(sim.mag.cols());
+  const int batch = 128;
+  std::vector<double> residuals(3 * batch);
+  std::vector<std::vector<double>> jacobians;
+  for (int size : blocks.Sizes()) jacobians.emplace_back(3 * batch * size);
+  std::vector<double*> jacobian_pointers;
+  for (auto& j : jacobians) jacobian_pointers.push_back(j.data());
+  const std::vector<double*> parameters = blocks.Pointers();
+  for (auto _ : state) {
+    for (int begin = 0; begin < n; begin += batch) {
+      const SampleBatchCost cost(sim.mag, sim.acc, begin,
+                                 std::min(n, begin + batch), blocks.mag_form,
+                                 blocks.acc_form, noise, nullptr, SampleUse());
+      CHECK(cost.Evaluate(parameters.data(), residuals.data(),
+                          jacobian_pointers.data()));
+    }
+    benchmark::DoNotOptimize(jacobians[0].data());
+  }
+  SetItems(state);
+}
+
 // Args: samples, threads.
 void BM_JointSolve(benchmark::State& state) {
   const Simulation& sim = SimulationOf(state.range(0));
@@ -212,6 +244,9 @@ BENCHMARK(BM_FitProjection)->Apply([](auto* b) {
   SampleCounts(b, kLargestCount, false);
 });
 BENCHMARK(BM_TwoStep)->Apply([](auto* b) {
+  SampleCounts(b, kLargestCount, false);
+});
+BENCHMARK(BM_JointJacobian)->Apply([](auto* b) {
   SampleCounts(b, kLargestCount, false);
 });
 BENCHMARK(BM_JointSolve)->Apply([](auto* b) {

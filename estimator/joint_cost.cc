@@ -1,33 +1,87 @@
 #include "estimator/joint_cost.h"
 
 #include <cmath>
-#include <cstring>
 
 #include "residuals/dot_product.h"
+#include "residuals/metric.h"
 #include "residuals/vector_norm.h"
 
 namespace fieldcal {
 namespace {
 
-// Block order, as CalibrationBlocks::Pointers.
+// The Jacobian is chained through intermediate quantities, each stage
+// differentiated with Jets only as wide as its inputs:
+//  1. per evaluation and sensor: the metric M = K K^T over the matrix block;
+//  2. per sample and sensor: the calibrated vector v = K (u - b) over the
+//     matrix block and the bias;
+//  3. per sample: each residual over the calibrated vectors and metrics it
+//     depends on (and theta), then chained to the blocks through 1 and 2.
+// Slots of a sensor's stage-2 Jets: its matrix block (at most 9 entries),
+// then its bias.
+constexpr int kMatrixSlots = 9;
+constexpr int kSensorSlots = kMatrixSlots + 3;
+using MetricJet = ceres::Jet<double, kMatrixSlots>;
+using VectorJet = ceres::Jet<double, kSensorSlots>;
+// Stage 3: a norm residual over (v, M); the dot product over (v_m, v_a,
+// M_m, M_a, theta), 19 slots rounded up to an even width.
+constexpr int kNormInputs = 3 + kMetricSize;
+using NormJet = ceres::Jet<double, kNormInputs>;
+constexpr int kDotMetricSlot = 6;
+constexpr int kDotAngleSlot = 6 + 2 * kMetricSize;
+using DotJet = ceres::Jet<double, kDotAngleSlot + 2>;
 
-// Jet seeding: entry (r, c) of a matrix gets derivative slot offset + k for
-// its free parameter k (shared by mirrored entries of a symmetric form);
-// entries the form holds at zero are constants.
-template <typename Jet>
-void SeedMatrix(MatrixForm form, const double* block, int offset, Jet* out) {
-  for (int r = 0; r < 3; ++r) {
-    for (int c = 0; c < 3; ++c) {
-      const int k = EntryParameter(form, r, c);
-      out[3 * r + c] = k < 0 ? Jet(0.0) : Jet(block[k], offset + k);
+using SensorGradient = Eigen::Matrix<double, kSensorSlots, 1>;
+
+// One sensor at the current parameters, computed once per evaluation.
+struct SensorStage {
+  SensorStage(MatrixForm form, const double* matrix, const double* bias) {
+    MetricJet matrix_jets[kMatrixSlots];
+    VectorJet vector_matrix[kMatrixSlots];
+    const int size = FreeEntries(form);
+    for (int k = 0; k < size; ++k) {
+      matrix_jets[k] = MetricJet(matrix[k], k);
+      vector_matrix[k] = VectorJet(matrix[k], k);
+    }
+    K = ExpandMatrix(form, vector_matrix);
+    for (int i = 0; i < 3; ++i) b[i] = VectorJet(bias[i], kMatrixSlots + i);
+    MetricJet metric_jets[kMetricSize];
+    SensorMetric(ExpandMatrix(form, matrix_jets), metric_jets);
+    for (int j = 0; j < kMetricSize; ++j) {
+      metric[j] = metric_jets[j].a;
+      metric_jacobian.row(j) = metric_jets[j].v.transpose();
     }
   }
-}
 
-template <typename Jet>
-void SeedVector(const double* block, int size, int offset, Jet* out) {
-  for (int i = 0; i < size; ++i) out[i] = Jet(block[i], offset + i);
-}
+  // v = K (u - b) and its Jacobian over the sensor's slots.
+  void CalibratedVector(const Eigen::Vector3d& raw, double* vector,
+                        Eigen::Matrix<double, 3, kSensorSlots>* jacobian) const {
+    Eigen::Matrix<VectorJet, 3, 1> centred;
+    for (int i = 0; i < 3; ++i) centred[i] = raw[i] - b[i];
+    for (int i = 0; i < 3; ++i) {
+      const VectorJet v =
+          K(i, 0) * centred[0] + K(i, 1) * centred[1] + K(i, 2) * centred[2];
+      vector[i] = v.a;
+      jacobian->row(i) = v.v.transpose();
+    }
+  }
+
+  // A residual's derivatives over the sensor's slots from those over its
+  // calibrated vector (3) and metric (6).
+  SensorGradient Chain(const Eigen::Matrix<double, 3, kSensorSlots>& vector_jacobian,
+                       const double* d_vector, const double* d_metric) const {
+    SensorGradient out =
+        vector_jacobian.transpose() * Eigen::Map<const Eigen::Vector3d>(d_vector);
+    out.head<kMatrixSlots>() +=
+        metric_jacobian.transpose() *
+        Eigen::Map<const Eigen::Matrix<double, kMetricSize, 1>>(d_metric);
+    return out;
+  }
+
+  Eigen::Matrix<VectorJet, 3, 3> K;
+  Eigen::Matrix<VectorJet, 3, 1> b;
+  double metric[kMetricSize];
+  Eigen::Matrix<double, kMetricSize, kMatrixSlots> metric_jacobian;
+};
 
 // r -> sign(r) sqrt(rho(r²)); returns d(new r)/d(r).
 double ApplyLoss(const ceres::LossFunction* loss, double* r) {
@@ -40,6 +94,32 @@ double ApplyLoss(const ceres::LossFunction* loss, double* r) {
   const double factor = rho[1] * std::abs(*r) / robust;
   *r = std::copysign(robust, *r);
   return factor;
+}
+
+// Stores residual row `row` after the loss, with its derivatives over the
+// sensors' slots (null: the residual does not depend on that sensor) and
+// theta.
+void StoreRow(const ceres::LossFunction* loss, const int* matrix_size,
+              double residual, const SensorGradient* mag,
+              const SensorGradient* acc, double angle, int row,
+              double* residuals, double** jacobians) {
+  const double factor = ApplyLoss(loss, &residual);
+  residuals[row] = residual;
+  if (jacobians == nullptr) return;
+  const SensorGradient* sensor[2] = {mag, acc};
+  for (int s = 0; s < 2; ++s) {
+    double* matrix = jacobians[s == 0 ? kMagMatrix : kAccMatrix];
+    double* bias = jacobians[s == 0 ? kMagBias : kAccBias];
+    for (int k = 0; matrix != nullptr && k < matrix_size[s]; ++k) {
+      matrix[row * matrix_size[s] + k] =
+          sensor[s] == nullptr ? 0.0 : factor * (*sensor[s])[k];
+    }
+    for (int k = 0; bias != nullptr && k < 3; ++k) {
+      bias[row * 3 + k] =
+          sensor[s] == nullptr ? 0.0 : factor * (*sensor[s])[kMatrixSlots + k];
+    }
+  }
+  if (jacobians[kAngle] != nullptr) jacobians[kAngle][row] = factor * angle;
 }
 
 }  // namespace
@@ -61,77 +141,6 @@ SampleBatchCost::SampleBatchCost(const Samples3& mag, const Samples3& acc,
   set_num_residuals(3 * (end - begin));
   *mutable_parameter_block_sizes() = {FreeEntries(mag_form), 3,
                                       FreeEntries(acc_form), 3, 1};
-}
-
-template <int kDotWidth>
-void SampleBatchCost::EvaluateSample(int i, double const* const* parameters,
-                                     double* residuals,
-                                     double** jacobians) const {
-  // Each residual is differentiated with Jets only as wide as the
-  // parameters it depends on: a norm needs its sensor's matrix and bias (at
-  // most 12), the dot product all of them.
-  using NormJet = ceres::Jet<double, 12>;
-  using DotJet = ceres::Jet<double, kDotWidth>;
-  const int mag_size = FreeEntries(mag_form_);
-  const int acc_size = FreeEntries(acc_form_);
-  const int sizes[5] = {mag_size, 3, acc_size, 3, 1};
-  const int row = 3 * (i - begin_);
-  const int none[5] = {-1, -1, -1, -1, -1};
-
-  if (!use_.Uses(kFieldNorm, i)) {
-    StoreRow(NormJet(0.0), none, sizes, row + kFieldNorm, residuals, jacobians);
-  } else {
-    NormJet K[9], b[3], r;
-    SeedMatrix(mag_form_, parameters[kMagMatrix], 0, K);
-    SeedVector(parameters[kMagBias], 3, mag_size, b);
-    VectorNormResidual(mag_.col(i), noise_.field_norm, noise_.mag_sigma)(K, b,
-                                                                         &r);
-    const int slots[5] = {0, mag_size, -1, -1, -1};
-    StoreRow(r, slots, sizes, row + kFieldNorm, residuals, jacobians);
-  }
-  if (!use_.Uses(kGravityNorm, i)) {
-    StoreRow(NormJet(0.0), none, sizes, row + kGravityNorm, residuals, jacobians);
-  } else {
-    NormJet K[9], b[3], r;
-    SeedMatrix(acc_form_, parameters[kAccMatrix], 0, K);
-    SeedVector(parameters[kAccBias], 3, acc_size, b);
-    VectorNormResidual(acc_.col(i), noise_.gravity_norm, noise_.acc_sigma)(
-        K, b, &r);
-    const int slots[5] = {-1, -1, 0, acc_size, -1};
-    StoreRow(r, slots, sizes, row + kGravityNorm, residuals, jacobians);
-  }
-  if (!use_.Uses(kDotProduct, i)) {
-    StoreRow(NormJet(0.0), none, sizes, row + kDotProduct, residuals, jacobians);
-    return;
-  }
-  const int slots[5] = {0, mag_size, mag_size + 3, mag_size + 3 + acc_size,
-                        mag_size + 6 + acc_size};
-  DotJet K_m[9], b_m[3], K_a[9], b_a[3], angle[1], r;
-  SeedMatrix(mag_form_, parameters[kMagMatrix], slots[kMagMatrix], K_m);
-  SeedVector(parameters[kMagBias], 3, slots[kMagBias], b_m);
-  SeedMatrix(acc_form_, parameters[kAccMatrix], slots[kAccMatrix], K_a);
-  SeedVector(parameters[kAccBias], 3, slots[kAccBias], b_a);
-  SeedVector(parameters[kAngle], 1, slots[kAngle], angle);
-  DotProductResidual(mag_.col(i), acc_.col(i), noise_.mag_sigma,
-                     noise_.acc_sigma)(K_m, b_m, K_a, b_a, angle, &r);
-  StoreRow(r, slots, sizes, row + kDotProduct, residuals, jacobians);
-}
-
-template <typename Jet>
-void SampleBatchCost::StoreRow(const Jet& r, const int* slots,
-                               const int* sizes, int row, double* residuals,
-                               double** jacobians) const {
-  double value = r.a;
-  const double factor = ApplyLoss(loss_, &value);
-  residuals[row] = value;
-  if (jacobians == nullptr) return;
-  for (int b = 0; b < 5; ++b) {
-    if (jacobians[b] == nullptr) continue;
-    double* out = jacobians[b] + row * sizes[b];
-    for (int k = 0; k < sizes[b]; ++k) {
-      out[k] = slots[b] < 0 ? 0.0 : factor * r.v[slots[b] + k];
-    }
-  }
 }
 
 bool SampleBatchCost::Evaluate(double const* const* parameters,
@@ -157,13 +166,73 @@ bool SampleBatchCost::Evaluate(double const* const* parameters,
     }
     return r.allFinite();
   }
-  // Jet widths a multiple of 4 vectorise best (22 free parameters: 24).
-  const int width = FreeEntries(mag_form_) + FreeEntries(acc_form_) + 7;
+
+  const SensorStage mag_stage(mag_form_, parameters[kMagMatrix],
+                              parameters[kMagBias]);
+  const SensorStage acc_stage(acc_form_, parameters[kAccMatrix],
+                              parameters[kAccBias]);
+  const VectorNormResidual field_norm(noise_.field_norm, noise_.mag_sigma);
+  const VectorNormResidual gravity_norm(noise_.gravity_norm, noise_.acc_sigma);
+  const DotProductResidual dot_product(noise_.mag_sigma, noise_.acc_sigma);
+  // Stage-3 Jets of the metrics and the angle are the same for every sample.
+  NormJet norm_metric[2][kMetricSize];
+  DotJet dot_metric[2][kMetricSize];
+  for (int j = 0; j < kMetricSize; ++j) {
+    norm_metric[0][j] = NormJet(mag_stage.metric[j], 3 + j);
+    norm_metric[1][j] = NormJet(acc_stage.metric[j], 3 + j);
+    dot_metric[0][j] = DotJet(mag_stage.metric[j], kDotMetricSlot + j);
+    dot_metric[1][j] =
+        DotJet(acc_stage.metric[j], kDotMetricSlot + kMetricSize + j);
+  }
+  const DotJet angle(parameters[kAngle][0], kDotAngleSlot);
+  const int matrix_size[2] = {FreeEntries(mag_form_), FreeEntries(acc_form_)};
+
+  double v_m[3], v_a[3];
+  Eigen::Matrix<double, 3, kSensorSlots> dv_m, dv_a;
   for (int i = begin_; i < end_; ++i) {
-    if (width <= 24) {
-      EvaluateSample<24>(i, parameters, residuals, jacobians);
+    const int row = 3 * (i - begin_);
+    mag_stage.CalibratedVector(mag_.col(i), v_m, &dv_m);
+    acc_stage.CalibratedVector(acc_.col(i), v_a, &dv_a);
+    NormJet norm_vector[3], r;
+    if (use_.Uses(kFieldNorm, i)) {
+      for (int k = 0; k < 3; ++k) norm_vector[k] = NormJet(v_m[k], k);
+      field_norm(norm_vector, norm_metric[0], &r);
+      const SensorGradient d_mag =
+          mag_stage.Chain(dv_m, r.v.data(), r.v.data() + 3);
+      StoreRow(loss_, matrix_size, r.a, &d_mag, nullptr, 0.0, row + kFieldNorm, residuals,
+               jacobians);
     } else {
-      EvaluateSample<28>(i, parameters, residuals, jacobians);
+      StoreRow(loss_, matrix_size, 0.0, nullptr, nullptr, 0.0, row + kFieldNorm, residuals,
+               jacobians);
+    }
+    if (use_.Uses(kGravityNorm, i)) {
+      for (int k = 0; k < 3; ++k) norm_vector[k] = NormJet(v_a[k], k);
+      gravity_norm(norm_vector, norm_metric[1], &r);
+      const SensorGradient d_acc =
+          acc_stage.Chain(dv_a, r.v.data(), r.v.data() + 3);
+      StoreRow(loss_, matrix_size, r.a, nullptr, &d_acc, 0.0, row + kGravityNorm, residuals,
+               jacobians);
+    } else {
+      StoreRow(loss_, matrix_size, 0.0, nullptr, nullptr, 0.0, row + kGravityNorm, residuals,
+               jacobians);
+    }
+    if (use_.Uses(kDotProduct, i)) {
+      DotJet dot_vector[2][3], d;
+      for (int k = 0; k < 3; ++k) {
+        dot_vector[0][k] = DotJet(v_m[k], k);
+        dot_vector[1][k] = DotJet(v_a[k], 3 + k);
+      }
+      dot_product(dot_vector[0], dot_vector[1], dot_metric[0], dot_metric[1],
+                  &angle, &d);
+      const SensorGradient d_mag =
+          mag_stage.Chain(dv_m, d.v.data(), d.v.data() + kDotMetricSlot);
+      const SensorGradient d_acc = acc_stage.Chain(
+          dv_a, d.v.data() + 3, d.v.data() + kDotMetricSlot + kMetricSize);
+      StoreRow(loss_, matrix_size, d.a, &d_mag, &d_acc, d.v[kDotAngleSlot], row + kDotProduct,
+               residuals, jacobians);
+    } else {
+      StoreRow(loss_, matrix_size, 0.0, nullptr, nullptr, 0.0, row + kDotProduct, residuals,
+               jacobians);
     }
   }
   for (int j = 0; j < num_residuals(); ++j) {
@@ -175,20 +244,20 @@ bool SampleBatchCost::Evaluate(double const* const* parameters,
 Eigen::Matrix<double, 3, Eigen::Dynamic> NormalizedResiduals(
     const Samples3& mag, const Samples3& acc, const Calibration& calibration,
     const NoiseModel& noise) {
-  const Eigen::Matrix<double, 3, 3, Eigen::RowMajor> K_m = calibration.mag.K;
-  const Eigen::Matrix<double, 3, 3, Eigen::RowMajor> K_a = calibration.acc.K;
-  const double* b_m = calibration.mag.b.data();
-  const double* b_a = calibration.acc.b.data();
-  const double angle = calibration.angle_rad;
+  double mag_metric[kMetricSize], acc_metric[kMetricSize];
+  SensorMetric(Eigen::Matrix3d(calibration.mag.K), mag_metric);
+  SensorMetric(Eigen::Matrix3d(calibration.acc.K), acc_metric);
+  const Samples3 v_m = calibration.mag.Apply(mag);
+  const Samples3 v_a = calibration.acc.Apply(acc);
+  const VectorNormResidual field_norm(noise.field_norm, noise.mag_sigma);
+  const VectorNormResidual gravity_norm(noise.gravity_norm, noise.acc_sigma);
+  const DotProductResidual dot_product(noise.mag_sigma, noise.acc_sigma);
   Eigen::Matrix<double, 3, Eigen::Dynamic> r(3, mag.cols());
   for (int i = 0; i < mag.cols(); ++i) {
-    VectorNormResidual(mag.col(i), noise.field_norm, noise.mag_sigma)(
-        K_m.data(), b_m, &r(kFieldNorm, i));
-    VectorNormResidual(acc.col(i), noise.gravity_norm, noise.acc_sigma)(
-        K_a.data(), b_a, &r(kGravityNorm, i));
-    DotProductResidual(mag.col(i), acc.col(i), noise.mag_sigma,
-                       noise.acc_sigma)(K_m.data(), b_m, K_a.data(), b_a,
-                                        &angle, &r(kDotProduct, i));
+    field_norm(&v_m(0, i), mag_metric, &r(kFieldNorm, i));
+    gravity_norm(&v_a(0, i), acc_metric, &r(kGravityNorm, i));
+    dot_product(&v_m(0, i), &v_a(0, i), mag_metric, acc_metric,
+                &calibration.angle_rad, &r(kDotProduct, i));
   }
   return r;
 }

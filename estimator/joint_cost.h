@@ -58,15 +58,6 @@ class SampleBatchCost : public ceres::CostFunction {
                 double** jacobians) const override;
 
  private:
-  template <int kDotWidth>
-  void EvaluateSample(int i, double const* const* parameters,
-                      double* residuals, double** jacobians) const;
-  // Residual row `row` after the loss; slots[b]: Jet slot of block b's first
-  // parameter, -1 where the residual does not depend on block b.
-  template <typename Jet>
-  void StoreRow(const Jet& r, const int* slots, const int* sizes, int row,
-                double* residuals, double** jacobians) const;
-
   const Samples3& mag_;
   const Samples3& acc_;
   const int begin_;
