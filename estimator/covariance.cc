@@ -2,8 +2,10 @@
 
 #include <algorithm>
 #include <cmath>
+#include <map>
 #include <set>
 #include <sstream>
+#include <thread>
 
 #include <Eigen/Eigenvalues>
 
@@ -16,21 +18,71 @@ constexpr double kUndeterminedRatio = 1e-12;
 // Share of an undetermined direction a parameter must carry to be named.
 constexpr double kNamedLoading = 0.3;
 
-// J^T J of the problem, in the blocks' parameter order.
+using RowMajorMatrix =
+    Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+
+// J^T J of the problem over the free blocks, in the blocks' parameter order:
+// each residual block's Jacobian evaluated and accumulated on its own, so
+// the full Jacobian is never stored. Residual blocks are split among the
+// threads, each summing its own information.
 Eigen::MatrixXd Information(ceres::Problem* problem, CalibrationBlocks* blocks,
                             int num_threads) {
-  ceres::Problem::EvaluateOptions options;
-  options.parameter_blocks = blocks->FreePointers();
-  options.num_threads = num_threads;
-  ceres::CRSMatrix crs;
-  problem->Evaluate(options, nullptr, nullptr, nullptr, &crs);
-  Eigen::MatrixXd J = Eigen::MatrixXd::Zero(crs.num_rows, crs.num_cols);
-  for (int row = 0; row < crs.num_rows; ++row) {
-    for (int k = crs.rows[row]; k < crs.rows[row + 1]; ++k) {
-      J(row, crs.cols[k]) = crs.values[k];
-    }
+  const std::vector<double*> free = blocks->FreePointers();
+  std::map<const double*, int> column;  // first column of each free block
+  int columns = 0;
+  for (double* block : free) {
+    column[block] = columns;
+    columns += problem->ParameterBlockSize(block);
   }
-  return J.transpose() * J;
+  std::vector<ceres::ResidualBlockId> residual_blocks;
+  problem->GetResidualBlocks(&residual_blocks);
+  const int threads = std::max(1, num_threads);
+  std::vector<Eigen::MatrixXd> partial(
+      threads, Eigen::MatrixXd::Zero(columns, columns));
+  const auto accumulate = [&](int thread) {
+    std::vector<double*> parameters;
+    RowMajorMatrix jacobian;
+    std::vector<RowMajorMatrix> block_jacobians;
+    std::vector<double*> jacobian_blocks;
+    Eigen::VectorXd residuals;
+    for (size_t r = thread; r < residual_blocks.size(); r += threads) {
+      const ceres::ResidualBlockId id = residual_blocks[r];
+      CHECK(problem->GetLossFunctionForResidualBlock(id) == nullptr)
+          << "the covariance expects the loss inside the cost (joint_cost.h)";
+      const ceres::CostFunction* cost =
+          problem->GetCostFunctionForResidualBlock(id);
+      problem->GetParameterBlocksForResidualBlock(id, &parameters);
+      const int rows = cost->num_residuals();
+      residuals.resize(rows);
+      jacobian = RowMajorMatrix::Zero(rows, columns);
+      block_jacobians.resize(parameters.size());
+      jacobian_blocks.assign(parameters.size(), nullptr);
+      for (size_t b = 0; b < parameters.size(); ++b) {
+        if (column.count(parameters[b]) == 0) continue;  // held constant
+        block_jacobians[b].resize(rows, cost->parameter_block_sizes()[b]);
+        jacobian_blocks[b] = block_jacobians[b].data();
+      }
+      if (!cost->Evaluate(parameters.data(), residuals.data(),
+                          jacobian_blocks.data())) {
+        partial[thread].setConstant(NAN);  // reported as not finite
+        return;
+      }
+      for (size_t b = 0; b < parameters.size(); ++b) {
+        if (jacobian_blocks[b] == nullptr) continue;
+        jacobian.middleCols(column.at(parameters[b]),
+                            block_jacobians[b].cols()) += block_jacobians[b];
+      }
+      partial[thread].selfadjointView<Eigen::Lower>().rankUpdate(
+          jacobian.transpose());
+    }
+  };
+  std::vector<std::thread> workers;
+  for (int t = 1; t < threads; ++t) workers.emplace_back(accumulate, t);
+  accumulate(0);
+  for (std::thread& worker : workers) worker.join();
+  Eigen::MatrixXd information = Eigen::MatrixXd::Zero(columns, columns);
+  for (const Eigen::MatrixXd& p : partial) information += p;
+  return information.selfadjointView<Eigen::Lower>();
 }
 
 // Names the parameters of the eigenvectors (of the unit-diagonal

@@ -21,9 +21,10 @@ struct Uncertainty {
 
 /// Covariance of the five calibration blocks of a problem whose residuals are
 /// normalised to unit variance: the inverse of the 22 x 22 information J^T J
-/// at the solution (the Jacobian evaluated by Ceres, including the robust
-/// loss). Equal to ceres::Covariance's result (tested) at a fraction of its
-/// time. When the data cannot determine some parameter, returns Degenerate
+/// at the solution, accumulated residual block by residual block on
+/// num_threads threads (the robust loss must be inside the costs, as in
+/// joint_cost.h). Equal to ceres::Covariance's result (tested) at a fraction
+/// of its time. When the data cannot determine some parameter, returns Degenerate
 /// naming the parameters of the undetermined directions and the motion that
 /// would determine them.
 StatusOr<Uncertainty> ComputeCovariance(ceres::Problem* problem,

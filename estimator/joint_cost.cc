@@ -14,21 +14,23 @@ namespace {
 //  1. per evaluation and sensor: the metric M = K K^T over the matrix block;
 //  2. per sample and sensor: the calibrated vector v = K (u - b) over the
 //     matrix block and the bias;
-//  3. per sample: each residual over the calibrated vectors and metrics it
-//     depends on (and theta), then chained to the blocks through 1 and 2.
+//  3. per sample: a norm residual over its calibrated vector and metric;
+//     the dot product in three steps: the pair's geometry over both
+//     calibrated vectors, each sensor's quadratic form over its w and
+//     metric, the residual over the cosine, the forms and theta;
+// then chained back to the blocks through the stages.
 // Slots of a sensor's stage-2 Jets: its matrix block (at most 9 entries),
 // then its bias.
 constexpr int kMatrixSlots = 9;
 constexpr int kSensorSlots = kMatrixSlots + 3;
 using MetricJet = ceres::Jet<double, kMatrixSlots>;
 using VectorJet = ceres::Jet<double, kSensorSlots>;
-// Stage 3: a norm residual over (v, M); the dot product over (v_m, v_a,
-// M_m, M_a, theta), 19 slots rounded up to an even width.
-constexpr int kNormInputs = 3 + kMetricSize;
-using NormJet = ceres::Jet<double, kNormInputs>;
-constexpr int kDotMetricSlot = 6;
-constexpr int kDotAngleSlot = 6 + 2 * kMetricSize;
-using DotJet = ceres::Jet<double, kDotAngleSlot + 2>;
+// Stage 3: over (a 3-vector, a metric): a norm residual, a quadratic form;
+// over (v_m, v_a): the pair's geometry; over (c, q_m, q_a, theta): the dot
+// product.
+using VectorMetricJet = ceres::Jet<double, 3 + kMetricSize>;
+using GeometryJet = ceres::Jet<double, 6>;
+using DotJet = ceres::Jet<double, 4>;
 
 using SensorGradient = Eigen::Matrix<double, kSensorSlots, 1>;
 
@@ -43,7 +45,9 @@ struct SensorStage {
       vector_matrix[k] = VectorJet(matrix[k], k);
     }
     K = ExpandMatrix(form, vector_matrix);
+    Eigen::Matrix<VectorJet, 3, 1> b;
     for (int i = 0; i < 3; ++i) b[i] = VectorJet(bias[i], kMatrixSlots + i);
+    K_b = K * b;
     MetricJet metric_jets[kMetricSize];
     SensorMetric(ExpandMatrix(form, matrix_jets), metric_jets);
     for (int j = 0; j < kMetricSize; ++j) {
@@ -52,14 +56,12 @@ struct SensorStage {
     }
   }
 
-  // v = K (u - b) and its Jacobian over the sensor's slots.
+  // v = K u - K b and its Jacobian over the sensor's slots.
   void CalibratedVector(const Eigen::Vector3d& raw, double* vector,
                         Eigen::Matrix<double, 3, kSensorSlots>* jacobian) const {
-    Eigen::Matrix<VectorJet, 3, 1> centred;
-    for (int i = 0; i < 3; ++i) centred[i] = raw[i] - b[i];
     for (int i = 0; i < 3; ++i) {
       const VectorJet v =
-          K(i, 0) * centred[0] + K(i, 1) * centred[1] + K(i, 2) * centred[2];
+          K(i, 0) * raw[0] + K(i, 1) * raw[1] + K(i, 2) * raw[2] - K_b[i];
       vector[i] = v.a;
       jacobian->row(i) = v.v.transpose();
     }
@@ -78,7 +80,7 @@ struct SensorStage {
   }
 
   Eigen::Matrix<VectorJet, 3, 3> K;
-  Eigen::Matrix<VectorJet, 3, 1> b;
+  Eigen::Matrix<VectorJet, 3, 1> K_b;
   double metric[kMetricSize];
   Eigen::Matrix<double, kMetricSize, kMatrixSlots> metric_jacobian;
 };
@@ -174,17 +176,13 @@ bool SampleBatchCost::Evaluate(double const* const* parameters,
   const VectorNormResidual field_norm(noise_.field_norm, noise_.mag_sigma);
   const VectorNormResidual gravity_norm(noise_.gravity_norm, noise_.acc_sigma);
   const DotProductResidual dot_product(noise_.mag_sigma, noise_.acc_sigma);
-  // Stage-3 Jets of the metrics and the angle are the same for every sample.
-  NormJet norm_metric[2][kMetricSize];
-  DotJet dot_metric[2][kMetricSize];
+  // Stage-3 Jets of the metrics and of theta are the same for every sample.
+  VectorMetricJet metric[2][kMetricSize];
   for (int j = 0; j < kMetricSize; ++j) {
-    norm_metric[0][j] = NormJet(mag_stage.metric[j], 3 + j);
-    norm_metric[1][j] = NormJet(acc_stage.metric[j], 3 + j);
-    dot_metric[0][j] = DotJet(mag_stage.metric[j], kDotMetricSlot + j);
-    dot_metric[1][j] =
-        DotJet(acc_stage.metric[j], kDotMetricSlot + kMetricSize + j);
+    metric[0][j] = VectorMetricJet(mag_stage.metric[j], 3 + j);
+    metric[1][j] = VectorMetricJet(acc_stage.metric[j], 3 + j);
   }
-  const DotJet angle(parameters[kAngle][0], kDotAngleSlot);
+  const DotJet angle(parameters[kAngle][0], 3);
   const int matrix_size[2] = {FreeEntries(mag_form_), FreeEntries(acc_form_)};
 
   double v_m[3], v_a[3];
@@ -193,10 +191,10 @@ bool SampleBatchCost::Evaluate(double const* const* parameters,
     const int row = 3 * (i - begin_);
     mag_stage.CalibratedVector(mag_.col(i), v_m, &dv_m);
     acc_stage.CalibratedVector(acc_.col(i), v_a, &dv_a);
-    NormJet norm_vector[3], r;
+    VectorMetricJet norm_vector[3], r;
     if (use_.Uses(kFieldNorm, i)) {
-      for (int k = 0; k < 3; ++k) norm_vector[k] = NormJet(v_m[k], k);
-      field_norm(norm_vector, norm_metric[0], &r);
+      for (int k = 0; k < 3; ++k) norm_vector[k] = VectorMetricJet(v_m[k], k);
+      field_norm(norm_vector, metric[0], &r);
       const SensorGradient d_mag =
           mag_stage.Chain(dv_m, r.v.data(), r.v.data() + 3);
       StoreRow(loss_, matrix_size, r.a, &d_mag, nullptr, 0.0, row + kFieldNorm, residuals,
@@ -206,8 +204,8 @@ bool SampleBatchCost::Evaluate(double const* const* parameters,
                jacobians);
     }
     if (use_.Uses(kGravityNorm, i)) {
-      for (int k = 0; k < 3; ++k) norm_vector[k] = NormJet(v_a[k], k);
-      gravity_norm(norm_vector, norm_metric[1], &r);
+      for (int k = 0; k < 3; ++k) norm_vector[k] = VectorMetricJet(v_a[k], k);
+      gravity_norm(norm_vector, metric[1], &r);
       const SensorGradient d_acc =
           acc_stage.Chain(dv_a, r.v.data(), r.v.data() + 3);
       StoreRow(loss_, matrix_size, r.a, nullptr, &d_acc, 0.0, row + kGravityNorm, residuals,
@@ -217,19 +215,42 @@ bool SampleBatchCost::Evaluate(double const* const* parameters,
                jacobians);
     }
     if (use_.Uses(kDotProduct, i)) {
-      DotJet dot_vector[2][3], d;
+      GeometryJet vectors[6], geometry[DotProductGeometry::kSize];
       for (int k = 0; k < 3; ++k) {
-        dot_vector[0][k] = DotJet(v_m[k], k);
-        dot_vector[1][k] = DotJet(v_a[k], 3 + k);
+        vectors[k] = GeometryJet(v_m[k], k);
+        vectors[3 + k] = GeometryJet(v_a[k], 3 + k);
       }
-      dot_product(dot_vector[0], dot_vector[1], dot_metric[0], dot_metric[1],
-                  &angle, &d);
+      DotProductGeometry()(vectors, vectors + 3, geometry);
+      VectorMetricJet form[2];
+      for (int s = 0; s < 2; ++s) {
+        VectorMetricJet w[3];
+        for (int k = 0; k < 3; ++k) {
+          w[k] = VectorMetricJet(geometry[1 + 3 * s + k].a, k);
+        }
+        form[s] = QuadraticForm(metric[s], w);
+      }
+      const DotJet cosine(geometry[0].a, 0), mag_form(form[0].a, 1),
+          acc_form(form[1].a, 2);
+      DotJet d;
+      dot_product(&cosine, &mag_form, &acc_form, &angle, &d);
+      // Back through the forms and the geometry.
+      double d_metric[2][kMetricSize];
+      Eigen::Matrix<double, 6, 1> d_vectors = d.v[0] * geometry[0].v;
+      for (int s = 0; s < 2; ++s) {
+        const double d_form = d.v[1 + s];
+        for (int k = 0; k < 3; ++k) {
+          d_vectors += d_form * form[s].v[k] * geometry[1 + 3 * s + k].v;
+        }
+        for (int j = 0; j < kMetricSize; ++j) {
+          d_metric[s][j] = d_form * form[s].v[3 + j];
+        }
+      }
       const SensorGradient d_mag =
-          mag_stage.Chain(dv_m, d.v.data(), d.v.data() + kDotMetricSlot);
-      const SensorGradient d_acc = acc_stage.Chain(
-          dv_a, d.v.data() + 3, d.v.data() + kDotMetricSlot + kMetricSize);
-      StoreRow(loss_, matrix_size, d.a, &d_mag, &d_acc, d.v[kDotAngleSlot], row + kDotProduct,
-               residuals, jacobians);
+          mag_stage.Chain(dv_m, d_vectors.data(), d_metric[0]);
+      const SensorGradient d_acc =
+          acc_stage.Chain(dv_a, d_vectors.data() + 3, d_metric[1]);
+      StoreRow(loss_, matrix_size, d.a, &d_mag, &d_acc, d.v[3],
+               row + kDotProduct, residuals, jacobians);
     } else {
       StoreRow(loss_, matrix_size, 0.0, nullptr, nullptr, 0.0, row + kDotProduct, residuals,
                jacobians);
@@ -256,8 +277,12 @@ Eigen::Matrix<double, 3, Eigen::Dynamic> NormalizedResiduals(
   for (int i = 0; i < mag.cols(); ++i) {
     field_norm(&v_m(0, i), mag_metric, &r(kFieldNorm, i));
     gravity_norm(&v_a(0, i), acc_metric, &r(kGravityNorm, i));
-    dot_product(&v_m(0, i), &v_a(0, i), mag_metric, acc_metric,
-                &calibration.angle_rad, &r(kDotProduct, i));
+    double geometry[DotProductGeometry::kSize];
+    DotProductGeometry()(&v_m(0, i), &v_a(0, i), geometry);
+    const double mag_form = QuadraticForm(mag_metric, geometry + 1);
+    const double acc_form = QuadraticForm(acc_metric, geometry + 4);
+    dot_product(geometry, &mag_form, &acc_form, &calibration.angle_rad,
+                &r(kDotProduct, i));
   }
   return r;
 }

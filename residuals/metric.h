@@ -27,7 +27,7 @@ void SensorMetric(const Eigen::Matrix<T, 3, 3>& K, T* metric) {
 
 /// x^T M x for a packed metric.
 template <typename T>
-T QuadraticForm(const T* metric, const Eigen::Matrix<T, 3, 1>& x) {
+T QuadraticForm(const T* metric, const T* x) {
   const T y0 = metric[0] * x[0] + 2.0 * (metric[1] * x[1] + metric[2] * x[2]);
   const T y1 = metric[3] * x[1] + 2.0 * (metric[4] * x[2]);
   return x[0] * y0 + x[1] * y1 + x[2] * (metric[5] * x[2]);
