@@ -134,7 +134,7 @@ void BM_JointJacobian(benchmark::State& state) {
       CalibrationBlocks::FromCalibration(TwoStepOf(state.range(0)));
   const NoiseModel noise{sim.mag_noise, sim.acc_noise, 1.0, 1.0};
   const int n = static_cast<int>(sim.mag.cols());
-  const int batch = 128;
+  const int batch = kSamplesPerBatch;
   std::vector<double> residuals(3 * batch);
   std::vector<std::vector<double>> jacobians;
   for (int size : blocks.Sizes()) jacobians.emplace_back(3 * batch * size);

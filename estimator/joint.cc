@@ -40,8 +40,6 @@ ResidualRms ComputeResidualRms(const Samples3& mag, const Samples3& acc,
 
 namespace {
 
-// Samples per residual block (see joint_cost.h).
-constexpr int kSamplesPerBlock = 128;
 // Smallest noise level, relative to the RMS raw reading, so that noise-free
 // data still gives finite normalised residuals.
 constexpr double kNoiseFloor = 1e-12;
@@ -127,8 +125,8 @@ class JointProblem {
       if (blocks_.constant[b]) problem_->SetParameterBlockConstant(pointers[b]);
     }
     const int n = static_cast<int>(mag_.cols());
-    for (int begin = 0; begin < n; begin += kSamplesPerBlock) {
-      const int end = std::min(n, begin + kSamplesPerBlock);
+    for (int begin = 0; begin < n; begin += kSamplesPerBatch) {
+      const int end = std::min(n, begin + kSamplesPerBatch);
       problem_->AddResidualBlock(
           new SampleBatchCost(mag_, acc_, begin, end, blocks_.mag_form,
                               blocks_.acc_form, noise, loss_.get(),

@@ -1,5 +1,6 @@
 #include "estimator/joint_cost.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include "residuals/dot_product.h"
@@ -110,15 +111,17 @@ void StoreRow(const ceres::LossFunction* loss, const int* matrix_size,
   if (jacobians == nullptr) return;
   const SensorGradient* sensor[2] = {mag, acc};
   for (int s = 0; s < 2; ++s) {
+    const SensorGradient gradient = sensor[s] == nullptr
+                                        ? SensorGradient::Zero().eval()
+                                        : (factor * *sensor[s]).eval();
     double* matrix = jacobians[s == 0 ? kMagMatrix : kAccMatrix];
     double* bias = jacobians[s == 0 ? kMagBias : kAccBias];
-    for (int k = 0; matrix != nullptr && k < matrix_size[s]; ++k) {
-      matrix[row * matrix_size[s] + k] =
-          sensor[s] == nullptr ? 0.0 : factor * (*sensor[s])[k];
+    if (matrix != nullptr) {
+      std::copy_n(gradient.data(), matrix_size[s],
+                  matrix + row * matrix_size[s]);
     }
-    for (int k = 0; bias != nullptr && k < 3; ++k) {
-      bias[row * 3 + k] =
-          sensor[s] == nullptr ? 0.0 : factor * (*sensor[s])[kMatrixSlots + k];
+    if (bias != nullptr) {
+      std::copy_n(gradient.data() + kMatrixSlots, 3, bias + row * 3);
     }
   }
   if (jacobians[kAngle] != nullptr) jacobians[kAngle][row] = factor * angle;

@@ -44,6 +44,9 @@ struct SampleUse {
   }
 };
 
+/// Samples per SampleBatchCost in the joint problem.
+constexpr int kSamplesPerBatch = 128;
+
 class SampleBatchCost : public ceres::CostFunction {
  public:
   /// Samples [begin, end) of mag and acc, which must outlive the cost.
