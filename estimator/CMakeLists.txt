@@ -2,6 +2,7 @@ add_library(fieldcal_estimator
   attitude.cc
   bound.cc
   calibration.cc
+  compressed_cost.cc
   covariance.cc
   derived.cc
   diagnosis.cc

@@ -9,6 +9,7 @@
 #include <Eigen/Cholesky>
 #include <ceres/dynamic_autodiff_cost_function.h>
 
+#include "estimator/compressed_cost.h"
 #include "estimator/joint_cost.h"
 #include "estimator/linear.h"
 #include "estimator/parameters.h"
@@ -128,9 +129,9 @@ class JointProblem {
     for (int begin = 0; begin < n; begin += kSamplesPerBatch) {
       const int end = std::min(n, begin + kSamplesPerBatch);
       problem_->AddResidualBlock(
-          new SampleBatchCost(mag_, acc_, begin, end, blocks_.mag_form,
-                              blocks_.acc_form, noise, loss_.get(),
-                              use()),
+          new CompressedCost(std::make_unique<SampleBatchCost>(
+              mag_, acc_, begin, end, blocks_.mag_form, blocks_.acc_form,
+              noise, loss_.get(), use())),
           nullptr, pointers);
     }
     if (prior_) {

@@ -1,10 +1,12 @@
 // The joint estimator: derivatives, residual normalisation, round trips,
 // agreement of errors with the reported covariance, robustness, and the
 // message for data that cannot determine the calibration.
+#include <memory>
 #include <random>
 
 #include <gtest/gtest.h>
 
+#include "estimator/compressed_cost.h"
 #include "estimator/joint.h"
 #include "estimator/joint_cost.h"
 #include "estimator/linear.h"
@@ -89,6 +91,63 @@ TEST(SampleBatchCost, JacobianMatchesCentralDifferences) {
         }
       }
     }
+  }
+}
+
+// The compressed batch keeps the cost, the gradient J^T r and the normal
+// equations J^T J of the batch, for a full and a short batch (fewer rows than
+// parameters).
+TEST(CompressedCost, KeepsCostGradientAndNormalEquations) {
+  constexpr double kTolerance = 1e-10;
+  SimulationOptions options;
+  options.samples = 40;
+  const Simulation sim = Simulate(options);
+  const NoiseModel noise{0.01, 0.02, 1.0, 1.0};
+  ceres::CauchyLoss cauchy(1.0);
+  const Calibration point = Perturbed(sim.truth, 0.01, 7);
+  CalibrationBlocks blocks = CalibrationBlocks::FromCalibration(point);
+  const std::vector<double*> x = blocks.Pointers();
+  const std::vector<int> sizes = blocks.Sizes();
+  using RowMajor = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic,
+                                 Eigen::RowMajor>;
+  // Residuals, cost and the Jacobian over all blocks side by side.
+  const auto evaluate = [&](const ceres::CostFunction& cost, double* value,
+                            Eigen::VectorXd* r) {
+    const int rows = cost.num_residuals();
+    std::vector<RowMajor> blocks_j;
+    std::vector<double*> pointers;
+    for (int size : sizes) blocks_j.emplace_back(rows, size);
+    for (auto& j : blocks_j) pointers.push_back(j.data());
+    r->resize(rows);
+    EXPECT_TRUE(cost.Evaluate(x.data(), r->data(), pointers.data()));
+    *value = r->squaredNorm();
+    Eigen::MatrixXd J(rows, 22);
+    for (size_t b = 0, column = 0; b < sizes.size(); column += sizes[b++]) {
+      J.middleCols(column, sizes[b]) = blocks_j[b];
+    }
+    return J;
+  };
+  for (const int end : {40, 5}) {
+    const auto make = [&] {
+      return std::make_unique<SampleBatchCost>(sim.mag, sim.acc, 0, end,
+                                               blocks.mag_form, blocks.acc_form,
+                                               noise, &cauchy, SampleUse());
+    };
+    const std::unique_ptr<SampleBatchCost> batch = make();
+    const CompressedCost compressed(make());
+    double cost = 0.0, compressed_cost = 0.0;
+    Eigen::VectorXd r, compressed_r;
+    const Eigen::MatrixXd J = evaluate(*batch, &cost, &r);
+    const Eigen::MatrixXd C = evaluate(compressed, &compressed_cost, &compressed_r);
+    EXPECT_NEAR(compressed_cost, cost, kTolerance * cost) << end;
+    EXPECT_LT((C.transpose() * compressed_r - J.transpose() * r).norm(),
+              kTolerance * (J.transpose() * r).norm()) << end;
+    EXPECT_LT((C.transpose() * C - J.transpose() * J).norm(),
+              kTolerance * (J.transpose() * J).norm()) << end;
+    // Without Jacobians: the same cost.
+    Eigen::VectorXd plain(compressed.num_residuals());
+    ASSERT_TRUE(compressed.Evaluate(x.data(), plain.data(), nullptr));
+    EXPECT_NEAR(plain.squaredNorm(), cost, kTolerance * cost) << end;
   }
 }
 

@@ -1,0 +1,35 @@
+// A cost function compressed to the rows Levenberg-Marquardt needs.
+//
+// With J the cost's Jacobian over all its parameter blocks (p columns),
+// R^T R = J^T J (R from a pivoted Cholesky) and R^T z = J^T r, the
+// compressed residuals are (z, sqrt(|r|² - |z|²)) and the Jacobian (R; 0):
+// the cost ½|r|², the gradient J^T r, the normal equations J^T J and the
+// model cost |J d + r|² of any step d are exactly the cost's, so the solver
+// takes the same steps and the covariance is the same, while it stores
+// p + 1 rows instead of the cost's. The joint problem compresses each batch
+// of 3 x kSamplesPerBatch rows to 23 (22 parameters): at 10^6 samples a
+// 32 MB Jacobian rather than 528 MB, and a normal-equation product 17 times
+// smaller.
+// Evaluated without Jacobians it gives (|r|, 0, ...): the same cost.
+// The rows are no longer residuals of their own: read those from the
+// wrapped cost.
+#pragma once
+
+#include <memory>
+
+#include <ceres/ceres.h>
+
+namespace fieldcal {
+
+class CompressedCost : public ceres::CostFunction {
+ public:
+  explicit CompressedCost(std::unique_ptr<ceres::CostFunction> cost);
+
+  bool Evaluate(double const* const* parameters, double* residuals,
+                double** jacobians) const override;
+
+ private:
+  const std::unique_ptr<ceres::CostFunction> cost_;
+};
+
+}  // namespace fieldcal
