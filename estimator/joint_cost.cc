@@ -13,8 +13,8 @@ namespace {
 // The Jacobian is chained through intermediate quantities, each stage
 // differentiated with Jets only as wide as its inputs:
 //  1. per evaluation and sensor: the metric M = K K^T over the matrix block;
-//  2. per sample and sensor: the calibrated vector v = K (u - b) over the
-//     matrix block and the bias;
+//  2. per sample and sensor: the calibrated vector v = K u - K b over the
+//     matrix block and the bias (K b once per evaluation);
 //  3. per sample: a norm residual over its calibrated vector and metric;
 //     the dot product in three steps: the pair's geometry over both
 //     calibrated vectors, each sensor's quadratic form over its w and
@@ -58,8 +58,9 @@ struct SensorStage {
   }
 
   // v = K u - K b and its Jacobian over the sensor's slots.
-  void CalibratedVector(const Eigen::Vector3d& raw, double* vector,
-                        Eigen::Matrix<double, 3, kSensorSlots>* jacobian) const {
+  void CalibratedVector(
+      const Eigen::Vector3d& raw, double* vector,
+      Eigen::Matrix<double, 3, kSensorSlots>* jacobian) const {
     for (int i = 0; i < 3; ++i) {
       const VectorJet v =
           K(i, 0) * raw[0] + K(i, 1) * raw[1] + K(i, 2) * raw[2] - K_b[i];
@@ -70,10 +71,11 @@ struct SensorStage {
 
   // A residual's derivatives over the sensor's slots from those over its
   // calibrated vector (3) and metric (6).
-  SensorGradient Chain(const Eigen::Matrix<double, 3, kSensorSlots>& vector_jacobian,
-                       const double* d_vector, const double* d_metric) const {
-    SensorGradient out =
-        vector_jacobian.transpose() * Eigen::Map<const Eigen::Vector3d>(d_vector);
+  SensorGradient Chain(
+      const Eigen::Matrix<double, 3, kSensorSlots>& vector_jacobian,
+      const double* d_vector, const double* d_metric) const {
+    SensorGradient out = vector_jacobian.transpose() *
+                         Eigen::Map<const Eigen::Vector3d>(d_vector);
     out.head<kMatrixSlots>() +=
         metric_jacobian.transpose() *
         Eigen::Map<const Eigen::Matrix<double, kMetricSize, 1>>(d_metric);
@@ -200,22 +202,22 @@ bool SampleBatchCost::Evaluate(double const* const* parameters,
       field_norm(norm_vector, metric[0], &r);
       const SensorGradient d_mag =
           mag_stage.Chain(dv_m, r.v.data(), r.v.data() + 3);
-      StoreRow(loss_, matrix_size, r.a, &d_mag, nullptr, 0.0, row + kFieldNorm, residuals,
-               jacobians);
+      StoreRow(loss_, matrix_size, r.a, &d_mag, nullptr, 0.0, row + kFieldNorm,
+               residuals, jacobians);
     } else {
-      StoreRow(loss_, matrix_size, 0.0, nullptr, nullptr, 0.0, row + kFieldNorm, residuals,
-               jacobians);
+      StoreRow(loss_, matrix_size, 0.0, nullptr, nullptr, 0.0, row + kFieldNorm,
+               residuals, jacobians);
     }
     if (use_.Uses(kGravityNorm, i)) {
       for (int k = 0; k < 3; ++k) norm_vector[k] = VectorMetricJet(v_a[k], k);
       gravity_norm(norm_vector, metric[1], &r);
       const SensorGradient d_acc =
           acc_stage.Chain(dv_a, r.v.data(), r.v.data() + 3);
-      StoreRow(loss_, matrix_size, r.a, nullptr, &d_acc, 0.0, row + kGravityNorm, residuals,
-               jacobians);
+      StoreRow(loss_, matrix_size, r.a, nullptr, &d_acc, 0.0,
+               row + kGravityNorm, residuals, jacobians);
     } else {
-      StoreRow(loss_, matrix_size, 0.0, nullptr, nullptr, 0.0, row + kGravityNorm, residuals,
-               jacobians);
+      StoreRow(loss_, matrix_size, 0.0, nullptr, nullptr, 0.0,
+               row + kGravityNorm, residuals, jacobians);
     }
     if (use_.Uses(kDotProduct, i)) {
       GeometryJet vectors[6], geometry[DotProductGeometry::kSize];
@@ -255,8 +257,8 @@ bool SampleBatchCost::Evaluate(double const* const* parameters,
       StoreRow(loss_, matrix_size, d.a, &d_mag, &d_acc, d.v[3],
                row + kDotProduct, residuals, jacobians);
     } else {
-      StoreRow(loss_, matrix_size, 0.0, nullptr, nullptr, 0.0, row + kDotProduct, residuals,
-               jacobians);
+      StoreRow(loss_, matrix_size, 0.0, nullptr, nullptr, 0.0,
+               row + kDotProduct, residuals, jacobians);
     }
   }
   for (int j = 0; j < num_residuals(); ++j) {

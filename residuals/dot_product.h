@@ -26,8 +26,7 @@ struct DotProductGeometry {
   static constexpr int kSize = 7;
 
   template <typename T>
-  bool operator()(const T* mag_vector, const T* acc_vector,
-                  T* geometry) const {
+  bool operator()(const T* mag_vector, const T* acc_vector, T* geometry) const {
     using Vec3 = Eigen::Matrix<T, 3, 1>;
     const Eigen::Map<const Vec3> v_m(mag_vector);
     const Eigen::Map<const Vec3> v_a(acc_vector);

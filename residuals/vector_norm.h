@@ -32,7 +32,8 @@ class VectorNormResidual {
     const Eigen::Map<const Eigen::Matrix<T, 3, 1>> v(vector);
     const T length = v.norm();
     const Eigen::Matrix<T, 3, 1> n = v / length;
-    residual[0] = (length - norm_) / (sigma_ * sqrt(QuadraticForm(metric, n.data())));
+    residual[0] =
+        (length - norm_) / (sigma_ * sqrt(QuadraticForm(metric, n.data())));
     return true;
   }
 
