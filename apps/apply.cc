@@ -26,6 +26,9 @@ int RunApply() {
   StatusOr<io::Recording> recording = io::LoadRecording(InputOptionsFromFlags());
   if (!recording.ok()) return Fail(recording.status());
 
+  if (Status s = CheckFiniteReadings(*calibration, *recording); !s.ok()) {
+    return Fail(s);
+  }
   const Samples3 v_m = calibration->mag.Apply(recording->mag);
   const Samples3 v_a = calibration->acc.Apply(recording->acc);
   const bool has_time = recording->time.size() > 0;
@@ -42,11 +45,6 @@ int RunApply() {
                           v_m.col(i).norm(), v_a.col(i).norm(),
                           std::acos(cosine) * 180.0 / M_PI};
     for (size_t k = 0; k < std::size(row); ++k) {
-      if (!std::isfinite(row[k])) {
-        return Fail(InvalidInput(
-            FLAGS_input + ":" + std::to_string(recording->mag_lines[i]) +
-            ": the calibrated reading overflows (raw values too large)"));
-      }
       out << row[k] << (k + 1 < std::size(row) ? "," : "\n");
     }
   }

@@ -24,6 +24,11 @@ int Fail(const Status& status);
 /// --acc_columns and --time_column.
 io::InputOptions InputOptionsFromFlags();
 
+/// Bad input naming the first --input line whose raw or calibrated (by `c`)
+/// reading has no finite norm (a raw value too large), else ok.
+Status CheckFiniteReadings(const Calibration& c,
+                           const io::Recording& recording);
+
 int RunCalibrate();
 int RunApply();
 int RunReport();

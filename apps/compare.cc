@@ -229,6 +229,9 @@ int RunCompare() {
 
   std::vector<Method> methods;
   Calibration identity;
+  if (Status s = CheckFiniteReadings(identity, *recording); !s.ok()) {
+    return Fail(s);
+  }
   methods.push_back({"raw", identity, recording->mag});
   if (!FLAGS_peer_input.empty()) {
     io::InputOptions peer = input;
@@ -246,6 +249,7 @@ int RunCompare() {
     if (!file.ok()) return Fail(file.status());
     StatusOr<Calibration> c = io::CalibrationFromJson(*file, path);
     if (!c.ok()) return Fail(c.status());
+    if (Status s = CheckFiniteReadings(*c, *recording); !s.ok()) return Fail(s);
     methods.push_back({path, *c, recording->mag});
   }
   std::optional<Reference> reference;

@@ -119,6 +119,9 @@ int RunCrlb() {
   if (!attitudes.ok()) return Fail(attitudes.status());
   const bool recorded = !attitudes->empty();
   if (!recorded) {
+    if (Status s = CheckFiniteReadings(*truth, *recording); !s.ok()) {
+      return Fail(s);
+    }
     *attitudes = TriadAttitudes(*truth, recording->mag, recording->acc);
   }
   StatusOr<Uncertainty> bound =

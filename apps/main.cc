@@ -1,6 +1,7 @@
 // fieldcal: joint magnetometer and accelerometer calibration.
 // Usage: fieldcal SUBCOMMAND [--flag value ...]; fieldcal SUBCOMMAND --help.
 #include <algorithm>
+#include <cmath>
 #include <cstring>
 #include <iostream>
 #include <string>
@@ -50,6 +51,22 @@ io::InputOptions InputOptionsFromFlags() {
   options.acc_columns = FLAGS_acc_columns;
   options.time_column = FLAGS_time_column;
   return options;
+}
+
+Status CheckFiniteReadings(const Calibration& c,
+                           const io::Recording& recording) {
+  const Samples3 v_m = c.mag.Apply(recording.mag);
+  const Samples3 v_a = c.acc.Apply(recording.acc);
+  for (int i = 0; i < v_m.cols(); ++i) {
+    if (!std::isfinite(recording.mag.col(i).norm()) ||
+        !std::isfinite(recording.acc.col(i).norm()) ||
+        !std::isfinite(v_m.col(i).norm()) || !std::isfinite(v_a.col(i).norm())) {
+      return InvalidInput(
+          FLAGS_input + ":" + std::to_string(recording.mag_lines[i]) +
+          ": the calibrated reading overflows (raw values too large)");
+    }
+  }
+  return Status::Ok();
 }
 
 namespace {

@@ -104,6 +104,10 @@ int RunReport() {
   const io::InputOptions input = InputOptionsFromFlags();
   StatusOr<io::Recording> recording = io::LoadRecording(input);
   if (!recording.ok()) return Fail(recording.status());
+  // The page plots the raw readings as well as the calibrated ones.
+  if (Status s = CheckFiniteReadings(*calibration, *recording); !s.ok()) {
+    return Fail(s);
+  }
   StatusOr<SampleSelection> selection = SelectFromFlags(input, *recording);
   if (!selection.ok()) return Fail(selection.status());
   const SelectedSamples& fit = selection->fit;
