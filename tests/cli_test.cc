@@ -1297,8 +1297,11 @@ TEST_F(CliPipeline, SameInputSameBytes) {
              "--output", name + ".applied"});
     Succeed({"crlb", "--truth", "truth.json", "--input", "good.csv", "--output",
              name + ".bound"});
+    Succeed(Report("cal.json", "good.csv", {"--output", name + ".html"}));
+    Succeed(Compare("cal.json", "good.csv", {"--output", name + ".compare"}));
   }
-  for (const std::string suffix : {".sim", ".truth", ".applied", ".bound"}) {
+  for (const std::string suffix :
+       {".sim", ".truth", ".applied", ".bound", ".html", ".compare"}) {
     EXPECT_EQ(ReadFile(dir_ / ("a" + suffix)), ReadFile(dir_ / ("b" + suffix)))
         << suffix;
   }
@@ -1307,9 +1310,36 @@ TEST_F(CliPipeline, SameInputSameBytes) {
 TEST_F(CliPipeline, ThreadCountChangesNoEstimate) {
   for (const std::string threads : {"1", "2"}) {
     Succeed(CalibrateForDeterminism(threads, "threads" + threads + ".json"));
+    Succeed({"calibrate", "--method", "ml", "--input", "good.csv",
+             "--num_threads", threads, "--output", "ml" + threads + ".json"});
   }
   ExpectClose(json::parse(ReadFile(dir_ / "threads1.json")),
               json::parse(ReadFile(dir_ / "threads2.json")), "calibration");
+  ExpectClose(json::parse(ReadFile(dir_ / "ml1.json")),
+              json::parse(ReadFile(dir_ / "ml2.json")), "ml calibration");
+}
+
+// montecarlo spreads its runs over the threads; its JSON also holds run
+// times, so the estimates are compared, not the bytes.
+TEST_F(CliPipeline, MonteCarloThreadCountChangesNoEstimate) {
+  for (const std::string threads : {"1", "2"}) {
+    Succeed({"montecarlo", "--runs", "4", "--samples", "60", "--methods",
+             "two_step,joint", "--num_threads", threads, "--output",
+             "mc" + threads + ".json"});
+  }
+  // Everything but the thread count and the times.
+  const auto estimates = [&](const std::string& path) {
+    json mc = json::parse(ReadFile(dir_ / path));
+    mc.erase("threads");
+    mc.erase("wall_seconds");
+    mc["bound"].erase("seconds_per_run");
+    for (json& method : mc["methods"]) {
+      method.erase("seconds_per_run");
+      method.erase("cpu_seconds_per_run");
+    }
+    return mc;
+  };
+  ExpectClose(estimates("mc1.json"), estimates("mc2.json"), "montecarlo");
 }
 
 }  // namespace

@@ -1,25 +1,27 @@
 # libFuzzer targets for the readers of untrusted text: the delimited-table
-# parser and the calibration-file reader. Clang only. For coverage-guided
-# fuzzing the code under test must be instrumented too, so configure a
-# separate build with
+# parser and the calibration-file reader. Clang only: configure a separate
+# build with
 #   -DCMAKE_CXX_COMPILER=clang++ -DFIELDCAL_BUILD_FUZZERS=ON
-#   -DCMAKE_CXX_FLAGS="-fsanitize=fuzzer-no-link,address,undefined"
-# and build the targets (README, "Reliability"). Each target's seed corpus
-# is corpus/<target>/; `ctest -R _corpus` replays it.
+# and build the target fieldcal_fuzzers (README, "Reliability"). Each
+# target's seed corpus is corpus/<target>/; `ctest -R _corpus` replays it.
 if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
   message(FATAL_ERROR "FIELDCAL_BUILD_FUZZERS needs clang (libFuzzer); "
                       "configure with -DCMAKE_CXX_COMPILER=clang++")
 endif()
-if(NOT CMAKE_CXX_FLAGS MATCHES "fuzzer-no-link")
-  message(WARNING "the libraries are not instrumented for coverage; add "
-                  "-fsanitize=fuzzer-no-link,address,undefined to "
-                  "CMAKE_CXX_FLAGS")
-endif()
 
+# Each target is built from the sources it exercises, all instrumented
+# (coverage, ASan, UBSan), rather than linked against fieldcal_io, which
+# would compile the whole estimator: the fuzz build compiles six files.
+set(table_fuzzer_sources apps/io/table.cc)
+set(calibration_file_fuzzer_sources apps/io/calibration_file.cc
+    estimator/calibration.cc estimator/parameters.cc)
 set(FIELDCAL_FUZZERS table_fuzzer calibration_file_fuzzer)
 foreach(fuzzer ${FIELDCAL_FUZZERS})
-  add_executable(${fuzzer} ${fuzzer}.cc)
-  target_link_libraries(${fuzzer} PRIVATE fieldcal_io)
+  list(TRANSFORM ${fuzzer}_sources PREPEND ${PROJECT_SOURCE_DIR}/)
+  add_executable(${fuzzer} ${fuzzer}.cc ${${fuzzer}_sources})
+  target_include_directories(${fuzzer} PRIVATE ${PROJECT_SOURCE_DIR})
+  target_link_libraries(${fuzzer} PRIVATE Ceres::ceres Eigen3::Eigen glog::glog
+                        nlohmann_json::nlohmann_json)
   target_compile_options(${fuzzer} PRIVATE -fsanitize=fuzzer,address,undefined)
   target_link_options(${fuzzer} PRIVATE -fsanitize=fuzzer,address,undefined)
   add_test(NAME ${fuzzer}_corpus

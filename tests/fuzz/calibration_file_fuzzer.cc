@@ -12,6 +12,7 @@
 #include <filesystem>
 #include <fstream>
 #include <string>
+#include <system_error>
 
 #include "apps/io/calibration_file.h"
 
@@ -22,13 +23,21 @@ void Require(bool condition) {
   if (!condition) std::abort();
 }
 
-// One scratch file per fuzzing process.
-const std::string& ScratchPath() {
-  static const std::string path =
+// One scratch file per fuzzing process, removed at exit.
+struct ScratchFile {
+  const std::string path =
       (std::filesystem::temp_directory_path() /
        ("calibration_file_fuzzer." + std::to_string(getpid()) + ".json"))
           .string();
-  return path;
+  ~ScratchFile() {
+    std::error_code ignored;
+    std::filesystem::remove(path, ignored);
+  }
+};
+
+const std::string& ScratchPath() {
+  static const ScratchFile file;
+  return file.path;
 }
 
 void CheckCalibration(const Calibration& c) {
