@@ -229,6 +229,19 @@ class InputLibrary {
           late_acc.empty() ? f[kT] : std::to_string(std::stod(f[kT]) + 1000);
       late_acc.push_back(Join({late_t, f[kAx], f[kAy], f[kAz]}, ','));
     }
+    // The readings alone, without the attitude columns.
+    const auto without_attitude = [&](const std::string& text) {
+      std::vector<std::string> out;
+      for (const std::string& line : Split(text, '\n')) {
+        const std::vector<std::string> f = Split(line, ',');
+        out.push_back(Join({f.begin(), f.begin() + kQw}, ','));
+      }
+      return Join(out, '\n') + "\n";
+    };
+    Add("huge_no_attitude.csv",
+        without_attitude(with_field(100, kMx, "1e308")));
+    Add("constant_acc_no_attitude.csv",
+        without_attitude(with_columns({kAx, kAy, kAz}, "0.5")));
     Add("three_columns.csv", Join(narrow, '\n') + "\n");
     Add("mag.csv", Join(mag, '\n') + "\n");
     Add("acc_late.csv", Join(late_acc, '\n') + "\n");
@@ -346,6 +359,24 @@ std::vector<std::string> Apply(const std::string& calibration,
   std::vector<std::string> args = {"apply",   "--calibration", calibration,
                                    "--input", input,           "--output",
                                    "out.csv"};
+  args.insert(args.end(), extra.begin(), extra.end());
+  return args;
+}
+std::vector<std::string> Report(const std::string& calibration,
+                                const std::string& input,
+                                std::vector<std::string> extra = {}) {
+  std::vector<std::string> args = {"report",  "--calibration", calibration,
+                                   "--input", input,           "--output",
+                                   "out.html"};
+  args.insert(args.end(), extra.begin(), extra.end());
+  return args;
+}
+std::vector<std::string> Compare(const std::string& calibrations,
+                                 const std::string& input,
+                                 std::vector<std::string> extra = {}) {
+  std::vector<std::string> args = {
+      "compare", "--calibrations", calibrations, "--input",
+      input,     "--output",       "out.json"};
   args.insert(args.end(), extra.begin(), extra.end());
   return args;
 }
@@ -538,37 +569,182 @@ std::vector<CliCase> Cases() {
        kBadInput,
        {"--mag_columns 'mx,my' gives 2 columns, expected 3"}},
 
-      // report and compare: missing files, an unwritable output.
+      // calibrate: calibration files it reads (held values, a prior).
+      {"CalibratePriorMissingSensor",
+       Calibrate("good.csv", {"--prior", "cal_no_mag.json"}),
+       kBadInput,
+       {"cal_no_mag.json", "missing key 'magnetometer'"}},
+      {"CalibratePriorSingularK",
+       Calibrate("good.csv", {"--prior", "cal_singular.json"}),
+       kBadInput,
+       {"cal_singular.json", "magnetometer.K is singular"}},
+      {"CalibrateHeldCalibrationSingularK",
+       Calibrate("good.csv", {"--mag_model", "bias", "--mag_calibration",
+                              "cal_singular.json"}),
+       kBadInput,
+       {"cal_singular.json", "magnetometer.K is singular"}},
+      {"CalibrateHeldCalibrationMissingBias",
+       Calibrate("good.csv", {"--acc_model", "fixed", "--acc_calibration",
+                              "cal_no_acc_b.json"}),
+       kBadInput,
+       {"cal_no_acc_b.json", "accelerometer.b"}},
+
+      // report and compare: the calibration, the recording, the output.
+      // Both work sample by sample, like apply: few or repeated samples
+      // are fine.
       {"ReportMissingCalibration",
-       {"report", "--calibration", "missing.json", "--input", "good.csv",
-        "--output", "out.html"},
+       Report("missing.json", "good.csv"),
        kIoError,
        {"missing.json", "cannot open"}},
+      {"ReportBinaryCalibration",
+       Report("junk.bin", "good.csv"),
+       kBadInput,
+       {"junk.bin", "not valid JSON"}},
+      {"ReportCalibrationMissingSensor",
+       Report("cal_no_mag.json", "good.csv"),
+       kBadInput,
+       {"cal_no_mag.json", "missing key 'magnetometer'"}},
+      {"ReportCalibrationSingularK",
+       Report("cal_singular.json", "good.csv"),
+       kBadInput,
+       {"cal_singular.json", "magnetometer.K is singular"}},
       {"ReportMissingInput",
-       {"report", "--calibration", "cal.json", "--input", "missing.csv",
-        "--output", "out.html"},
+       Report("cal.json", "missing.csv"),
        kIoError,
        {"missing.csv", "cannot open"}},
+      {"ReportEmptyInput",
+       Report("cal.json", "empty.csv"),
+       kBadInput,
+       {"empty.csv", "empty"}},
+      {"ReportBinaryInput",
+       Report("cal.json", "junk.bin"),
+       kBadInput,
+       {"junk.bin:"}},
+      {"ReportTruncatedInput",
+       Report("cal.json", "truncated.csv"),
+       kBadInput,
+       {"truncated.csv:152", "expected 11 fields"}},
+      {"ReportNaN",
+       Report("cal.json", "nan.csv"),
+       kBadInput,
+       {"nan.csv:12", "NaN or infinite"}},
+      {"ReportInf",
+       Report("cal.json", "inf.csv"),
+       kBadInput,
+       {"inf.csv:12", "NaN or infinite"}},
+      {"ReportHugeValue",
+       Report("cal.json", "huge.csv"),
+       kBadInput,
+       {"huge.csv:102", "overflows"}},
+      {"ReportDuplicatedRows",
+       Report("cal.json", "duplicated.csv", {"--time_column", "t"}),
+       kBadInput,
+       {"duplicated.csv:3", "strictly increasing"}},
+      {"ReportWrongColumns",
+       Report("cal.json", "three_columns.csv"),
+       kBadInput,
+       {"no column named 'mz'"}},
+      {"ReportNoTimeOverlap",
+       Report("cal.json", "mag.csv", two_files),
+       kBadInput,
+       {"no time overlap"}},
       {"ReportUnwritableOutput",
        {"report", "--calibration", "cal.json", "--input", "good.csv",
         "--output", kUnwritable},
        kIoError,
        {kUnwritable, "cannot write"}},
+      {"ReportOutputIsADirectory",
+       {"report", "--calibration", "cal.json", "--input", "good.csv",
+        "--output", "taken"},
+       kIoError,
+       {"taken: cannot write"}},
+      {"ReportThreeSamples", Report("cal.json", "three.csv"), kOk, {"out.html"}},
+      {"ReportRepeatedSample",
+       Report("cal.json", "repeated.csv"),
+       kOk,
+       {"out.html"}},
+      {"ReportConstantAccelerometer",
+       Report("cal.json", "constant_acc.csv"),
+       kOk,
+       {"out.html"}},
       {"CompareMissingCalibration",
-       {"compare", "--calibrations", "missing.json", "--input", "good.csv",
-        "--output", "out.json"},
+       Compare("missing.json", "good.csv"),
        kIoError,
        {"missing.json", "cannot open"}},
+      {"CompareTruncatedCalibration",
+       Compare("cal.json,cal_truncated.json", "good.csv"),
+       kBadInput,
+       {"cal_truncated.json", "not valid JSON"}},
+      {"CompareCalibrationMissingNorm",
+       Compare("cal_no_field_norm.json", "good.csv"),
+       kBadInput,
+       {"missing key 'field_norm'"}},
+      {"CompareCalibrationSingularK",
+       Compare("cal_singular.json", "good.csv"),
+       kBadInput,
+       {"cal_singular.json", "magnetometer.K is singular"}},
       {"CompareMissingInput",
-       {"compare", "--calibrations", "cal.json", "--input", "missing.csv",
-        "--output", "out.json"},
+       Compare("cal.json", "missing.csv"),
        kIoError,
        {"missing.csv", "cannot open"}},
+      {"CompareEmptyInput",
+       Compare("cal.json", "empty.csv"),
+       kBadInput,
+       {"empty.csv", "empty"}},
+      {"CompareBinaryInput",
+       Compare("cal.json", "junk.bin"),
+       kBadInput,
+       {"junk.bin:"}},
+      {"CompareTruncatedInput",
+       Compare("cal.json", "truncated.csv"),
+       kBadInput,
+       {"truncated.csv:152", "expected 11 fields"}},
+      {"CompareNaN",
+       Compare("cal.json", "nan.csv"),
+       kBadInput,
+       {"nan.csv:12", "NaN or infinite"}},
+      {"CompareInf",
+       Compare("cal.json", "inf.csv"),
+       kBadInput,
+       {"inf.csv:12", "NaN or infinite"}},
+      {"CompareHugeValue",
+       Compare("cal.json", "huge.csv"),
+       kBadInput,
+       {"huge.csv:102", "overflows"}},
+      {"CompareDuplicatedRows",
+       Compare("cal.json", "duplicated.csv", {"--time_column", "t"}),
+       kBadInput,
+       {"duplicated.csv:3", "strictly increasing"}},
+      {"CompareWrongColumns",
+       Compare("cal.json", "three_columns.csv"),
+       kBadInput,
+       {"no column named 'mz'"}},
+      {"CompareNoTimeOverlap",
+       Compare("cal.json", "mag.csv", two_files),
+       kBadInput,
+       {"no time overlap"}},
       {"CompareUnwritableOutput",
        {"compare", "--calibrations", "cal.json", "--input", "good.csv",
         "--output", kUnwritable},
        kIoError,
        {kUnwritable, "cannot write"}},
+      {"CompareOutputIsADirectory",
+       {"compare", "--calibrations", "cal.json", "--input", "good.csv",
+        "--output", "taken"},
+       kIoError,
+       {"taken: cannot write"}},
+      {"CompareThreeSamples",
+       Compare("cal.json", "three.csv"),
+       kOk,
+       {"out.json"}},
+      {"CompareRepeatedSample",
+       Compare("cal.json", "repeated.csv"),
+       kOk,
+       {"out.json"}},
+      {"CompareConstantColumn",
+       Compare("cal.json", "constant_mx.csv"),
+       kOk,
+       {"out.json"}},
       // apply: the calibration file.
       {"ApplyMissingCalibration",
        Apply("missing.json", "good.csv"),
@@ -830,6 +1006,32 @@ std::vector<CliCase> Cases() {
        Crlb("truth.json", "mag.csv", two_files),
        kBadInput,
        {"no time overlap"}},
+      {"CrlbInf",
+       Crlb("truth.json", "inf.csv"),
+       kBadInput,
+       {"inf.csv:12", "NaN or infinite"}},
+      {"CrlbDuplicatedRows",
+       Crlb("truth.json", "duplicated.csv", {"--time_column", "t"}),
+       kBadInput,
+       {"duplicated.csv:3", "strictly increasing"}},
+      {"CrlbWrongColumns",
+       Crlb("truth.json", "three_columns.csv"),
+       kBadInput,
+       {"no column named 'mz'"}},
+      // Without attitude columns the readings give the attitudes (TRIAD).
+      {"CrlbHugeValueWithoutAttitudes",
+       Crlb("truth.json", "huge_no_attitude.csv"),
+       kBadInput,
+       {"huge_no_attitude.csv:102", "overflows"}},
+      {"CrlbConstantAccelerometerWithoutAttitudes",
+       Crlb("truth.json", "constant_acc_no_attitude.csv"),
+       kDegenerate,
+       {"cannot determine"}},
+      {"CrlbOutputIsADirectory",
+       {"crlb", "--truth", "truth.json", "--input", "good.csv", "--output",
+        "taken"},
+       kIoError,
+       {"taken: cannot write"}},
       {"CrlbUnwritableOutput",
        {"crlb", "--truth", "truth.json", "--input", "good.csv", "--output",
         kUnwritable},
@@ -1099,8 +1301,11 @@ TEST_F(CliPipeline, SameInputSameBytes) {
              "--output", name + ".applied"});
     Succeed({"crlb", "--truth", "truth.json", "--input", "good.csv", "--output",
              name + ".bound"});
+    Succeed(Report("cal.json", "good.csv", {"--output", name + ".html"}));
+    Succeed(Compare("cal.json", "good.csv", {"--output", name + ".compare"}));
   }
-  for (const std::string suffix : {".sim", ".truth", ".applied", ".bound"}) {
+  for (const std::string suffix :
+       {".sim", ".truth", ".applied", ".bound", ".html", ".compare"}) {
     EXPECT_EQ(ReadFile(dir_ / ("a" + suffix)), ReadFile(dir_ / ("b" + suffix)))
         << suffix;
   }
@@ -1109,9 +1314,36 @@ TEST_F(CliPipeline, SameInputSameBytes) {
 TEST_F(CliPipeline, ThreadCountChangesNoEstimate) {
   for (const std::string threads : {"1", "2"}) {
     Succeed(CalibrateForDeterminism(threads, "threads" + threads + ".json"));
+    Succeed({"calibrate", "--method", "ml", "--input", "good.csv",
+             "--num_threads", threads, "--output", "ml" + threads + ".json"});
   }
   ExpectClose(json::parse(ReadFile(dir_ / "threads1.json")),
               json::parse(ReadFile(dir_ / "threads2.json")), "calibration");
+  ExpectClose(json::parse(ReadFile(dir_ / "ml1.json")),
+              json::parse(ReadFile(dir_ / "ml2.json")), "ml calibration");
+}
+
+// montecarlo spreads its runs over the threads; its JSON also holds run
+// times, so the estimates are compared, not the bytes.
+TEST_F(CliPipeline, MonteCarloThreadCountChangesNoEstimate) {
+  for (const std::string threads : {"1", "2"}) {
+    Succeed({"montecarlo", "--runs", "4", "--samples", "60", "--methods",
+             "two_step,joint", "--num_threads", threads, "--output",
+             "mc" + threads + ".json"});
+  }
+  // Everything but the thread count and the times.
+  const auto estimates = [&](const std::string& path) {
+    json mc = json::parse(ReadFile(dir_ / path));
+    mc.erase("threads");
+    mc.erase("wall_seconds");
+    mc["bound"].erase("seconds_per_run");
+    for (json& method : mc["methods"]) {
+      method.erase("seconds_per_run");
+      method.erase("cpu_seconds_per_run");
+    }
+    return mc;
+  };
+  ExpectClose(estimates("mc1.json"), estimates("mc2.json"), "montecarlo");
 }
 
 }  // namespace
