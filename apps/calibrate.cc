@@ -151,6 +151,10 @@ int RunCalibrate() {
     return Fail(InvalidInput("restricted or auto models and priors need "
                              "--method joint or ml"));
   }
+  if (FLAGS_method == "ml" && !setup->prior_path.empty()) {
+    return Fail(InvalidInput("--method ml does not take a --prior yet "
+                             "(--method joint does)"));
+  }
   if (FLAGS_input.empty()) return Fail(InvalidInput("--input is required"));
   StatusOr<io::Recording> recording = io::LoadRecording(InputOptionsFromFlags());
   if (!recording.ok()) return Fail(recording.status());

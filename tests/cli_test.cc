@@ -346,60 +346,53 @@ struct CliCase {
 };
 
 // Arguments for a subcommand's usual invocation, with extra arguments.
-std::vector<std::string> Calibrate(const std::string& input,
-                                   std::vector<std::string> extra = {}) {
-  std::vector<std::string> args = {"calibrate", "--input", input, "--output",
-                                   "out.json"};
+std::vector<std::string> Joined(std::vector<std::string> args,
+                                const std::vector<std::string>& extra) {
   args.insert(args.end(), extra.begin(), extra.end());
   return args;
+}
+std::vector<std::string> Calibrate(const std::string& input,
+                                   std::vector<std::string> extra = {}) {
+  return Joined({"calibrate", "--input", input, "--output", "out.json"}, extra);
 }
 std::vector<std::string> Apply(const std::string& calibration,
                                const std::string& input,
                                std::vector<std::string> extra = {}) {
-  std::vector<std::string> args = {"apply",   "--calibration", calibration,
-                                   "--input", input,           "--output",
-                                   "out.csv"};
-  args.insert(args.end(), extra.begin(), extra.end());
-  return args;
+  return Joined({"apply", "--calibration", calibration, "--input", input,
+                 "--output", "out.csv"},
+                extra);
 }
 std::vector<std::string> Report(const std::string& calibration,
                                 const std::string& input,
                                 std::vector<std::string> extra = {}) {
-  std::vector<std::string> args = {"report",  "--calibration", calibration,
-                                   "--input", input,           "--output",
-                                   "out.html"};
-  args.insert(args.end(), extra.begin(), extra.end());
-  return args;
+  return Joined({"report", "--calibration", calibration, "--input", input,
+                 "--output", "out.html"},
+                extra);
 }
 std::vector<std::string> Compare(const std::string& calibrations,
                                  const std::string& input,
                                  std::vector<std::string> extra = {}) {
-  std::vector<std::string> args = {
-      "compare", "--calibrations", calibrations, "--input",
-      input,     "--output",       "out.json"};
-  args.insert(args.end(), extra.begin(), extra.end());
-  return args;
+  return Joined({"compare", "--calibrations", calibrations, "--input", input,
+                 "--output", "out.json"},
+                extra);
 }
 std::vector<std::string> Simulate(std::vector<std::string> extra = {}) {
-  std::vector<std::string> args = {"simulate", "--output", "sim.csv",
-                                   "--truth_output", "truth_out.json"};
-  args.insert(args.end(), extra.begin(), extra.end());
-  return args;
+  return Joined(
+      {"simulate", "--output", "sim.csv", "--truth_output", "truth_out.json"},
+      extra);
 }
 
 std::vector<std::string> Crlb(const std::string& truth,
                               const std::string& input,
                               std::vector<std::string> extra = {}) {
-  std::vector<std::string> args = {"crlb", "--truth",  truth,       "--input",
-                                   input,  "--output", "bound.json"};
-  args.insert(args.end(), extra.begin(), extra.end());
-  return args;
+  return Joined(
+      {"crlb", "--truth", truth, "--input", input, "--output", "bound.json"},
+      extra);
 }
 std::vector<std::string> MonteCarlo(std::vector<std::string> extra) {
-  std::vector<std::string> args = {"montecarlo", "--runs",   "1",
-                                   "--methods",  "two_step", "--bound=false"};
-  args.insert(args.end(), extra.begin(), extra.end());
-  return args;
+  return Joined(
+      {"montecarlo", "--runs", "1", "--methods", "two_step", "--bound=false"},
+      extra);
 }
 
 std::vector<CliCase> Cases() {
@@ -574,6 +567,10 @@ std::vector<CliCase> Cases() {
        Calibrate("good.csv", {"--prior", "cal_no_mag.json"}),
        kBadInput,
        {"cal_no_mag.json", "missing key 'magnetometer'"}},
+      {"CalibrateMlPrior",
+       Calibrate("good.csv", {"--method", "ml", "--prior", "prior.json"}),
+       kBadInput,
+       {"--method ml does not take a --prior"}},
       {"CalibratePriorSingularK",
        Calibrate("good.csv", {"--prior", "cal_singular.json"}),
        kBadInput,
@@ -658,7 +655,10 @@ std::vector<CliCase> Cases() {
         "--output", "taken"},
        kIoError,
        {"taken: cannot write"}},
-      {"ReportThreeSamples", Report("cal.json", "three.csv"), kOk, {"out.html"}},
+      {"ReportThreeSamples",
+       Report("cal.json", "three.csv"),
+       kOk,
+       {"out.html"}},
       {"ReportRepeatedSample",
        Report("cal.json", "repeated.csv"),
        kOk,
@@ -1268,8 +1268,6 @@ std::vector<std::string> CalibrateForDeterminism(
     std::vector<std::string> extra = {}) {
   const std::string nexus =
       FIELDCAL_SOURCE_DIR "/data/nexus5/calib_mag_Nexus5_d1/";
-  std::vector<std::string> args = {"calibrate", "--num_threads", threads,
-                                   "--output", output};
   if (fs::exists(nexus + "magnetometer.txt")) {
     extra.insert(extra.end(),
                  {"--input", nexus + "magnetometer.txt", "--acc_input",
@@ -1279,8 +1277,8 @@ std::vector<std::string> CalibrateForDeterminism(
   } else {
     extra.insert(extra.end(), {"--input", "good.csv"});
   }
-  args.insert(args.end(), extra.begin(), extra.end());
-  return args;
+  return Joined({"calibrate", "--num_threads", threads, "--output", output},
+                extra);
 }
 
 TEST_F(CliPipeline, SameInputSameBytes) {

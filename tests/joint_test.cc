@@ -1,17 +1,18 @@
 // The joint estimator: derivatives, residual normalisation, round trips,
 // agreement of errors with the reported covariance, robustness, and the
 // message for data that cannot determine the calibration.
-#include <memory>
-#include <random>
+#include "estimator/joint.h"
 
 #include <gtest/gtest.h>
 
+#include <memory>
+#include <random>
+
 #include "estimator/compressed_cost.h"
-#include "estimator/joint.h"
 #include "estimator/joint_cost.h"
 #include "estimator/linear.h"
-#include "estimator/simulate.h"
 #include "estimator/parameters.h"
+#include "estimator/simulate.h"
 
 namespace fieldcal {
 namespace {
@@ -46,6 +47,28 @@ double Nees(const Eigen::VectorXd& error, const Uncertainty& uncertainty) {
   return error.dot(uncertainty.covariance.ldlt().solve(error));
 }
 
+// The residuals and the Jacobian over all calibration blocks side by side.
+Eigen::MatrixXd StackedJacobian(const ceres::CostFunction& cost,
+                                const std::vector<double*>& x,
+                                const std::vector<int>& sizes,
+                                Eigen::VectorXd* residuals) {
+  using RowMajor =
+      Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  const int rows = cost.num_residuals();
+  std::vector<RowMajor> jacobians;
+  std::vector<double*> pointers;
+  for (int size : sizes) jacobians.emplace_back(rows, size);
+  for (auto& j : jacobians) pointers.push_back(j.data());
+  residuals->resize(rows);
+  EXPECT_TRUE(cost.Evaluate(x.data(), residuals->data(), pointers.data()));
+  Eigen::MatrixXd J(rows, 0);
+  for (const RowMajor& j : jacobians) {
+    J.conservativeResize(Eigen::NoChange, J.cols() + j.cols());
+    J.rightCols(j.cols()) = j;
+  }
+  return J;
+}
+
 // Central differences with an absolute step: ceres::GradientChecker's step
 // is relative to |x|, too small for the near-zero off-diagonal entries.
 TEST(SampleBatchCost, JacobianMatchesCentralDifferences) {
@@ -63,18 +86,12 @@ TEST(SampleBatchCost, JacobianMatchesCentralDifferences) {
       CalibrationBlocks blocks = CalibrationBlocks::FromCalibration(point);
       const SampleBatchCost cost(sim.mag, sim.acc, 3, 17, blocks.mag_form,
                                  blocks.acc_form, noise, loss, SampleUse());
-      const int rows = cost.num_residuals();
       const std::vector<int> sizes = blocks.Sizes();
       std::vector<double*> x = blocks.Pointers();
-      std::vector<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic,
-                                Eigen::RowMajor>>
-          jacobians;
-      std::vector<double*> jacobian_pointers;
-      for (int size : sizes) jacobians.emplace_back(rows, size);
-      for (auto& j : jacobians) jacobian_pointers.push_back(j.data());
-      Eigen::VectorXd r(rows), plus(rows), minus(rows);
-      ASSERT_TRUE(cost.Evaluate(x.data(), r.data(), jacobian_pointers.data()));
-      for (size_t b = 0; b < sizes.size(); ++b) {
+      Eigen::VectorXd r, plus(cost.num_residuals()),
+          minus(cost.num_residuals());
+      const Eigen::MatrixXd J = StackedJacobian(cost, x, sizes, &r);
+      for (size_t b = 0, column = 0; b < sizes.size(); column += sizes[b++]) {
         for (int k = 0; k < sizes[b]; ++k) {
           const double saved = x[b][k];
           x[b][k] = saved + kStep;
@@ -83,7 +100,7 @@ TEST(SampleBatchCost, JacobianMatchesCentralDifferences) {
           ASSERT_TRUE(cost.Evaluate(x.data(), minus.data(), nullptr));
           x[b][k] = saved;
           const Eigen::VectorXd numeric = (plus - minus) / (2 * kStep);
-          const Eigen::VectorXd analytic = jacobians[b].col(k);
+          const Eigen::VectorXd analytic = J.col(column + k);
           EXPECT_LT((numeric - analytic).norm(),
                     kGradientTolerance * std::max(1.0, analytic.norm()))
               << GaugeName(gauge) << (loss ? " cauchy" : "") << " block " << b
@@ -108,25 +125,6 @@ TEST(CompressedCost, KeepsCostGradientAndNormalEquations) {
   CalibrationBlocks blocks = CalibrationBlocks::FromCalibration(point);
   const std::vector<double*> x = blocks.Pointers();
   const std::vector<int> sizes = blocks.Sizes();
-  using RowMajor = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic,
-                                 Eigen::RowMajor>;
-  // Residuals, cost and the Jacobian over all blocks side by side.
-  const auto evaluate = [&](const ceres::CostFunction& cost, double* value,
-                            Eigen::VectorXd* r) {
-    const int rows = cost.num_residuals();
-    std::vector<RowMajor> blocks_j;
-    std::vector<double*> pointers;
-    for (int size : sizes) blocks_j.emplace_back(rows, size);
-    for (auto& j : blocks_j) pointers.push_back(j.data());
-    r->resize(rows);
-    EXPECT_TRUE(cost.Evaluate(x.data(), r->data(), pointers.data()));
-    *value = r->squaredNorm();
-    Eigen::MatrixXd J(rows, 22);
-    for (size_t b = 0, column = 0; b < sizes.size(); column += sizes[b++]) {
-      J.middleCols(column, sizes[b]) = blocks_j[b];
-    }
-    return J;
-  };
   for (const int end : {40, 5}) {
     const auto make = [&] {
       return std::make_unique<SampleBatchCost>(sim.mag, sim.acc, 0, end,
@@ -135,15 +133,19 @@ TEST(CompressedCost, KeepsCostGradientAndNormalEquations) {
     };
     const std::unique_ptr<SampleBatchCost> batch = make();
     const CompressedCost compressed(make());
-    double cost = 0.0, compressed_cost = 0.0;
     Eigen::VectorXd r, compressed_r;
-    const Eigen::MatrixXd J = evaluate(*batch, &cost, &r);
-    const Eigen::MatrixXd C = evaluate(compressed, &compressed_cost, &compressed_r);
+    const Eigen::MatrixXd J = StackedJacobian(*batch, x, sizes, &r);
+    const Eigen::MatrixXd C =
+        StackedJacobian(compressed, x, sizes, &compressed_r);
+    const double cost = r.squaredNorm();
+    const double compressed_cost = compressed_r.squaredNorm();
     EXPECT_NEAR(compressed_cost, cost, kTolerance * cost) << end;
     EXPECT_LT((C.transpose() * compressed_r - J.transpose() * r).norm(),
-              kTolerance * (J.transpose() * r).norm()) << end;
+              kTolerance * (J.transpose() * r).norm())
+        << end;
     EXPECT_LT((C.transpose() * C - J.transpose() * J).norm(),
-              kTolerance * (J.transpose() * J).norm()) << end;
+              kTolerance * (J.transpose() * J).norm())
+        << end;
     // Without Jacobians: the same cost.
     Eigen::VectorXd plain(compressed.num_residuals());
     ASSERT_TRUE(compressed.Evaluate(x.data(), plain.data(), nullptr));
@@ -218,7 +220,8 @@ TEST(Joint, NoiseFreeRoundTripInEveryGauge) {
     joint.mag_noise = joint.acc_noise = 0.01;
     joint.compute_covariance = false;
     const Calibration start = Perturbed(ToGauge(sim.truth, gauge), 0.02, 3);
-    StatusOr<JointResult> result = CalibrateJoint(sim.mag, sim.acc, start, joint);
+    StatusOr<JointResult> result =
+        CalibrateJoint(sim.mag, sim.acc, start, joint);
     ASSERT_TRUE(result.ok()) << result.status().message();
     EXPECT_EQ(result->calibration.gauge, gauge);
     const Eigen::VectorXd error =
