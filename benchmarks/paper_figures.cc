@@ -307,6 +307,7 @@ std::string PaperFigures(const std::string& dir) {
   attitude.x_label = "RMS attitude error of a run (degrees, log scale)";
   attitude.y_label = "fraction of runs";
   attitude.log_x = true;
+  attitude.legend = apps::report::Corner::kTopLeft;
   md << "\nFigure 2: RMS TRIAD attitude error per run (degrees), noise-free "
         "readings at the run's attitudes, in the frame of the truth "
         "(mag_upper).\n\n| calibration | mean | median | 95 % | max |\n"
@@ -338,6 +339,7 @@ std::string SampleSweep(const std::string& dir) {
   plot.x_label = "samples N (log scale)";
   plot.y_label = "RMSE / bound";
   plot.log_x = true;
+  plot.legend = apps::report::Corner::kTopLeft;
   for (Method m : {Method::kTwoStep, Method::kJoint, Method::kMl}) {
     plot.series.emplace_back();
     plot.series.back().label = MethodName(m);

@@ -5,8 +5,6 @@
 #include <cstdio>
 #include <iterator>
 
-#include "apps/report/svg.h"
-
 namespace fieldcal::benchmarks {
 namespace {
 
@@ -21,7 +19,8 @@ apps::report::Range AxisRange(const std::vector<double>& values, bool log) {
   for (double v : values) {
     if (std::isfinite(v) && (!log || v > 0)) shown.push_back(v);
   }
-  if (shown.empty()) return log ? apps::report::Range{1, 10} : apps::report::Range{0, 1};
+  if (shown.empty())
+    return log ? apps::report::Range{1, 10} : apps::report::Range{0, 1};
   const auto [lo, hi] = std::minmax_element(shown.begin(), shown.end());
   if (log) {
     const double a = std::pow(10.0, std::floor(std::log10(*lo)));
@@ -87,6 +86,7 @@ std::string RenderSvg(const Plot& plot) {
   apps::report::Plot svg(plot.width, plot.height, AxisRange(xs, plot.log_x),
                          AxisRange(ys, /*log=*/false));
   if (plot.log_x) svg.LogX();
+  svg.LegendCorner(plot.legend);
   svg.Title(plot.title);
   svg.Labels(plot.x_label, plot.y_label);
   for (size_t k = 0; k < plot.series.size(); ++k) {

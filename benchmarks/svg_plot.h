@@ -1,10 +1,12 @@
-// The benchmark figures as line plots (drawn by apps/report/svg.h): axes with ticks,
-// several named series, a legend. Output is a self-contained SVG file any
-// browser shows.
+// The benchmark figures as line plots (drawn by apps/report/svg.h): axes with
+// ticks, several named series, a legend. Output is a self-contained SVG file
+// any browser shows.
 #pragma once
 
 #include <string>
 #include <vector>
+
+#include "apps/report/svg.h"
 
 namespace fieldcal::benchmarks {
 
@@ -21,6 +23,7 @@ struct Plot {
   std::string x_label;
   std::string y_label;
   bool log_x = false;
+  apps::report::Corner legend = apps::report::Corner::kTopRight;
   std::vector<Series> series;
   int width = 720;   ///< pixels
   int height = 440;  ///< pixels

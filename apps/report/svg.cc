@@ -1,10 +1,10 @@
 #include "apps/report/svg.h"
 
+#include <glog/logging.h>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
-
-#include <glog/logging.h>
 
 namespace fieldcal::apps::report {
 namespace {
@@ -91,9 +91,8 @@ void Plot::LogX() {
 }
 
 double Plot::Px(double x) const {
-  const double t =
-      log_x_ ? std::log(x / x_.min) / std::log(x_.max / x_.min)
-             : (x - x_.min) / (x_.max - x_.min);
+  const double t = log_x_ ? std::log(x / x_.min) / std::log(x_.max / x_.min)
+                          : (x - x_.min) / (x_.max - x_.min);
   return kLeft + t * (width_ - kLeft - kRight);
 }
 
@@ -177,7 +176,7 @@ std::string Plot::Svg(bool standalone) const {
   if (log_x_) {
     for (double v = std::pow(10.0, std::ceil(std::log10(x_.min) - 1e-9));
          v <= x_.max * (1 + 1e-9); v *= 10) {
-      x_ticks.emplace_back(v, TickLabel(v, 1.0));
+      x_ticks.emplace_back(v, TickLabel(v, v));
     }
   } else {
     const double x_step = TickStep(x_.max - x_.min, 5);
@@ -187,11 +186,14 @@ std::string Plot::Svg(bool standalone) const {
     }
   }
   for (const auto& [v, label] : x_ticks) {
+    // A label at the right edge ends there rather than being cut off.
+    const bool at_edge = Px(v) + 3.0 * label.size() > width_;
     s += "<line x1=\"" + Number(Px(v)) + "\" y1=\"" + Number(top) + "\" x2=\"" +
          Number(Px(v)) + "\" y2=\"" + Number(bottom) +
          "\" stroke=\"#e4e4e4\"/><text x=\"" + Number(Px(v)) + "\" y=\"" +
-         Number(bottom + 12) + "\" text-anchor=\"middle\" font-size=\"9\">" +
-         label + "</text>\n";
+         Number(bottom + 12) + "\" text-anchor=\"" +
+         (at_edge ? "end" : "middle") + "\" font-size=\"9\">" + label +
+         "</text>\n";
   }
   const double y_step = TickStep(y_.max - y_.min, 5);
   for (double v = std::ceil(y_.min / y_step) * y_step; v <= y_.max;
@@ -226,27 +228,33 @@ std::string Plot::Svg(bool standalone) const {
   for (const LegendEntry& entry : legend_) {
     longest = std::max(longest, entry.label.size());
   }
-  const double box_width = 30 + 6.0 * longest, x0 = right - box_width - 2;
+  const double box_width = 30 + 6.0 * longest;
+  const double box_height = 13.0 * legend_.size() + 4;
+  const bool at_left = legend_corner_ == Corner::kTopLeft ||
+                       legend_corner_ == Corner::kBottomLeft;
+  const bool at_bottom = legend_corner_ == Corner::kBottomRight ||
+                         legend_corner_ == Corner::kBottomLeft;
+  const double x0 = at_left ? left + 2 : right - box_width - 2;
+  const double y0 = at_bottom ? bottom - box_height - 1 : top + 1;
   if (!legend_.empty()) {
-    s += "<rect x=\"" + Number(x0) + "\" y=\"" + Number(top + 1) +
-         "\" width=\"" + Number(box_width) + "\" height=\"" +
-         Number(13.0 * legend_.size() + 4) +
+    s += "<rect x=\"" + Number(x0) + "\" y=\"" + Number(y0) + "\" width=\"" +
+         Number(box_width) + "\" height=\"" + Number(box_height) +
          "\" fill=\"#ffffff\" fill-opacity=\"0.85\"/>\n";
   }
   for (size_t k = 0; k < legend_.size(); ++k) {
     const LegendEntry& entry = legend_[k];
-    const double y = top + 12 + 13 * k;
+    const double y = y0 + 11 + 13 * k;
     if (entry.dash.empty()) {
       s += "<rect x=\"" + Number(x0 + 8) + "\" y=\"" + Number(y - 8) +
            "\" width=\"9\" height=\"9\" fill=\"" + entry.color + "\"/>";
     } else {
-      s += "<line x1=\"" + Number(x0 + 4) + "\" y1=\"" + Number(y - 4) +
-           "\" x2=\"" + Number(x0 + 22) + "\" y2=\"" + Number(y - 4) +
-           "\" stroke=\"" + entry.color + "\" stroke-width=\"2\"" +
-           (entry.dash == "solid"
-                ? ""
-                : " stroke-dasharray=\"" + entry.dash + "\"") +
-           "/>";
+      s +=
+          "<line x1=\"" + Number(x0 + 4) + "\" y1=\"" + Number(y - 4) +
+          "\" x2=\"" + Number(x0 + 22) + "\" y2=\"" + Number(y - 4) +
+          "\" stroke=\"" + entry.color + "\" stroke-width=\"2\"" +
+          (entry.dash == "solid" ? ""
+                                 : " stroke-dasharray=\"" + entry.dash + "\"") +
+          "/>";
     }
     s += "<text x=\"" + Number(x0 + 26) + "\" y=\"" + Number(y) +
          "\" font-size=\"10\">" + Escape(entry.label) + "</text>\n";

@@ -21,6 +21,9 @@ struct Range {
 /// Range of the values with a relative margin; never empty.
 Range RangeOf(const std::vector<double>& values, double margin = 0.05);
 
+/// Where the legend goes inside the frame.
+enum class Corner { kTopRight, kTopLeft, kBottomRight, kBottomLeft };
+
 class Plot {
  public:
   /// A plot `width` x `height` pixels showing x in `x`, y in `y`. With
@@ -44,10 +47,12 @@ class Plot {
   /// Axis-aligned rectangle in data coordinates.
   void Rect(double x0, double y0, double x1, double y1, const std::string& fill,
             const std::string& stroke = "none");
-  /// A legend entry, listed in the top-right corner: a square, or a line
-  /// sample when `dash` is given (an SVG dash array; "solid" for none).
+  /// A legend entry, listed in the legend's corner (default top right): a
+  /// square, or a line sample when `dash` is given (an SVG dash array;
+  /// "solid" for none).
   void Legend(const std::string& label, const std::string& color,
               const std::string& dash = "");
+  void LegendCorner(Corner corner) { legend_corner_ = corner; }
   /// Text at a data position.
   void Text(double x, double y, const std::string& text,
             const std::string& anchor = "middle");
@@ -69,6 +74,7 @@ class Plot {
     std::string label, color, dash;
   };
   std::vector<LegendEntry> legend_;
+  Corner legend_corner_ = Corner::kTopRight;
 };
 
 }  // namespace fieldcal::apps::report
