@@ -2,6 +2,7 @@
 
 #include <array>
 #include <cmath>
+#include <numeric>
 #include <string>
 
 #include <ceres/ceres.h>
@@ -209,22 +210,36 @@ StatusOr<Uncertainty> BoundInGauge(
 
 }  // namespace
 
+PoseCounts CountReadings(int num_attitudes, const std::vector<int>& of_sample,
+                         const std::vector<bool>& mag_used,
+                         const std::vector<bool>& acc_used) {
+  PoseCounts counts;
+  counts.mag.assign(num_attitudes, 0);
+  counts.acc.assign(num_attitudes, 0);
+  for (size_t i = 0; i < of_sample.size(); ++i) {
+    counts.mag[of_sample[i]] += mag_used[i];
+    counts.acc[of_sample[i]] += acc_used[i];
+  }
+  return counts;
+}
+
 StatusOr<PoseCounts> CountPoses(int num_attitudes,
                                 const std::vector<int>* pose) {
-  PoseCounts counts;
-  counts.mag.assign(num_attitudes, pose == nullptr ? 1 : 0);
-  if (pose != nullptr) {
+  std::vector<int> of_sample(num_attitudes);
+  if (pose == nullptr) {
+    std::iota(of_sample.begin(), of_sample.end(), 0);
+  } else {
     for (int p : *pose) {
       if (p < 0 || p >= num_attitudes) {
         return InvalidInput("pose index " + std::to_string(p) +
                             " outside the " + std::to_string(num_attitudes) +
                             " attitudes");
       }
-      ++counts.mag[p];
     }
+    of_sample = *pose;
   }
-  counts.acc = counts.mag;
-  return counts;
+  const std::vector<bool> all(of_sample.size(), true);
+  return CountReadings(num_attitudes, of_sample, all, all);
 }
 
 StatusOr<LatentInformation> ComputeLatentInformation(

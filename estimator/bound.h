@@ -82,6 +82,12 @@ struct PoseCounts {
   std::vector<int> acc;
 };
 
+/// The readings of sample i at attitude of_sample[i] (all in range) that
+/// enter, per sensor: those flagged in mag_used / acc_used.
+PoseCounts CountReadings(int num_attitudes, const std::vector<int>& of_sample,
+                         const std::vector<bool>& mag_used,
+                         const std::vector<bool>& acc_used);
+
 /// One reading of each sensor per attitude (pose null), or sample i at
 /// attitudes[pose[i]]; InvalidInput for a pose index outside the attitudes.
 StatusOr<PoseCounts> CountPoses(int num_attitudes,

@@ -41,10 +41,6 @@ ResidualRms ComputeResidualRms(const Samples3& mag, const Samples3& acc,
 
 namespace {
 
-// Smallest noise level, relative to the RMS raw reading, so that noise-free
-// data still gives finite normalised residuals.
-constexpr double kNoiseFloor = 1e-12;
-
 SampleUse UseOf(const JointOptions& options) {
   SampleUse use;
   if (!options.mag_used.empty()) use.mag = &options.mag_used;
@@ -194,22 +190,14 @@ double Seconds(std::chrono::steady_clock::time_point since) {
       .count();
 }
 
-// Noise levels from a calibration's residuals, computed with unit sigmas
-// (the normalised residual is then in raw units).
+// Noise levels to start from: given, or StartingNoise's.
 NoiseModel InitialNoise(const Samples3& mag, const Samples3& acc,
                         const Calibration& calibration,
                         const JointOptions& options) {
-  NoiseModel noise{1.0, 1.0, calibration.field_norm, calibration.gravity_norm};
-  const Eigen::Matrix<double, 3, Eigen::Dynamic> r =
-      UsedResiduals(mag, acc, calibration, noise, options);
-  const double mag_floor = kNoiseFloor * std::sqrt(mag.squaredNorm() / mag.cols());
-  const double acc_floor = kNoiseFloor * std::sqrt(acc.squaredNorm() / acc.cols());
-  noise.mag_sigma = options.mag_noise > 0
-                        ? options.mag_noise
-                        : std::max(mag_floor, ResidualScale(r.row(kFieldNorm), true, 0));
-  noise.acc_sigma = options.acc_noise > 0
-                        ? options.acc_noise
-                        : std::max(acc_floor, ResidualScale(r.row(kGravityNorm), true, 0));
+  NoiseModel noise =
+      StartingNoise(mag, acc, calibration, options.mag_used, options.acc_used);
+  if (options.mag_noise > 0) noise.mag_sigma = options.mag_noise;
+  if (options.acc_noise > 0) noise.acc_sigma = options.acc_noise;
   return noise;
 }
 
@@ -268,6 +256,12 @@ StatusOr<JointResult> CalibrateJoint(const Samples3& mag, const Samples3& acc,
   result.solve_seconds = Seconds(start);
   joint.problem()->Evaluate(ceres::Problem::EvaluateOptions(), &result.cost,
                             nullptr, nullptr, nullptr);
+  const SampleUse use = UseOf(options);
+  for (int i = 0; i < mag.cols(); ++i) {
+    for (ResidualFamily f : {kFieldNorm, kGravityNorm, kDotProduct}) {
+      result.residuals += use.Uses(f, i);
+    }
+  }
   result.calibration = joint.calibration();
   result.mag_noise = noise.mag_sigma;
   result.acc_noise = noise.acc_sigma;

@@ -69,6 +69,9 @@ struct JointResult {
   /// Ceres' cost at the solution with the final weights: half the sum of
   /// the robust loss of the normalised residuals, the prior's included.
   double cost = 0.0;
+  /// Normalised residuals the fit used (observations; the prior's are not
+  /// counted).
+  int residuals = 0;
   int iterations = 0;         ///< LM iterations over all solves
   int solves = 0;             ///< solves (one per noise re-estimate)
   double solve_seconds = 0.0;

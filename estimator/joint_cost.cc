@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "estimator/robust.h"
 #include "residuals/dot_product.h"
 #include "residuals/metric.h"
 #include "residuals/vector_norm.h"
@@ -192,32 +193,43 @@ bool SampleBatchCost::Evaluate(double const* const* parameters,
 
   double v_m[3], v_a[3];
   Eigen::Matrix<double, 3, kSensorSlots> dv_m, dv_a;
+  // A norm residual over one sensor's calibrated vector and metric, and its
+  // derivatives over that sensor's slots.
+  const auto norm_row =
+      [](const VectorNormResidual& residual, const SensorStage& stage,
+         const double* v, const Eigen::Matrix<double, 3, kSensorSlots>& dv,
+         const VectorMetricJet* metric_jets, SensorGradient* gradient) {
+        VectorMetricJet vector[3], r;
+        for (int k = 0; k < 3; ++k) vector[k] = VectorMetricJet(v[k], k);
+        residual(vector, metric_jets, &r);
+        *gradient = stage.Chain(dv, r.v.data(), r.v.data() + 3);
+        return r.a;
+      };
   for (int i = begin_; i < end_; ++i) {
     const int row = 3 * (i - begin_);
+    // A residual the sample's use leaves out is a zero row.
+    const auto store = [&](ResidualFamily family, double residual,
+                           const SensorGradient* d_mag,
+                           const SensorGradient* d_acc, double d_angle) {
+      StoreRow(loss_, matrix_size, residual, d_mag, d_acc, d_angle,
+               row + family, residuals, jacobians);
+    };
     mag_stage.CalibratedVector(mag_.col(i), v_m, &dv_m);
     acc_stage.CalibratedVector(acc_.col(i), v_a, &dv_a);
-    VectorMetricJet norm_vector[3], r;
+    SensorGradient d_mag, d_acc;
     if (use_.Uses(kFieldNorm, i)) {
-      for (int k = 0; k < 3; ++k) norm_vector[k] = VectorMetricJet(v_m[k], k);
-      field_norm(norm_vector, metric[0], &r);
-      const SensorGradient d_mag =
-          mag_stage.Chain(dv_m, r.v.data(), r.v.data() + 3);
-      StoreRow(loss_, matrix_size, r.a, &d_mag, nullptr, 0.0, row + kFieldNorm,
-               residuals, jacobians);
+      const double r =
+          norm_row(field_norm, mag_stage, v_m, dv_m, metric[0], &d_mag);
+      store(kFieldNorm, r, &d_mag, nullptr, 0.0);
     } else {
-      StoreRow(loss_, matrix_size, 0.0, nullptr, nullptr, 0.0, row + kFieldNorm,
-               residuals, jacobians);
+      store(kFieldNorm, 0.0, nullptr, nullptr, 0.0);
     }
     if (use_.Uses(kGravityNorm, i)) {
-      for (int k = 0; k < 3; ++k) norm_vector[k] = VectorMetricJet(v_a[k], k);
-      gravity_norm(norm_vector, metric[1], &r);
-      const SensorGradient d_acc =
-          acc_stage.Chain(dv_a, r.v.data(), r.v.data() + 3);
-      StoreRow(loss_, matrix_size, r.a, nullptr, &d_acc, 0.0,
-               row + kGravityNorm, residuals, jacobians);
+      const double r =
+          norm_row(gravity_norm, acc_stage, v_a, dv_a, metric[1], &d_acc);
+      store(kGravityNorm, r, nullptr, &d_acc, 0.0);
     } else {
-      StoreRow(loss_, matrix_size, 0.0, nullptr, nullptr, 0.0,
-               row + kGravityNorm, residuals, jacobians);
+      store(kGravityNorm, 0.0, nullptr, nullptr, 0.0);
     }
     if (use_.Uses(kDotProduct, i)) {
       GeometryJet vectors[6], geometry[DotProductGeometry::kSize];
@@ -250,15 +262,11 @@ bool SampleBatchCost::Evaluate(double const* const* parameters,
           d_metric[s][j] = d_form * form[s].v[3 + j];
         }
       }
-      const SensorGradient d_mag =
-          mag_stage.Chain(dv_m, d_vectors.data(), d_metric[0]);
-      const SensorGradient d_acc =
-          acc_stage.Chain(dv_a, d_vectors.data() + 3, d_metric[1]);
-      StoreRow(loss_, matrix_size, d.a, &d_mag, &d_acc, d.v[3],
-               row + kDotProduct, residuals, jacobians);
+      d_mag = mag_stage.Chain(dv_m, d_vectors.data(), d_metric[0]);
+      d_acc = acc_stage.Chain(dv_a, d_vectors.data() + 3, d_metric[1]);
+      store(kDotProduct, d.a, &d_mag, &d_acc, d.v[3]);
     } else {
-      StoreRow(loss_, matrix_size, 0.0, nullptr, nullptr, 0.0,
-               row + kDotProduct, residuals, jacobians);
+      store(kDotProduct, 0.0, nullptr, nullptr, 0.0);
     }
   }
   for (int j = 0; j < num_residuals(); ++j) {
@@ -290,6 +298,33 @@ Eigen::Matrix<double, 3, Eigen::Dynamic> NormalizedResiduals(
                 &r(kDotProduct, i));
   }
   return r;
+}
+
+NoiseModel StartingNoise(const Samples3& mag, const Samples3& acc,
+                         const Calibration& calibration,
+                         const std::vector<bool>& mag_used,
+                         const std::vector<bool>& acc_used) {
+  constexpr double kNoiseFloor = 1e-12;
+  NoiseModel noise{1.0, 1.0, calibration.field_norm, calibration.gravity_norm};
+  const Eigen::Matrix<double, 3, Eigen::Dynamic> r =
+      NormalizedResiduals(mag, acc, calibration, noise);
+  const auto spread = [&](ResidualFamily family, const std::vector<bool>& used,
+                          const Samples3& raw) {
+    std::vector<double> kept;
+    for (int i = 0; i < r.cols(); ++i) {
+      if ((used.empty() || used[i]) && std::isfinite(r(family, i))) {
+        kept.push_back(r(family, i));
+      }
+    }
+    if (kept.empty()) return 1.0;
+    const double floor =
+        kNoiseFloor * std::sqrt(raw.squaredNorm() / raw.cols());
+    return std::max(floor, MadSigma(Eigen::Map<Eigen::VectorXd>(
+                               kept.data(), static_cast<int>(kept.size()))));
+  };
+  noise.mag_sigma = spread(kFieldNorm, mag_used, mag);
+  noise.acc_sigma = spread(kGravityNorm, acc_used, acc);
+  return noise;
 }
 
 }  // namespace fieldcal

@@ -78,4 +78,15 @@ Eigen::Matrix<double, 3, Eigen::Dynamic> NormalizedResiduals(
     const Samples3& mag, const Samples3& acc, const Calibration& calibration,
     const NoiseModel& noise);
 
+/// The noise levels an estimator starts from, for `calibration`'s norms:
+/// per sensor the robust spread (MadSigma) of its normalised norm residuals
+/// computed with unit sigmas, which are then in raw units, over the readings
+/// flagged used (empty: all; 1 when none is used), and never below 1e-12 of
+/// the sensor's RMS raw reading, so that noise-free data still gives finite
+/// normalised residuals.
+NoiseModel StartingNoise(const Samples3& mag, const Samples3& acc,
+                         const Calibration& calibration,
+                         const std::vector<bool>& mag_used,
+                         const std::vector<bool>& acc_used);
+
 }  // namespace fieldcal

@@ -31,9 +31,6 @@ constexpr int kAttitudeSize = 4;     // quaternion (x, y, z, w)
 // tail), which a cut at the scale itself does (it cost the clean seed-paper
 // scenario 2 % in RMSE and 8 % in NEES).
 constexpr double kLeaveOutScale = 2.0;
-// Smallest noise level, relative to the RMS raw reading, so that noise-free
-// data still gives finite normalised residuals.
-constexpr double kNoiseFloor = 1e-12;
 
 // A latent residual over one sensor's calibration as one parameter block:
 // its matrix's entries in their form (upper, symmetric or full), its bias,
@@ -150,19 +147,6 @@ struct ReadingUse {
   }
 };
 
-// Readings that enter at each attitude.
-PoseCounts CountReadings(const std::vector<int>& of_sample, int num_poses,
-                         const ReadingUse& use) {
-  PoseCounts counts;
-  counts.mag.assign(num_poses, 0);
-  counts.acc.assign(num_poses, 0);
-  for (size_t i = 0; i < of_sample.size(); ++i) {
-    counts.mag[of_sample[i]] += use.mag[i];
-    counts.acc[of_sample[i]] += use.acc[i];
-  }
-  return counts;
-}
-
 // The latent problem: one calibration block per sensor, one attitude block
 // per pose a kept reading sees, one residual block per kept reading.
 class MlProblem {
@@ -193,8 +177,8 @@ class MlProblem {
   // The problem of the readings `use` keeps; an attitude seen by no kept
   // reading is left out and keeps its value.
   void Build(const NoiseLevels& noise, const ReadingUse& use) {
-    const PoseCounts counts =
-        CountReadings(of_sample_, static_cast<int>(attitudes_.size()), use);
+    const PoseCounts counts = CountReadings(static_cast<int>(attitudes_.size()),
+                                            of_sample_, use.mag, use.acc);
     ceres::Problem::Options problem_options;
     problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
     problem_options.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
@@ -281,7 +265,8 @@ class MlProblem {
   // `use` keeps (the mean reading of a pose is its best single reading), of
   // all its readings of a sensor when none is kept.
   void InitializeAttitudes(int num_poses, const ReadingUse& use) {
-    const PoseCounts counts = CountReadings(of_sample_, num_poses, use);
+    const PoseCounts counts =
+        CountReadings(num_poses, of_sample_, use.mag, use.acc);
     Samples3 mag_mean = Samples3::Zero(3, num_poses);
     Samples3 acc_mean = Samples3::Zero(3, num_poses);
     std::vector<int> mag_taken(num_poses, 0), acc_taken(num_poses, 0);
@@ -322,32 +307,15 @@ class MlProblem {
   std::unique_ptr<ceres::Problem> problem_;
 };
 
-// Noise levels to start from: given, or the robust spread of the initial
-// calibration's Sampson-normalised norm residuals of the allowed readings,
-// computed with unit sigmas (which are then in raw units).
+// Noise levels to start from: given, or StartingNoise's over the allowed
+// readings.
 NoiseLevels InitialNoise(const Samples3& mag, const Samples3& acc,
                          const Calibration& calibration,
                          const ReadingUse& allowed, const MlOptions& options) {
-  const NoiseModel unit{1.0, 1.0, calibration.field_norm,
-                        calibration.gravity_norm};
-  const Eigen::Matrix<double, 3, Eigen::Dynamic> r =
-      NormalizedResiduals(mag, acc, calibration, unit);
-  const auto spread = [&](ResidualFamily family, const std::vector<bool>& used,
-                          const Samples3& raw) {
-    std::vector<double> kept;
-    for (int i = 0; i < r.cols(); ++i) {
-      if (used[i]) kept.push_back(r(family, i));
-    }
-    const double floor = kNoiseFloor * std::sqrt(raw.squaredNorm() / raw.cols());
-    return std::max(floor, MadSigma(Eigen::Map<Eigen::VectorXd>(
-                               kept.data(), static_cast<int>(kept.size()))));
-  };
-  NoiseLevels noise;
-  noise.mag = options.mag_noise > 0 ? options.mag_noise
-                                    : spread(kFieldNorm, allowed.mag, mag);
-  noise.acc = options.acc_noise > 0 ? options.acc_noise
-                                    : spread(kGravityNorm, allowed.acc, acc);
-  return noise;
+  const NoiseModel start =
+      StartingNoise(mag, acc, calibration, allowed.mag, allowed.acc);
+  return {options.mag_noise > 0 ? options.mag_noise : start.mag_sigma,
+          options.acc_noise > 0 ? options.acc_noise : start.acc_sigma};
 }
 
 // The readings `allowed` permits that are not outliers at `calibration`
@@ -514,9 +482,10 @@ StatusOr<MlResult> CalibrateMl(const Samples3& mag, const Samples3& acc,
     if (round + 1 >= options.max_noise_iterations) break;
     NoiseLevels next = noise;
     if (estimate_noise) {
-      StatusOr<NoiseLevels> estimate = EstimateNoise(
-          ml.RawResiduals(), use, CountReadings(of_sample, num_poses, use),
-          ml.calibration(), ml.attitudes(), noise, options);
+      StatusOr<NoiseLevels> estimate =
+          EstimateNoise(ml.RawResiduals(), use,
+                        CountReadings(num_poses, of_sample, use.mag, use.acc),
+                        ml.calibration(), ml.attitudes(), noise, options);
       if (!estimate.ok()) return estimate.status();
       next = *estimate;
     }
@@ -553,7 +522,8 @@ StatusOr<MlResult> CalibrateMl(const Samples3& mag, const Samples3& acc,
     const auto covariance_start = std::chrono::steady_clock::now();
     StatusOr<LatentInformation> information = ComputeLatentInformation(
         result.calibration, result.attitudes,
-        CountReadings(of_sample, num_poses, use), noise.mag, noise.acc);
+        CountReadings(num_poses, of_sample, use.mag, use.acc), noise.mag,
+        noise.acc);
     if (!information.ok()) return information.status();
     StatusOr<Uncertainty> uncertainty =
         InvertInformation(information->reduced, result.calibration);

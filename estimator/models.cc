@@ -119,21 +119,6 @@ StatusOr<Calibration> InitializeModels(const Calibration& two_step,
 
 namespace {
 
-// Observations of the joint problem: a field-norm residual per used
-// magnetometer reading, a gravity-norm one per used accelerometer reading,
-// a dot product per sample with both.
-int CountResiduals(int n, const JointOptions& joint) {
-  const auto used = [](const std::vector<bool>& flags, int i) {
-    return flags.empty() || flags[i];
-  };
-  int count = 0;
-  for (int i = 0; i < n; ++i) {
-    const bool m = used(joint.mag_used, i), a = used(joint.acc_used, i);
-    count += m + a + (m && a);
-  }
-  return count;
-}
-
 // Fits one pair of models; `joint` carries the noise to weigh it with (or
 // none: estimated, then returned in *noise).
 ModelCandidate FitCandidate(const Samples3& mag, const Samples3& acc,
@@ -158,7 +143,7 @@ ModelCandidate FitCandidate(const Samples3& mag, const Samples3& acc,
   }
   c.fitted = true;
   c.parameters = static_cast<int>(fit->uncertainty.names.size());
-  c.residuals = CountResiduals(static_cast<int>(mag.cols()), joint);
+  c.residuals = fit->residuals;
   c.cost = fit->cost;
   // BIC. With the noise held at one reference level the Sampson-normalised
   // residuals are, to first order, raw-space distances over sigma and
