@@ -43,7 +43,7 @@ DEFINE_double(acc_noise, -1.0, "Accelerometer noise stddev per axis, raw "
               "units (calibrate: unset = estimated; simulate: unset = 0.01)");
 DEFINE_string(rejected_output, "", "CSV file listing the samples the robust "
               "loss treated as outliers");
-DEFINE_int32(num_threads, 0, "Threads (0: all cores)");
+DEFINE_int32(num_threads, 0, "Threads (0: all cores); the ml stage runs on one");
 DECLARE_string(input);
 
 namespace fieldcal::apps {
@@ -83,7 +83,6 @@ MlOptions MlOptionsFrom(const JointOptions& joint) {
   ml.loss_scale = joint.loss_scale;
   ml.mag_noise = joint.mag_noise;
   ml.acc_noise = joint.acc_noise;
-  ml.num_threads = joint.num_threads;
   ml.mag_used = joint.mag_used;
   ml.acc_used = joint.acc_used;
   return ml;

@@ -201,19 +201,18 @@ void BM_Bound(benchmark::State& state) {
   SetItems(state);
 }
 
-// Args: samples, threads. From the joint solution, known noise, with its
-// covariance (the bound at the estimate).
+// From the joint solution, known noise, with its covariance (the bound at
+// the estimate); one thread, as CalibrateMl always runs.
 void BM_Ml(benchmark::State& state) {
   const Simulation& sim = SimulationOf(state.range(0));
   const Calibration initial =
       CalibrateJoint(sim.mag, sim.acc, TwoStepOf(state.range(0)),
-                     KnownNoise(sim, state.range(1)))
+                     KnownNoise(sim, 1))
           .value()
           .calibration;
   MlOptions options;
   options.mag_noise = sim.mag_noise;
   options.acc_noise = sim.acc_noise;
-  options.num_threads = state.range(1);
   for (auto _ : state) {
     StatusOr<MlResult> result = CalibrateMl(sim.mag, sim.acc, initial, options);
     CHECK(result.ok()) << result.status().message();
@@ -259,7 +258,7 @@ BENCHMARK(BM_Bound)->Apply([](auto* b) {
   SampleCounts(b, kLargestCount, false);
 });
 BENCHMARK(BM_Ml)->Apply([](auto* b) {
-  SampleCounts(b, kLargestMlCount, true);
+  SampleCounts(b, kLargestMlCount, false);
 });
 
 }  // namespace

@@ -220,7 +220,12 @@ class MlProblem {
     solver_options.linear_solver_type = ceres::DENSE_SCHUR;
     solver_options.linear_solver_ordering = ordering_;
     solver_options.max_num_iterations = options_.max_iterations;
-    solver_options.num_threads = options_.num_threads;
+    // One thread: Ceres' threaded Schur elimination adds the samples'
+    // products into the reduced system in the order the threads reach them,
+    // so the estimate changed in its last digits from run to run (the same
+    // input must give the same file), and two threads gained the ML under
+    // 5 % (benchmarks/RESULTS.md, Speed).
+    solver_options.num_threads = 1;
     // The cost is half a chi-square of 6 N terms. Stopping at a relative
     // change of 1e-8 leaves the estimate a few thousandths of its stddev
     // from the optimum even at N = 10^6 (each step changed the cost by

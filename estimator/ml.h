@@ -49,7 +49,6 @@ struct MlOptions {
   /// Relative change of the noise estimate counted as settled.
   double noise_tolerance = 1e-3;
   int max_iterations = 100;  ///< Levenberg-Marquardt iterations per solve
-  int num_threads = 1;       ///< threads for the solver
   bool compute_covariance = true;
   /// Static pose of each sample (not owned; null: one attitude per sample).
   /// Samples with the same index share one attitude.

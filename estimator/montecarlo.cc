@@ -192,7 +192,6 @@ class MethodChain {
       options.mag_noise = sim_.mag_noise;
       options.acc_noise = sim_.acc_noise;
     }
-    options.num_threads = options_.num_threads;
     options.compute_covariance = options_.compute_covariance;
     const Stopwatch stopwatch;
     StatusOr<MlResult> result =

@@ -62,7 +62,7 @@ struct MethodOptions {
   bool known_noise = false;
   /// Whether joint and ml compute their covariance (needed for the NEES).
   bool compute_covariance = true;
-  int num_threads = 1;  ///< solver threads within one estimate
+  int num_threads = 1;  ///< the joint's solver threads within one estimate
 };
 
 /// One method's result on one data set.

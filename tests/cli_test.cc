@@ -1282,15 +1282,18 @@ std::vector<std::string> CalibrateForDeterminism(
 }
 
 TEST_F(CliPipeline, SameInputSameBytes) {
-  for (const std::string threads : {"1", "2"}) {
-    for (const std::string name : {"a", "b"}) {
-      Succeed(CalibrateForDeterminism(threads, name + ".json",
-                                      {"--rejected_output", name + ".csv"}));
+  for (const std::string method : {"joint", "ml"}) {
+    for (const std::string threads : {"1", "2"}) {
+      for (const std::string name : {"a", "b"}) {
+        Succeed(CalibrateForDeterminism(
+            threads, name + ".json",
+            {"--method", method, "--rejected_output", name + ".csv"}));
+      }
+      EXPECT_EQ(ReadFile(dir_ / "a.json"), ReadFile(dir_ / "b.json"))
+          << "--method " << method << " --num_threads " << threads;
+      EXPECT_EQ(ReadFile(dir_ / "a.csv"), ReadFile(dir_ / "b.csv"))
+          << "--method " << method << " --num_threads " << threads;
     }
-    EXPECT_EQ(ReadFile(dir_ / "a.json"), ReadFile(dir_ / "b.json"))
-        << "--num_threads " << threads;
-    EXPECT_EQ(ReadFile(dir_ / "a.csv"), ReadFile(dir_ / "b.csv"))
-        << "--num_threads " << threads;
   }
   for (const std::string name : {"a", "b"}) {
     Succeed({"simulate", "--output", name + ".sim", "--truth_output",
