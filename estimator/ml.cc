@@ -195,8 +195,11 @@ class MlProblem {
     }
     double* mag_block = mag_block_.Add(problem_.get());
     double* acc_block = acc_block_.Add(problem_.get());
+    // One group each: within a group Ceres orders the blocks by address,
+    // which varies from run to run, and with it the rounding of the reduced
+    // system.
     ordering_->AddElementToGroup(mag_block, 1);
-    ordering_->AddElementToGroup(acc_block, 1);
+    ordering_->AddElementToGroup(acc_block, 2);
     for (int i = 0; i < mag_.cols(); ++i) {
       double* q = attitudes_[of_sample_[i]].coeffs().data();
       if (use.mag[i]) {
