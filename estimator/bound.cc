@@ -258,6 +258,11 @@ StatusOr<LatentInformation> ComputeLatentInformation(
   Eigen::MatrixXd mag_rows(3 * kPosesPerFlush, num_free);
   Eigen::MatrixXd acc_rows(3 * kPosesPerFlush, num_free);
   LatentInformation information;
+  information.attitude_bias = Eigen::VectorXd::Zero(num_free);
+  const Eigen::Matrix3d mag_inverse = calibration.mag.K.inverse();
+  const Eigen::Matrix3d acc_inverse = calibration.acc.K.inverse();
+  const Eigen::Vector3d h_w = WorldField(calibration);
+  const Eigen::Vector3d g_w = WorldGravity(calibration);
   information.mag_reduced = Eigen::MatrixXd::Zero(num_free, num_free);
   information.acc_reduced = Eigen::MatrixXd::Zero(num_free, num_free);
   int filled = 0;
@@ -300,6 +305,27 @@ StatusOr<LatentInformation> ComputeLatentInformation(
     const FreeJacobian J_c = J.rightCols(num_free);
     // The calibration Jacobian with the attitude eliminated: (1 - Q Q^T) J_c.
     const FreeJacobian E = J_c - Q * (Q.transpose() * J_c);
+    // The second-order bias of eliminating the attitude (see bound.h):
+    // S = E[delta delta^T] = (J_q^T J_q)^+, whose null direction, for a
+    // pose seen by one sensor, is that sensor's world vector n;
+    // q = the residuals' curvature in delta contracted with S, where
+    // Exp(-delta) w = w - delta x w + (delta (delta . w) - w |delta|^2) / 2.
+    const Eigen::Matrix3d JqTJq = J.leftCols<kTangent>().transpose() *
+                                  J.leftCols<kTangent>();
+    Eigen::Matrix3d S;
+    if (rank == kTangent) {
+      S = JqTJq.inverse();
+    } else {
+      const Eigen::Vector3d n = (n_m > 0 ? h_w : g_w).normalized();
+      S = (JqTJq + n * n.transpose()).inverse() - n * n.transpose();
+    }
+    const Eigen::Matrix3d R_t = attitudes[p].toRotationMatrix().transpose();
+    Eigen::Matrix<double, kResiduals, 1> q;
+    q.head<3>() = std::sqrt(double(n_m)) / mag_noise * mag_inverse * R_t *
+                  (S * h_w - S.trace() * h_w);
+    q.tail<3>() = std::sqrt(double(n_a)) / acc_noise * acc_inverse * R_t *
+                  (S * g_w - S.trace() * g_w);
+    information.attitude_bias.noalias() += 0.5 * E.transpose() * q;
     mag_rows.middleRows<3>(3 * filled) = E.topRows<3>();
     acc_rows.middleRows<3>(3 * filled) = E.bottomRows<3>();
     // The pose's determined attitude parameters, split by the rows'

@@ -68,6 +68,15 @@ std::vector<Eigen::Quaterniond> TriadAttitudes(const Calibration& calibration,
 /// parameters: 3 per attitude seen by both sensors, 2 by one).
 struct LatentInformation {
   Eigen::MatrixXd reduced;
+  /// b with reduced^-1 b the latent ML's first-order bias, E[estimate] -
+  /// truth, from fitting an attitude per pose (the incidental-parameter
+  /// bias, O(sigma^2), which more poses do not shrink). Per pose, with A =
+  /// -J_q, S = (A^T A)^+ the attitude's error covariance and q_j = sum_kl
+  /// S_kl d^2 F_j / d delta_k d delta_l (F = -r + const, the scaled
+  /// prediction), the residual at the fitted attitude has mean -(1 - P_q) q / 2 to second
+  /// order in the noise; the profiled score at the truth has mean
+  /// -E_p^T q_p / 2, so b = sum_p E_p^T q_p / 2.
+  Eigen::VectorXd attitude_bias;
   Eigen::MatrixXd mag_reduced;
   Eigen::MatrixXd acc_reduced;
   double mag_attitude_share = 0.0;

@@ -526,7 +526,7 @@ StatusOr<MlResult> CalibrateMl(const Samples3& mag, const Samples3& acc,
           "the latent-attitude fit gave a singular calibration matrix");
     }
   }
-  if (options.compute_covariance) {
+  if (options.compute_covariance || options.correct_bias) {
     const auto covariance_start = std::chrono::steady_clock::now();
     StatusOr<LatentInformation> information = ComputeLatentInformation(
         result.calibration, result.attitudes,
@@ -536,8 +536,22 @@ StatusOr<MlResult> CalibrateMl(const Samples3& mag, const Samples3& acc,
     StatusOr<Uncertainty> uncertainty =
         InvertInformation(information->reduced, result.calibration);
     if (!uncertainty.ok()) return uncertainty.status();
-    result.uncertainty = *uncertainty;
-    result.covariance_seconds = Seconds(covariance_start);
+    if (options.correct_bias) {
+      CalibrationBlocks blocks =
+          CalibrationBlocks::FromCalibration(result.calibration);
+      const Eigen::VectorXd bias =
+          uncertainty->covariance * information->attitude_bias;
+      result.bias_removed_sigma =
+          (bias.array() / uncertainty->covariance.diagonal().array().sqrt())
+              .abs()
+              .maxCoeff();
+      blocks.Unpack(blocks.Pack() - bias);
+      result.calibration = blocks.ToCalibration(result.calibration);
+    }
+    if (options.compute_covariance) {
+      result.uncertainty = *uncertainty;
+      result.covariance_seconds = Seconds(covariance_start);
+    }
   }
   return result;
 }

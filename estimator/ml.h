@@ -50,6 +50,10 @@ struct MlOptions {
   double noise_tolerance = 1e-3;
   int max_iterations = 100;  ///< Levenberg-Marquardt iterations per solve
   bool compute_covariance = true;
+  /// Subtract the estimate's first-order incidental-parameter bias
+  /// (LatentInformation::attitude_bias), evaluated at the estimate. The
+  /// attitudes stay those of the uncorrected estimate.
+  bool correct_bias = true;
   /// Static pose of each sample (not owned; null: one attitude per sample).
   /// Samples with the same index share one attitude.
   const std::vector<int>* pose = nullptr;
@@ -71,6 +75,9 @@ struct MlResult {
   /// reading the use vectors allow beyond loss_scale at the estimate (as the
   /// joint estimator reports them); those beyond twice it were left out.
   std::vector<int> rejected;
+  /// Largest bias correction of a parameter, in its standard deviations
+  /// (0 without correct_bias).
+  double bias_removed_sigma = 0.0;
   int iterations = 0;         ///< LM iterations over all solves
   int solves = 0;  ///< solves (one per noise re-estimate or outlier choice)
   double solve_seconds = 0.0;

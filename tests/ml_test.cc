@@ -62,6 +62,7 @@ TEST_P(NoiseFreeRoundTrip, RecoversTruth) {
   const Simulation sim = Simulate(options);
   MlOptions ml;
   ml.mag_noise = ml.acc_noise = 0.01;
+  ml.correct_bias = false;  // it would remove the bias of noise 0.01
   StatusOr<MlResult> result =
       CalibrateMl(sim.mag, sim.acc, Perturbed(sim.truth, gauge, 1e-2, 1), ml);
   ASSERT_TRUE(result.ok()) << result.status().message();
@@ -108,6 +109,7 @@ TEST_P(RestrictedModelRoundTrip, RecoversTruth) {
   blocks.Unpack(packed);
   MlOptions ml;
   ml.mag_noise = ml.acc_noise = 0.01;
+  ml.correct_bias = false;  // it would remove the bias of noise 0.01
   StatusOr<MlResult> result =
       CalibrateMl(sim.mag, sim.acc, blocks.ToCalibration(truth), ml);
   ASSERT_TRUE(result.ok()) << result.status().message();
@@ -155,6 +157,7 @@ TEST(CalibrateMl, StaticPosesNoiseFree) {
   const Simulation sim = Simulate(options);
   MlOptions ml;
   ml.mag_noise = ml.acc_noise = 0.01;
+  ml.correct_bias = false;  // it would remove the bias of noise 0.01
   ml.pose = &sim.pose;
   StatusOr<MlResult> result = CalibrateMl(
       sim.mag, sim.acc, Perturbed(sim.truth, Gauge::kAccUpper, 1e-2, 3), ml);
@@ -345,6 +348,44 @@ TEST(CalibrateMl, MonteCarloAtTheBound) {
   EXPECT_LT(mean_ratio, kRmseOverBoundHigh) << ratio.transpose();
   std::cout << "NEES per dof " << nees << ", RMSE / bound " << mean_ratio
             << " (per parameter " << ratio.transpose() << ")\n";
+}
+
+// At sigma 0.1 the ML with one attitude per sample is biased by up to
+// about 0.9 sigma (the incidental-parameter bias, which more samples do not
+// shrink); its first-order correction removes it. The measure is the sum
+// over the parameters of the squared mean normalised error, which is about
+// 22 / runs without a bias.
+TEST(CalibrateMl, BiasCorrectionAtHighNoise) {
+  constexpr int kRuns = 40;
+  constexpr double kUnbiasedAbove = 1.0;  // 22 / 40 = 0.55 expected
+  Eigen::ArrayXd corrected = Eigen::ArrayXd::Zero(kFree);
+  Eigen::ArrayXd uncorrected = Eigen::ArrayXd::Zero(kFree);
+  for (int run = 0; run < kRuns; ++run) {
+    SimulationOptions options;
+    options.mag_noise = options.acc_noise = 0.1;
+    options.seed = 2000 + run;
+    const Simulation sim = Simulate(options);
+    StatusOr<Calibration> initial = TwoStep(sim);
+    ASSERT_TRUE(initial.ok()) << initial.status().message();
+    for (const bool correct : {true, false}) {
+      MlOptions ml;
+      ml.correct_bias = correct;
+      StatusOr<MlResult> result = CalibrateMl(sim.mag, sim.acc, *initial, ml);
+      ASSERT_TRUE(result.ok())
+          << "run " << run << ": " << result.status().message();
+      const Eigen::ArrayXd normalized =
+          ParameterError(result->calibration, sim.truth, Gauge::kMagUpper)
+              .array() /
+          result->uncertainty.covariance.diagonal().array().sqrt();
+      (correct ? corrected : uncorrected) += normalized / kRuns;
+    }
+  }
+  std::cout << "squared mean normalised error: corrected "
+            << corrected.square().sum() << ", uncorrected "
+            << uncorrected.square().sum() << "\n";
+  EXPECT_LT(corrected.square().sum(), kUnbiasedAbove) << corrected.transpose();
+  EXPECT_GT(uncorrected.square().sum(), kUnbiasedAbove)
+      << uncorrected.transpose();
 }
 
 // No accelerometer reading left: the accelerometer is not determined, and
