@@ -26,126 +26,75 @@ constexpr double kAttitudeRankTolerance = 1e-8;
 // information.
 constexpr int kPosesPerFlush = 256;
 
-// Derivative slots of each sensor's Jets: delta, then the sensor's own free
-// blocks (matrix in its form, bias, and for the magnetometer the angle).
-constexpr int kMagWidth = kTangent + 9 + 3 + 1;
-constexpr int kAccWidth = kTangent + 9 + 3;
-using MagJet = ceres::Jet<double, kMagWidth>;
-using AccJet = ceres::Jet<double, kAccWidth>;
-
 // Rows (r_m, r_a); columns delta, then the free parameters.
 using PoseJacobian = Eigen::Matrix<double, kResiduals, Eigen::Dynamic, 0,
                                    kResiduals, kTangent + kMaxFree>;
 using FreeJacobian =
     Eigen::Matrix<double, kResiduals, Eigen::Dynamic, 0, kResiduals, kMaxFree>;
-// (derivative slot of a sensor's Jets, column of the pose Jacobian).
-using SlotColumns = std::vector<std::pair<int, int>>;
-
-// Jets of one block: a held block as constants, a free one in consecutive
-// slots from *slot, recorded against its columns from `column`.
-template <typename JetT>
-void SeedBlock(const double* values, int size, bool held, int column, int* slot,
-               SlotColumns* columns, JetT* jets) {
-  for (int k = 0; k < size; ++k) {
-    if (held) {
-      jets[k] = JetT(values[k]);
-      continue;
-    }
-    jets[k] = JetT(values[k], *slot);
-    columns->emplace_back((*slot)++, column + k);
-  }
-}
-
-// R = Exp(delta) R_i to first order, R_i + (delta / 2, 0) R_i, as Jets with
-// delta in slots 0-2: all a Jacobian at delta = 0 needs.
-template <typename JetT>
-std::array<JetT, 4> PerturbedAttitude(const Eigen::Quaterniond& attitude) {
-  std::array<JetT, 4> q;
-  for (int c = 0; c < 4; ++c) q[c] = JetT(attitude.coeffs()[c]);
-  for (int k = 0; k < kTangent; ++k) {
-    Eigen::Quaterniond half_axis(0.0, 0.0, 0.0, 0.0);
-    half_axis.vec()[k] = 0.5;
-    const Eigen::Quaterniond derivative = half_axis * attitude;
-    for (int c = 0; c < 4; ++c) q[c].v[k] = derivative.coeffs()[c];
-  }
-  return q;
-}
 
 // Jacobian of one sample's latent residuals with respect to (delta, the free
-// parameters in CalibrationBlocks order), at R = Exp(delta) R_i, delta = 0.
-// Each sensor's Jets carry only the parameters it depends on. The readings
-// do not enter the Jacobian, so the residuals hold zeros.
+// parameters in CalibrationBlocks order), at R = Exp(delta) R_i, delta = 0,
+// where x = R^T w moves by R_i^T [w]x delta. The readings do not enter the
+// Jacobian (residuals/latent_attitude.h), so they are taken as zero.
 class LatentJacobian {
  public:
   LatentJacobian(const Calibration& calibration, double mag_noise,
                  double acc_noise)
-      : field_(Eigen::Vector3d::Zero(), calibration.field_norm, mag_noise),
-        gravity_(Eigen::Vector3d::Zero(), calibration.gravity_norm, acc_noise) {
+      : calibration_(calibration),
+        noise_{mag_noise, acc_noise},
+        world_{WorldField(calibration), WorldGravity(calibration)} {
     const CalibrationBlocks blocks =
         CalibrationBlocks::FromCalibration(calibration);
     num_free_ = blocks.NumFree();
     CHECK_LE(num_free_, kMaxFree);
     const std::vector<int> sizes = blocks.Sizes();
-    std::array<int, kNumBlocks> column;  // of each block's first parameter
     for (int b = 0, c = kTangent; b < kNumBlocks; ++b) {
-      column[b] = c;
+      column_[b] = blocks.constant[b] ? -1 : c;
       if (!blocks.constant[b]) c += sizes[b];
     }
-    const auto seed = [&](BlockIndex b, const double* values, int* slot,
-                          SlotColumns* columns, auto* jets) {
-      SeedBlock(values, sizes[b], blocks.constant[b], column[b], slot, columns,
-                jets);
-    };
-    int slot = kTangent;
-    MagJet mag_block[9];
-    seed(kMagMatrix, blocks.mag_matrix.data(), &slot, &mag_columns_, mag_block);
-    mag_matrix_ = ExpandMatrix(blocks.mag_form, mag_block);
-    seed(kMagBias, blocks.mag_bias.data(), &slot, &mag_columns_,
-         mag_bias_.data());
-    seed(kAngle, blocks.angle.data(), &slot, &mag_columns_, &angle_);
-    slot = kTangent;
-    AccJet acc_block[9];
-    seed(kAccMatrix, blocks.acc_matrix.data(), &slot, &acc_columns_, acc_block);
-    acc_matrix_ = ExpandMatrix(blocks.acc_form, acc_block);
-    seed(kAccBias, blocks.acc_bias.data(), &slot, &acc_columns_,
-         acc_bias_.data());
+    form_ = {blocks.mag_form, blocks.acc_form};
   }
 
   int num_free() const { return num_free_; }
 
   void Evaluate(const Eigen::Quaterniond& attitude, PoseJacobian* J) const {
     J->setZero(kResiduals, kTangent + num_free_);
-    MagJet r_m[3];
-    field_(PerturbedAttitude<MagJet>(attitude).data(), mag_matrix_.data(),
-           mag_bias_.data(), &angle_, r_m);
-    AccJet r_a[3];
-    gravity_(PerturbedAttitude<AccJet>(attitude).data(), acc_matrix_.data(),
-             acc_bias_.data(), r_a);
-    for (int j = 0; j < 3; ++j) {
-      for (int k = 0; k < kTangent; ++k) {
-        (*J)(j, k) = r_m[j].v[k];
-        (*J)(3 + j, k) = r_a[j].v[k];
+    const Eigen::Matrix3d R_t = attitude.toRotationMatrix().transpose();
+    const SensorCalibration* sensor[] = {&calibration_.mag, &calibration_.acc};
+    const BlockIndex matrix_block[] = {kMagMatrix, kAccMatrix};
+    const BlockIndex bias_block[] = {kMagBias, kAccBias};
+    for (int s = 0; s < 2; ++s) {
+      LatentReadingJacobian d;
+      LatentReadingResidual(Eigen::Vector3d::Zero(), noise_[s],
+                            R_t * world_[s], sensor[s]->K, sensor[s]->b, &d);
+      auto rows = J->middleRows<3>(3 * s);
+      rows.leftCols<kTangent>() = d.position * R_t * CrossMatrix(world_[s]);
+      if (const int c = column_[matrix_block[s]]; c >= 0) {
+        for (int e = 0; e < 9; ++e) {
+          const int k = EntryParameter(form_[s], e / 3, e % 3);
+          if (k >= 0) rows.col(c + k) += d.matrix.col(e);
+        }
       }
-      for (const auto& [slot, column] : mag_columns_) {
-        (*J)(j, column) = r_m[j].v[slot];
+      if (const int c = column_[bias_block[s]]; c >= 0) {
+        rows.middleCols<3>(c).diagonal().setConstant(d.bias);
       }
-      for (const auto& [slot, column] : acc_columns_) {
-        (*J)(3 + j, column) = r_a[j].v[slot];
+      if (const int c = column_[kAngle]; s == 0 && c >= 0) {
+        const double theta = calibration_.angle_rad;
+        const Eigen::Vector3d dh_w = calibration_.field_norm *
+                                     Eigen::Vector3d(std::cos(theta), 0.0,
+                                                     -std::sin(theta));
+        rows.col(c) = d.position * R_t * dh_w;
       }
     }
   }
 
  private:
-  const LatentFieldResidual field_;
-  const LatentGravityResidual gravity_;
+  const Calibration calibration_;
+  const std::array<double, 2> noise_;           // mag, acc
+  const std::array<Eigen::Vector3d, 2> world_;  // h_w, g_w
+  std::array<MatrixForm, 2> form_;
+  std::array<int, kNumBlocks> column_;  // of each free block's first entry
   int num_free_ = 0;
-  SlotColumns mag_columns_;
-  SlotColumns acc_columns_;
-  Eigen::Matrix<MagJet, 3, 3, Eigen::RowMajor> mag_matrix_;
-  std::array<MagJet, 3> mag_bias_;
-  MagJet angle_;
-  Eigen::Matrix<AccJet, 3, 3, Eigen::RowMajor> acc_matrix_;
-  std::array<AccJet, 3> acc_bias_;
 };
 
 // The attitudes of the same readings after the calibration's matrices are

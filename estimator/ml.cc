@@ -1,6 +1,7 @@
 #include "estimator/ml.h"
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <memory>
@@ -13,6 +14,7 @@
 #include "estimator/joint_cost.h"
 #include "estimator/linear.h"
 #include "estimator/parameters.h"
+#include "estimator/simulate.h"
 #include "residuals/latent_attitude.h"
 
 namespace fieldcal {
@@ -31,57 +33,23 @@ constexpr int kAttitudeSize = 4;     // quaternion (x, y, z, w)
 // tail), which a cut at the scale itself does (it cost the clean seed-paper
 // scenario 2 % in RMSE and 8 % in NEES).
 constexpr double kLeaveOutScale = 2.0;
+// Gauss-Newton steps on each attitude before the joint solve: from TRIAD,
+// which matches gravity exactly, two reach the attitude's optimum for the
+// initial calibration to rounding at sigma 0.01.
+constexpr int kAttitudeSteps = 2;
 
-// A latent residual over one sensor's calibration as one parameter block:
-// its matrix's entries in their form (upper, symmetric or full), its bias,
-// then for the magnetometer (kWithAngle) the angle. One calibration block
-// per residual block, rather than one per matrix, bias and angle, leaves
-// the Schur eliminator two block products per sample instead of fifteen.
-template <typename Residual, bool kWithAngle>
-class OverSensorBlock {
- public:
-  OverSensorBlock(MatrixForm form, const Residual& residual)
-      : form_(form), entries_(FreeEntries(form)), residual_(residual) {}
-
-  template <typename T>
-  bool operator()(const T* attitude, const T* sensor, T* residual) const {
-    const Eigen::Matrix<T, 3, 3, Eigen::RowMajor> K =
-        ExpandMatrix(form_, sensor);
-    const T* bias = sensor + entries_;
-    if constexpr (kWithAngle) {
-      return residual_(attitude, K.data(), bias, bias + 3, residual);
-    } else {
-      return residual_(attitude, K.data(), bias, residual);
-    }
-  }
-
- private:
-  const MatrixForm form_;
-  const int entries_;
-  const Residual residual_;
-};
-
-template <bool kWithAngle, typename Residual, int kMatrixSize>
-ceres::CostFunction* SensorCost(MatrixForm form, const Residual& residual) {
-  using Functor = OverSensorBlock<Residual, kWithAngle>;
-  return new ceres::AutoDiffCostFunction<Functor, kSensorResiduals,
-                                         kAttitudeSize,
-                                         kMatrixSize + 3 + kWithAngle>(
-      new Functor(form, residual));
-}
-
-template <bool kWithAngle, typename Residual>
-ceres::CostFunction* MakeSensorCost(MatrixForm form, const Residual& residual) {
-  switch (FreeEntries(form)) {
-    case 9:
-      return SensorCost<kWithAngle, Residual, 9>(form, residual);
-    case 6:
-      return SensorCost<kWithAngle, Residual, 6>(form, residual);
-    case 3:
-      return SensorCost<kWithAngle, Residual, 3>(form, residual);
-    default:
-      return SensorCost<kWithAngle, Residual, 1>(form, residual);
-  }
+// The latent residual of one reading over its attitude and its sensor's
+// calibration as one parameter block: the matrix's entries in their form
+// (upper, symmetric or full), the bias, then for the magnetometer
+// (with_angle) the angle. One calibration block per residual block, rather
+// than one per matrix, bias and angle, leaves the Schur eliminator two
+// block products per sample instead of fifteen.
+ceres::CostFunction* ReadingCost(MatrixForm form, const Eigen::Vector3d& raw,
+                                 double sigma, bool with_angle, double norm) {
+  std::array<int, 9> layout;
+  for (int e = 0; e < 9; ++e) layout[e] = EntryParameter(form, e / 3, e % 3);
+  return new LatentReadingCost(raw, sigma, layout, FreeEntries(form),
+                               with_angle, norm);
 }
 
 // The calibration blocks of one sensor (matrix, bias, for the magnetometer
@@ -155,7 +123,8 @@ class MlProblem {
   // use: the readings the attitudes are first initialised from.
   MlProblem(const Samples3& mag, const Samples3& acc,
             const Calibration& initial, const std::vector<int>& of_sample,
-            int num_poses, const ReadingUse& use, const MlOptions& options)
+            int num_poses, const ReadingUse& use, const NoiseLevels& noise,
+            const MlOptions& options)
       : mag_(mag),
         acc_(acc),
         like_(initial),
@@ -166,7 +135,7 @@ class MlProblem {
         options_(options),
         loss_(MakeLoss(options.loss, std::sqrt(double(kSensorResiduals)) *
                                          options.loss_scale)) {
-    InitializeAttitudes(num_poses, use);
+    InitializeAttitudes(num_poses, use, noise);
   }
 
   Calibration calibration() const { return blocks_.ToCalibration(like_); }
@@ -204,16 +173,14 @@ class MlProblem {
       double* q = attitudes_[of_sample_[i]].coeffs().data();
       if (use.mag[i]) {
         problem_->AddResidualBlock(
-            MakeSensorCost<true>(
-                blocks_.mag_form,
-                LatentFieldResidual(mag_.col(i), like_.field_norm, noise.mag)),
+            ReadingCost(blocks_.mag_form, mag_.col(i), noise.mag, true,
+                        like_.field_norm),
             loss_.get(), q, mag_block);
       }
       if (!use.acc[i]) continue;
       problem_->AddResidualBlock(
-          MakeSensorCost<false>(blocks_.acc_form,
-                                LatentGravityResidual(
-                                    acc_.col(i), like_.gravity_norm, noise.acc)),
+          ReadingCost(blocks_.acc_form, acc_.col(i), noise.acc, false,
+                      like_.gravity_norm),
           loss_.get(), q, acc_block);
     }
   }
@@ -255,15 +222,14 @@ class MlProblem {
   // u - u_predicted in raw units: rows 0-2 magnetometer, 3-5 accelerometer.
   Eigen::Matrix<double, 6, Eigen::Dynamic> RawResiduals() const {
     const Calibration c = calibration();
-    const Eigen::Matrix<double, 3, 3, Eigen::RowMajor> K_m = c.mag.K;
-    const Eigen::Matrix<double, 3, 3, Eigen::RowMajor> K_a = c.acc.K;
+    const Eigen::Vector3d h_w = WorldField(c), g_w = WorldGravity(c);
     Eigen::Matrix<double, 6, Eigen::Dynamic> r(6, mag_.cols());
     for (int i = 0; i < mag_.cols(); ++i) {
-      const LatentAttitudeResidual residual(
-          mag_.col(i), acc_.col(i), c.field_norm, c.gravity_norm, 1.0, 1.0);
-      residual(attitudes_[of_sample_[i]].coeffs().data(), K_m.data(),
-               c.mag.b.data(), K_a.data(), c.acc.b.data(), &c.angle_rad,
-               r.col(i).data());
+      const Eigen::Quaterniond R_t = attitudes_[of_sample_[i]].conjugate();
+      r.col(i).head<3>() = LatentReadingResidual(mag_.col(i), 1.0, R_t * h_w,
+                                                 c.mag.K, c.mag.b, nullptr);
+      r.col(i).tail<3>() = LatentReadingResidual(acc_.col(i), 1.0, R_t * g_w,
+                                                 c.acc.K, c.acc.b, nullptr);
     }
     return r;
   }
@@ -271,8 +237,14 @@ class MlProblem {
  private:
   // TRIAD from the initial calibration, on each pose's mean of the readings
   // `use` keeps (the mean reading of a pose is its best single reading), of
-  // all its readings of a sensor when none is kept.
-  void InitializeAttitudes(int num_poses, const ReadingUse& use) {
+  // all its readings of a sensor when none is kept; then, for poses with
+  // kept readings of both sensors, Gauss-Newton steps on the pose's latent
+  // residuals with the calibration held (the mean stands for the pose's
+  // readings: sum_i |u_i - f|^2 = n |mean - f|^2 + const). Starting the
+  // joint solve from these attitudes leaves it the calibration's step only,
+  // which saves it about one of its three iterations.
+  void InitializeAttitudes(int num_poses, const ReadingUse& use,
+                           const NoiseLevels& noise) {
     const PoseCounts counts =
         CountReadings(num_poses, of_sample_, use.mag, use.acc);
     Samples3 mag_mean = Samples3::Zero(3, num_poses);
@@ -295,8 +267,41 @@ class MlProblem {
       acc_mean.col(p) /= acc_taken[p];
     }
     attitudes_ = TriadAttitudes(like_, mag_mean, acc_mean);
+    const Eigen::Vector3d h_w = WorldField(like_), g_w = WorldGravity(like_);
+    const Eigen::Matrix3d h_cross = CrossMatrix(h_w), g_cross = CrossMatrix(g_w);
     for (int p = 0; p < num_poses; ++p) {
-      if (mag_taken[p] == 0) attitudes_[p] = Eigen::Quaterniond::Identity();
+      if (mag_taken[p] == 0) {
+        attitudes_[p] = Eigen::Quaterniond::Identity();
+        continue;
+      }
+      if (counts.mag[p] == 0 || counts.acc[p] == 0) continue;
+      const double mag_weight = std::sqrt(double(counts.mag[p]));
+      const double acc_weight = std::sqrt(double(counts.acc[p]));
+      for (int step = 0; step < kAttitudeSteps; ++step) {
+        // R = Exp(delta) R_p: x = R^T w moves by R_p^T [w]x delta.
+        const Eigen::Matrix3d R_t =
+            attitudes_[p].toRotationMatrix().transpose();
+        LatentReadingJacobian d_m, d_a;
+        Eigen::Matrix<double, 6, 1> r;
+        r << mag_weight * LatentReadingResidual(mag_mean.col(p), noise.mag,
+                                                R_t * h_w, like_.mag.K,
+                                                like_.mag.b, &d_m),
+            acc_weight * LatentReadingResidual(acc_mean.col(p), noise.acc,
+                                               R_t * g_w, like_.acc.K,
+                                               like_.acc.b, &d_a);
+        Eigen::Matrix<double, 6, 3> J;
+        J << mag_weight * d_m.position * R_t * h_cross,
+            acc_weight * d_a.position * R_t * g_cross;
+        const Eigen::Vector3d delta =
+            (J.transpose() * J).ldlt().solve(-J.transpose() * r);
+        // Not finite: the field is parallel to gravity (reported later).
+        if (!delta.allFinite() || delta.norm() == 0.0) break;
+        attitudes_[p] =
+            (Eigen::Quaterniond(Eigen::AngleAxisd(delta.norm(),
+                                                  delta.normalized())) *
+             attitudes_[p])
+                .normalized();
+      }
     }
   }
 
@@ -478,7 +483,7 @@ StatusOr<MlResult> CalibrateMl(const Samples3& mag, const Samples3& acc,
                   : allowed;
   };
   ReadingUse use = inliers(in_gauge, noise);
-  MlProblem ml(mag, acc, in_gauge, of_sample, num_poses, use, options);
+  MlProblem ml(mag, acc, in_gauge, of_sample, num_poses, use, noise, options);
 
   MlResult result;
   for (int round = 0;; ++round) {

@@ -3,125 +3,161 @@
 //
 //   u_m = K_m^-1 R^T h_w + b_m,   h_w = H (sin theta, 0, cos theta)
 //   u_a = K_a^-1 R^T g_w + b_a,   g_w = (0, 0, G)
-//   r   = (u - u_predicted) / sigma        3 residuals per sensor
+//   r   = (u - u_predicted) / sigma        3 residuals per reading
 //
 // R: sensor -> world, a unit quaternion stored (x, y, z, w) as
-// ceres::EigenQuaternionManifold expects. K^-1 x is solved by Cramer's rule
-// (K's rows k0, k1, k2: K^-1 = [k1 x k2, k2 x k0, k0 x k1] / det K), never
-// by forming a general inverse.
+// ceres::EigenQuaternionManifold expects. The derivatives are analytic;
+// with x = R^T w the calibrated reading and y = K^-1 x,
+//
+//   dr/dx    = -K^-1 / sigma
+//   dr/dK_jk =  K^-1 e_j y_k / sigma          (d K^-1 = -K^-1 dK K^-1)
+//   dr/db    = -1 / sigma
+//
+// and for the unit quaternion (v, s), x = w - 2 s v x w + 2 v x (v x w):
+//
+//   dx/dv = 2 s [w]x + 2 ((v . w) 1 + v w^T - 2 w v^T),   dx/ds = 2 w x v.
+//
 // Units: u, b, sigma in each sensor's raw units; H, G in output units; K in
 // output per raw unit; theta in radians; r dimensionless (unit variance).
 #pragma once
 
+#include <array>
 #include <cmath>
 
 #include <ceres/ceres.h>
 #include <Eigen/Core>
 #include <Eigen/Geometry>
+#include <Eigen/LU>
 
 namespace fieldcal {
 
-/// The raw reading K^-1 R^T w + b of a sensor seeing the world vector w.
-/// attitude: R (x, y, z, w); matrix: K row-major (9); bias: b (3).
-template <typename T>
-Eigen::Matrix<T, 3, 1> PredictRawReading(const T* attitude, const T* matrix,
-                                         const T* bias,
-                                         const Eigen::Matrix<T, 3, 1>& world) {
-  using Vec3 = Eigen::Matrix<T, 3, 1>;
-  const Eigen::Map<const Eigen::Quaternion<T>> R(attitude);
-  const Eigen::Map<const Eigen::Matrix<T, 3, 3, Eigen::RowMajor>> K(matrix);
-  const Vec3 x = R.conjugate() * world;  // the calibrated reading v = R^T w
-  const Vec3 k0 = K.row(0).transpose();
-  const Vec3 k1 = K.row(1).transpose();
-  const Vec3 k2 = K.row(2).transpose();
-  const Vec3 c0 = k1.cross(k2);
-  const Vec3 c1 = k2.cross(k0);
-  const Vec3 c2 = k0.cross(k1);
-  const T det = k0.dot(c0);
-  return (x[0] * c0 + x[1] * c1 + x[2] * c2) / det +
-         Eigen::Map<const Vec3>(bias);
+/// Derivatives of one reading's residual r (3).
+struct LatentReadingJacobian {
+  Eigen::Matrix3d position;            ///< dr/dx, x = R^T w
+  Eigen::Matrix<double, 3, 9> matrix;  ///< dr/dK_jk in column 3 j + k
+  double bias = 0.0;                   ///< dr/db = bias * identity
+};
+
+/// r = (raw - K^-1 x - b) / sigma of a reading whose calibrated value is
+/// predicted to be x (= R^T w); J (may be null) receives its derivatives.
+/// K must be invertible.
+inline Eigen::Vector3d LatentReadingResidual(const Eigen::Vector3d& raw,
+                                             double sigma,
+                                             const Eigen::Vector3d& x,
+                                             const Eigen::Matrix3d& K,
+                                             const Eigen::Vector3d& b,
+                                             LatentReadingJacobian* J) {
+  const Eigen::Matrix3d K_inverse = K.inverse();
+  const Eigen::Vector3d y = K_inverse * x;
+  if (J != nullptr) {
+    J->position = -K_inverse / sigma;
+    for (int j = 0; j < 3; ++j) {
+      for (int k = 0; k < 3; ++k) {
+        J->matrix.col(3 * j + k) = K_inverse.col(j) * (y[k] / sigma);
+      }
+    }
+    J->bias = -1.0 / sigma;
+  }
+  return (raw - y - b) / sigma;
 }
 
-/// Magnetometer: parameters attitude (4), K_m (9), b_m (3), theta (1).
-class LatentFieldResidual {
- public:
-  LatentFieldResidual(const Eigen::Vector3d& raw, double field_norm,
-                      double sigma)
-      : raw_(raw), field_norm_(field_norm), sigma_(sigma) {}
+/// [w]x, the matrix of w x (.).
+inline Eigen::Matrix3d CrossMatrix(const Eigen::Vector3d& w) {
+  Eigen::Matrix3d w_cross;
+  w_cross << 0.0, -w.z(), w.y(), w.z(), 0.0, -w.x(), -w.y(), w.x(), 0.0;
+  return w_cross;
+}
 
-  template <typename T>
-  bool operator()(const T* attitude, const T* matrix, const T* bias,
-                  const T* angle, T* residual) const {
-    using std::cos;
-    using std::sin;
-    const Eigen::Matrix<T, 3, 1> h_w(T(field_norm_) * sin(angle[0]), T(0.0),
-                                     T(field_norm_) * cos(angle[0]));
-    Eigen::Map<Eigen::Matrix<T, 3, 1>> r(residual);
-    r = (raw_.cast<T>() - PredictRawReading(attitude, matrix, bias, h_w)) /
-        T(sigma_);
+/// d(R^T w) / d(x, y, z, w) for the unit quaternion R (row-major, as Ceres
+/// takes a block's Jacobian).
+inline Eigen::Matrix<double, 3, 4, Eigen::RowMajor> RotatedBackJacobian(
+    const Eigen::Quaterniond& R, const Eigen::Vector3d& w) {
+  const Eigen::Vector3d v = R.vec();
+  const double s = R.w();
+  Eigen::Matrix<double, 3, 4, Eigen::RowMajor> J;
+  J.leftCols<3>() = 2.0 * s * CrossMatrix(w) +
+                    2.0 * (v.dot(w) * Eigen::Matrix3d::Identity() +
+                           v * w.transpose() - 2.0 * w * v.transpose());
+  J.col(3) = 2.0 * w.cross(v);
+  return J;
+}
+
+/// One reading's latent residual for Ceres, over two parameter blocks: the
+/// attitude (4, x y z w) and the sensor block, which holds the matrix's free
+/// entries, then the bias (3), then for the magnetometer the angle theta
+/// (1). layout[3 j + k] is the index in the block of K_jk, or -1 where K_jk
+/// is held at zero; entries may share an index (a symmetric matrix's
+/// mirrored pairs, a sphere's diagonal).
+class LatentReadingCost final : public ceres::CostFunction {
+ public:
+  /// with_angle: the magnetometer (world vector H (sin theta, 0, cos theta),
+  /// norm = H); otherwise the accelerometer ((0, 0, G), norm = G).
+  LatentReadingCost(const Eigen::Vector3d& raw, double sigma,
+                    const std::array<int, 9>& layout, int matrix_entries,
+                    bool with_angle, double norm)
+      : raw_(raw),
+        sigma_(sigma),
+        layout_(layout),
+        matrix_entries_(matrix_entries),
+        with_angle_(with_angle),
+        norm_(norm) {
+    set_num_residuals(3);
+    mutable_parameter_block_sizes()->assign(
+        {4, matrix_entries + 3 + (with_angle ? 1 : 0)});
+  }
+
+  bool Evaluate(double const* const* parameters, double* residuals,
+                double** jacobians) const override {
+    const Eigen::Map<const Eigen::Quaterniond> R(parameters[0]);
+    const double* block = parameters[1];
+    Eigen::Matrix3d K = Eigen::Matrix3d::Zero();
+    for (int e = 0; e < 9; ++e) {
+      if (layout_[e] >= 0) K(e / 3, e % 3) = block[layout_[e]];
+    }
+    if (!(std::abs(K.determinant()) > 0.0)) return false;
+    const Eigen::Map<const Eigen::Vector3d> b(block + matrix_entries_);
+    const double theta = with_angle_ ? block[matrix_entries_ + 3] : 0.0;
+    const Eigen::Vector3d w =
+        with_angle_ ? Eigen::Vector3d(norm_ * std::sin(theta), 0.0,
+                                      norm_ * std::cos(theta))
+                    : Eigen::Vector3d(0.0, 0.0, norm_);
+    const Eigen::Vector3d x = R.conjugate() * w;
+    const bool derivatives = jacobians != nullptr;
+    LatentReadingJacobian J;
+    Eigen::Map<Eigen::Vector3d> r(residuals);
+    r = LatentReadingResidual(raw_, sigma_, x, K, b, derivatives ? &J : nullptr);
+    if (!derivatives) return true;
+    if (jacobians[0] != nullptr) {
+      Eigen::Map<Eigen::Matrix<double, 3, 4, Eigen::RowMajor>> d_attitude(
+          jacobians[0]);
+      d_attitude = J.position * RotatedBackJacobian(R, w);
+    }
+    if (jacobians[1] != nullptr) {
+      const int size = parameter_block_sizes()[1];
+      Eigen::Map<Eigen::Matrix<double, 3, Eigen::Dynamic, Eigen::RowMajor>>
+          d_block(jacobians[1], 3, size);
+      d_block.setZero();
+      for (int e = 0; e < 9; ++e) {
+        if (layout_[e] >= 0) d_block.col(layout_[e]) += J.matrix.col(e);
+      }
+      d_block.middleCols<3>(matrix_entries_).diagonal().setConstant(J.bias);
+      if (with_angle_) {
+        const Eigen::Vector3d dw(norm_ * std::cos(theta), 0.0,
+                                 -norm_ * std::sin(theta));
+        d_block.col(matrix_entries_ + 3) =
+            J.position * (R.conjugate() * dw);
+      }
+    }
     return true;
   }
 
  private:
   const Eigen::Vector3d raw_;
-  const double field_norm_;
   const double sigma_;
-};
-
-/// Accelerometer: parameters attitude (4), K_a (9), b_a (3).
-class LatentGravityResidual {
- public:
-  LatentGravityResidual(const Eigen::Vector3d& raw, double gravity_norm,
-                        double sigma)
-      : raw_(raw), gravity_norm_(gravity_norm), sigma_(sigma) {}
-
-  template <typename T>
-  bool operator()(const T* attitude, const T* matrix, const T* bias,
-                  T* residual) const {
-    const Eigen::Matrix<T, 3, 1> g_w(T(0.0), T(0.0), T(gravity_norm_));
-    Eigen::Map<Eigen::Matrix<T, 3, 1>> r(residual);
-    r = (raw_.cast<T>() - PredictRawReading(attitude, matrix, bias, g_w)) /
-        T(sigma_);
-    return true;
-  }
-
- private:
-  const Eigen::Vector3d raw_;
-  const double gravity_norm_;
-  const double sigma_;
-};
-
-/// Both sensors of one sample: residuals (r_m, r_a), parameters attitude (4),
-/// K_m (9), b_m (3), K_a (9), b_a (3), theta (1).
-class LatentAttitudeResidual {
- public:
-  LatentAttitudeResidual(const Eigen::Vector3d& raw_mag,
-                         const Eigen::Vector3d& raw_acc, double field_norm,
-                         double gravity_norm, double mag_sigma,
-                         double acc_sigma)
-      : field_(raw_mag, field_norm, mag_sigma),
-        gravity_(raw_acc, gravity_norm, acc_sigma) {}
-
-  template <typename T>
-  bool operator()(const T* attitude, const T* mag_matrix, const T* mag_bias,
-                  const T* acc_matrix, const T* acc_bias, const T* angle,
-                  T* residual) const {
-    return field_(attitude, mag_matrix, mag_bias, angle, residual) &&
-           gravity_(attitude, acc_matrix, acc_bias, residual + 3);
-  }
-
-  static ceres::CostFunction* Create(const Eigen::Vector3d& raw_mag,
-                                     const Eigen::Vector3d& raw_acc,
-                                     double field_norm, double gravity_norm,
-                                     double mag_sigma, double acc_sigma) {
-    return new ceres::AutoDiffCostFunction<LatentAttitudeResidual, 6, 4, 9, 3,
-                                           9, 3, 1>(new LatentAttitudeResidual(
-        raw_mag, raw_acc, field_norm, gravity_norm, mag_sigma, acc_sigma));
-  }
-
- private:
-  const LatentFieldResidual field_;
-  const LatentGravityResidual gravity_;
+  const std::array<int, 9> layout_;
+  const int matrix_entries_;
+  const bool with_angle_;
+  const double norm_;
 };
 
 }  // namespace fieldcal

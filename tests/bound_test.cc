@@ -1,6 +1,7 @@
 // The latent-attitude residual and the Cramer-Rao bound: derivatives,
 // scaling laws, invariances, an independent full-information inverse, and
 // the degenerate cases.
+#include <array>
 #include <cmath>
 #include <random>
 #include <string>
@@ -19,7 +20,7 @@
 namespace fieldcal {
 namespace {
 
-constexpr double kGradientTolerance = 1e-7;  // autodiff vs central differences
+constexpr double kGradientTolerance = 1e-7;  // analytic vs Ridders
 constexpr double kNoiseFreeTolerance = 1e-12;  // residuals, attitudes
 constexpr double kExactTolerance = 1e-9;       // identities, relative
 constexpr double kNumericTolerance = 1e-5;     // against numeric derivatives
@@ -49,55 +50,73 @@ Uncertainty Bound(const Calibration& truth,
   return bound.ok() ? *bound : Uncertainty();
 }
 
-TEST(LatentAttitudeResidual, GradientMatchesNumericDifferences) {
+// The analytic Jacobians of one reading's cost against Ridders' differences,
+// for each matrix form's layout, with the angle (magnetometer) and without.
+class LatentReadingCostGradient : public ::testing::TestWithParam<MatrixForm> {
+};
+
+TEST_P(LatentReadingCostGradient, MatchesNumericDifferences) {
+  const MatrixForm form = GetParam();
   const Calibration truth = DefaultTruth(1.0, 1.0, 0.9);
   std::mt19937_64 rng(3);
   std::normal_distribution<double> normal;
   Eigen::Quaterniond q(normal(rng), normal(rng), normal(rng), normal(rng));
   q.normalize();
-  const Eigen::Vector3d raw_mag(0.4, -0.7, 0.9), raw_acc(-0.2, 0.3, 1.1);
-  std::unique_ptr<ceres::CostFunction> cost(
-      LatentAttitudeResidual::Create(raw_mag, raw_acc, 1.3, 0.8, 0.02, 0.03));
-  const Eigen::Matrix<double, 3, 3, Eigen::RowMajor> K_m = truth.mag.K;
-  const Eigen::Matrix<double, 3, 3, Eigen::RowMajor> K_a = truth.acc.K;
-  const double angle = truth.angle_rad;
-  const double* parameters[] = {q.coeffs().data(),  K_m.data(),
-                                truth.mag.b.data(), K_a.data(),
-                                truth.acc.b.data(), &angle};
-  ceres::EigenQuaternionManifold quaternion;
-  const std::vector<const ceres::Manifold*> manifolds = {
-      &quaternion, nullptr, nullptr, nullptr, nullptr, nullptr};
-  ceres::NumericDiffOptions numeric;
-  numeric.ridders_relative_initial_step_size = 1e-3;
-  ceres::GradientChecker checker(cost.get(), &manifolds, numeric);
-  ceres::GradientChecker::ProbeResults results;
-  checker.Probe(parameters, kGradientTolerance, &results);
-  ASSERT_TRUE(results.return_value);
-  // Entry by entry relative to the block's scale: entries that are zero in
-  // exact arithmetic differ in rounding only, which the checker's own
-  // entry-relative test counts as bad.
-  for (size_t b = 0; b < results.local_jacobians.size(); ++b) {
-    const ceres::Matrix& numeric = results.local_numeric_jacobians[b];
-    EXPECT_LT((results.local_jacobians[b] - numeric).cwiseAbs().maxCoeff(),
-              kGradientTolerance * numeric.cwiseAbs().maxCoeff())
-        << "block " << b << "\n"
-        << results.error_log;
+  std::array<int, 9> layout;
+  for (int e = 0; e < 9; ++e) layout[e] = EntryParameter(form, e / 3, e % 3);
+  const int entries = FreeEntries(form);
+  for (const bool with_angle : {true, false}) {
+    // A matrix of the form near the truth's (entries of the magnetometer's
+    // full matrix where the form has them), its bias and the angle.
+    std::vector<double> block(entries + 4);
+    for (int e = 8; e >= 0; --e) {
+      if (layout[e] >= 0) block[layout[e]] = truth.mag.K(e / 3, e % 3);
+    }
+    for (int k = 0; k < 3; ++k) block[entries + k] = truth.mag.b[k];
+    block[entries + 3] = truth.angle_rad;
+    const LatentReadingCost cost(Eigen::Vector3d(0.4, -0.7, 0.9), 0.02, layout,
+                                 entries, with_angle, 1.3);
+    const double* parameters[] = {q.coeffs().data(), block.data()};
+    ceres::EigenQuaternionManifold quaternion;
+    const std::vector<const ceres::Manifold*> manifolds = {&quaternion,
+                                                           nullptr};
+    ceres::NumericDiffOptions numeric;
+    numeric.ridders_relative_initial_step_size = 1e-3;
+    ceres::GradientChecker checker(&cost, &manifolds, numeric);
+    ceres::GradientChecker::ProbeResults results;
+    checker.Probe(parameters, kGradientTolerance, &results);
+    ASSERT_TRUE(results.return_value);
+    // Entry by entry relative to the block's scale: entries that are zero
+    // in exact arithmetic differ in rounding only, which the checker's own
+    // entry-relative test counts as bad.
+    for (size_t b = 0; b < results.local_jacobians.size(); ++b) {
+      const ceres::Matrix& numeric = results.local_numeric_jacobians[b];
+      EXPECT_LT((results.local_jacobians[b] - numeric).cwiseAbs().maxCoeff(),
+                kGradientTolerance * numeric.cwiseAbs().maxCoeff())
+          << "block " << b << (with_angle ? " with" : " without")
+          << " the angle\n"
+          << results.error_log;
+    }
   }
 }
 
-TEST(LatentAttitudeResidual, VanishesOnNoiseFreeReadings) {
+INSTANTIATE_TEST_SUITE_P(Forms, LatentReadingCostGradient,
+                         ::testing::Values(MatrixForm::kFull,
+                                           MatrixForm::kUpper,
+                                           MatrixForm::kSymmetric,
+                                           MatrixForm::kDiagonal,
+                                           MatrixForm::kSphere));
+
+TEST(LatentReadingResidual, VanishesOnNoiseFreeReadings) {
   const Simulation sim = NoiseFree(20, 4);
   const Calibration& c = sim.truth;
-  const Eigen::Matrix<double, 3, 3, Eigen::RowMajor> K_m = c.mag.K;
-  const Eigen::Matrix<double, 3, 3, Eigen::RowMajor> K_a = c.acc.K;
   for (int i = 0; i < sim.mag.cols(); ++i) {
-    const LatentAttitudeResidual residual(sim.mag.col(i), sim.acc.col(i),
-                                          c.field_norm, c.gravity_norm, kSigma,
-                                          kSigma);
+    const Eigen::Quaterniond R_t = sim.attitude[i].conjugate();
     Eigen::Matrix<double, 6, 1> r;
-    ASSERT_TRUE(residual(sim.attitude[i].coeffs().data(), K_m.data(),
-                         c.mag.b.data(), K_a.data(), c.acc.b.data(),
-                         &c.angle_rad, r.data()));
+    r << LatentReadingResidual(sim.mag.col(i), kSigma, R_t * WorldField(c),
+                               c.mag.K, c.mag.b, nullptr),
+        LatentReadingResidual(sim.acc.col(i), kSigma, R_t * WorldGravity(c),
+                              c.acc.K, c.acc.b, nullptr);
     EXPECT_LT(r.cwiseAbs().maxCoeff() * kSigma, kNoiseFreeTolerance)
         << "sample " << i << ": " << r.transpose();
   }
@@ -214,11 +233,6 @@ Eigen::VectorXd StackedResiduals(const Calibration& like,
   CalibrationBlocks blocks = CalibrationBlocks::FromCalibration(like);
   blocks.Unpack(x.tail(blocks.NumFree()));
   const Calibration c = blocks.ToCalibration(like);
-  const Eigen::Matrix<double, 3, 3, Eigen::RowMajor> K_m = c.mag.K;
-  const Eigen::Matrix<double, 3, 3, Eigen::RowMajor> K_a = c.acc.K;
-  const LatentAttitudeResidual residual(Eigen::Vector3d::Zero(),
-                                        Eigen::Vector3d::Zero(), c.field_norm,
-                                        c.gravity_norm, kSigma, kSigma);
   Eigen::VectorXd r(6 * n);
   for (int i = 0; i < n; ++i) {
     const Eigen::Vector3d delta = x.segment<3>(3 * i);
@@ -227,8 +241,13 @@ Eigen::VectorXd StackedResiduals(const Calibration& like,
                                            delta.norm(), delta.normalized())) *
                                            at[i]
                                      : at[i];
-    residual(q.coeffs().data(), K_m.data(), c.mag.b.data(), K_a.data(),
-             c.acc.b.data(), &c.angle_rad, r.data() + 6 * i);
+    const Eigen::Vector3d zero = Eigen::Vector3d::Zero();
+    r.segment<3>(6 * i) =
+        LatentReadingResidual(zero, kSigma, q.conjugate() * WorldField(c),
+                              c.mag.K, c.mag.b, nullptr);
+    r.segment<3>(6 * i + 3) =
+        LatentReadingResidual(zero, kSigma, q.conjugate() * WorldGravity(c),
+                              c.acc.K, c.acc.b, nullptr);
   }
   return r;
 }
