@@ -82,28 +82,31 @@ inline Eigen::Matrix<double, 3, 4, Eigen::RowMajor> RotatedBackJacobian(
   return J;
 }
 
-/// One reading's latent residual for Ceres, over two parameter blocks: the
-/// attitude (4, x y z w) and the sensor block, which holds the matrix's free
-/// entries, then the bias (3), then for the magnetometer the angle theta
-/// (1). layout[3 j + k] is the index in the block of K_jk, or -1 where K_jk
-/// is held at zero; entries may share an index (a symmetric matrix's
-/// mirrored pairs, a sphere's diagonal).
+/// What the residuals of one sensor's readings share. The sensor's block
+/// holds the matrix's free entries, then the bias (3), then for the
+/// magnetometer the angle theta (1). layout[3 j + k] is the index in the
+/// block of K_jk, or -1 where K_jk is held at zero; entries may share an
+/// index (a symmetric matrix's mirrored pairs, a sphere's diagonal).
+struct LatentSensor {
+  std::array<int, 9> layout;
+  int matrix_entries = 9;
+  /// The magnetometer: world vector H (sin theta, 0, cos theta), norm = H;
+  /// otherwise the accelerometer: (0, 0, G), norm = G.
+  bool with_angle = false;
+  double norm = 1.0;
+  double sigma = 1.0;  ///< raw units; may change between evaluations
+
+  int BlockSize() const { return matrix_entries + 3 + (with_angle ? 1 : 0); }
+};
+
+/// One reading's latent residual for Ceres, over the attitude (4, x y z w)
+/// and its sensor's block.
 class LatentReadingCost final : public ceres::CostFunction {
  public:
-  /// with_angle: the magnetometer (world vector H (sin theta, 0, cos theta),
-  /// norm = H); otherwise the accelerometer ((0, 0, G), norm = G).
-  LatentReadingCost(const Eigen::Vector3d& raw, double sigma,
-                    const std::array<int, 9>& layout, int matrix_entries,
-                    bool with_angle, double norm)
-      : raw_(raw),
-        sigma_(sigma),
-        layout_(layout),
-        matrix_entries_(matrix_entries),
-        with_angle_(with_angle),
-        norm_(norm) {
+  LatentReadingCost(const LatentSensor* sensor, const Eigen::Vector3d& raw)
+      : sensor_(*sensor), raw_(raw) {
     set_num_residuals(3);
-    mutable_parameter_block_sizes()->assign(
-        {4, matrix_entries + 3 + (with_angle ? 1 : 0)});
+    mutable_parameter_block_sizes()->assign({4, sensor->BlockSize()});
   }
 
   bool Evaluate(double const* const* parameters, double* residuals,
@@ -112,20 +115,21 @@ class LatentReadingCost final : public ceres::CostFunction {
     const double* block = parameters[1];
     Eigen::Matrix3d K = Eigen::Matrix3d::Zero();
     for (int e = 0; e < 9; ++e) {
-      if (layout_[e] >= 0) K(e / 3, e % 3) = block[layout_[e]];
+      if (sensor_.layout[e] >= 0) K(e / 3, e % 3) = block[sensor_.layout[e]];
     }
     if (!(std::abs(K.determinant()) > 0.0)) return false;
-    const Eigen::Map<const Eigen::Vector3d> b(block + matrix_entries_);
-    const double theta = with_angle_ ? block[matrix_entries_ + 3] : 0.0;
+    const int entries = sensor_.matrix_entries;
+    const Eigen::Map<const Eigen::Vector3d> b(block + entries);
+    const double theta = sensor_.with_angle ? block[entries + 3] : 0.0;
     const Eigen::Vector3d w =
-        with_angle_ ? Eigen::Vector3d(norm_ * std::sin(theta), 0.0,
-                                      norm_ * std::cos(theta))
-                    : Eigen::Vector3d(0.0, 0.0, norm_);
-    const Eigen::Vector3d x = R.conjugate() * w;
+        sensor_.with_angle ? Eigen::Vector3d(sensor_.norm * std::sin(theta),
+                                             0.0, sensor_.norm * std::cos(theta))
+                           : Eigen::Vector3d(0.0, 0.0, sensor_.norm);
     const bool derivatives = jacobians != nullptr;
     LatentReadingJacobian J;
     Eigen::Map<Eigen::Vector3d> r(residuals);
-    r = LatentReadingResidual(raw_, sigma_, x, K, b, derivatives ? &J : nullptr);
+    r = LatentReadingResidual(raw_, sensor_.sigma, R.conjugate() * w, K, b,
+                              derivatives ? &J : nullptr);
     if (!derivatives) return true;
     if (jacobians[0] != nullptr) {
       Eigen::Map<Eigen::Matrix<double, 3, 4, Eigen::RowMajor>> d_attitude(
@@ -133,31 +137,27 @@ class LatentReadingCost final : public ceres::CostFunction {
       d_attitude = J.position * RotatedBackJacobian(R, w);
     }
     if (jacobians[1] != nullptr) {
-      const int size = parameter_block_sizes()[1];
       Eigen::Map<Eigen::Matrix<double, 3, Eigen::Dynamic, Eigen::RowMajor>>
-          d_block(jacobians[1], 3, size);
+          d_block(jacobians[1], 3, sensor_.BlockSize());
       d_block.setZero();
       for (int e = 0; e < 9; ++e) {
-        if (layout_[e] >= 0) d_block.col(layout_[e]) += J.matrix.col(e);
+        if (sensor_.layout[e] >= 0) {
+          d_block.col(sensor_.layout[e]) += J.matrix.col(e);
+        }
       }
-      d_block.middleCols<3>(matrix_entries_).diagonal().setConstant(J.bias);
-      if (with_angle_) {
-        const Eigen::Vector3d dw(norm_ * std::cos(theta), 0.0,
-                                 -norm_ * std::sin(theta));
-        d_block.col(matrix_entries_ + 3) =
-            J.position * (R.conjugate() * dw);
+      d_block.middleCols<3>(entries).diagonal().setConstant(J.bias);
+      if (sensor_.with_angle) {
+        const Eigen::Vector3d dw(sensor_.norm * std::cos(theta), 0.0,
+                                 -sensor_.norm * std::sin(theta));
+        d_block.col(entries + 3) = J.position * (R.conjugate() * dw);
       }
     }
     return true;
   }
 
  private:
+  const LatentSensor& sensor_;  // not owned; outlives the cost
   const Eigen::Vector3d raw_;
-  const double sigma_;
-  const std::array<int, 9> layout_;
-  const int matrix_entries_;
-  const bool with_angle_;
-  const double norm_;
 };
 
 }  // namespace fieldcal

@@ -50,8 +50,9 @@ Uncertainty Bound(const Calibration& truth,
   return bound.ok() ? *bound : Uncertainty();
 }
 
-// The analytic Jacobians of one reading's cost against Ridders' differences,
-// for each matrix form's layout, with the angle (magnetometer) and without.
+// The analytic Jacobians of a reading's cost against Ridders' differences,
+// for each matrix form's layout: a magnetometer reading (with the angle) and
+// an accelerometer reading.
 class LatentReadingCostGradient : public ::testing::TestWithParam<MatrixForm> {
 };
 
@@ -62,20 +63,25 @@ TEST_P(LatentReadingCostGradient, MatchesNumericDifferences) {
   std::normal_distribution<double> normal;
   Eigen::Quaterniond q(normal(rng), normal(rng), normal(rng), normal(rng));
   q.normalize();
-  std::array<int, 9> layout;
-  for (int e = 0; e < 9; ++e) layout[e] = EntryParameter(form, e / 3, e % 3);
-  const int entries = FreeEntries(form);
   for (const bool with_angle : {true, false}) {
-    // A matrix of the form near the truth's (entries of the magnetometer's
-    // full matrix where the form has them), its bias and the angle.
-    std::vector<double> block(entries + 4);
-    for (int e = 8; e >= 0; --e) {
-      if (layout[e] >= 0) block[layout[e]] = truth.mag.K(e / 3, e % 3);
+    LatentSensor sensor;
+    for (int e = 0; e < 9; ++e) {
+      sensor.layout[e] = EntryParameter(form, e / 3, e % 3);
     }
-    for (int k = 0; k < 3; ++k) block[entries + k] = truth.mag.b[k];
-    block[entries + 3] = truth.angle_rad;
-    const LatentReadingCost cost(Eigen::Vector3d(0.4, -0.7, 0.9), 0.02, layout,
-                                 entries, with_angle, 1.3);
+    sensor.matrix_entries = FreeEntries(form);
+    sensor.with_angle = with_angle;
+    sensor.norm = with_angle ? 1.3 : 0.8;
+    sensor.sigma = with_angle ? 0.02 : 0.03;
+    // A block of the form near the truth's magnetometer (entries of its
+    // full matrix where the form has them), its bias, the angle.
+    std::vector<double> block(sensor.BlockSize());
+    for (int e = 8; e >= 0; --e) {
+      const int k = sensor.layout[e];
+      if (k >= 0) block[k] = truth.mag.K(e / 3, e % 3);
+    }
+    for (int k = 0; k < 3; ++k) block[sensor.matrix_entries + k] = truth.mag.b[k];
+    if (with_angle) block.back() = truth.angle_rad;
+    const LatentReadingCost cost(&sensor, Eigen::Vector3d(0.4, -0.7, 0.9));
     const double* parameters[] = {q.coeffs().data(), block.data()};
     ceres::EigenQuaternionManifold quaternion;
     const std::vector<const ceres::Manifold*> manifolds = {&quaternion,
