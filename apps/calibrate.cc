@@ -43,7 +43,8 @@ DEFINE_double(acc_noise, -1.0, "Accelerometer noise stddev per axis, raw "
               "units (calibrate: unset = estimated; simulate: unset = 0.01)");
 DEFINE_string(rejected_output, "", "CSV file listing the samples the robust "
               "loss treated as outliers");
-DEFINE_int32(num_threads, 0, "Threads (0: all cores); the ml stage runs on one");
+DEFINE_int32(num_threads, 0,
+             "Threads (0: all cores); the ml solve itself runs on one");
 DECLARE_string(input);
 
 namespace fieldcal::apps {
@@ -85,6 +86,7 @@ MlOptions MlOptionsFrom(const JointOptions& joint) {
   ml.acc_noise = joint.acc_noise;
   ml.mag_used = joint.mag_used;
   ml.acc_used = joint.acc_used;
+  ml.num_threads = joint.num_threads;
   return ml;
 }
 

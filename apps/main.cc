@@ -11,6 +11,7 @@
 #include <glog/logging.h>
 
 #include "apps/commands.h"
+#include "apps/memory.h"
 #include "apps/sample_selection.h"
 
 DEFINE_string(input, "", "Delimited text file with the magnetometer (and, "
@@ -168,6 +169,7 @@ void PrintSubcommandHelp(const Subcommand& s) {
 }  // namespace fieldcal::apps
 
 int main(int argc, char** argv) {
+  fieldcal::apps::RetainFreedMemory();
   using fieldcal::apps::Subcommands;
   if (argc < 2 || std::strcmp(argv[1], "--help") == 0 ||
       std::strcmp(argv[1], "-h") == 0 || std::strcmp(argv[1], "help") == 0) {

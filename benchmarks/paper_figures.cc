@@ -41,7 +41,7 @@ DEFINE_int32(sweep_runs, 100, "Figure 3: most runs per sample count");
 DEFINE_int32(sweep_sample_budget, 1000000,
              "Figure 3: runs per sample count "
              "N at most this / N (but at least 20)");
-DEFINE_int32(sweep_ml_max, 10000,
+DEFINE_int32(sweep_ml_max, 100000,
              "Figure 3: largest sample count the "
              "latent ML is run at (it is the slowest)");
 DEFINE_bool(known_noise, true,

@@ -17,6 +17,7 @@
 
 #include "apps/io/atomic_file.h"
 #include "apps/io/recording.h"
+#include "apps/memory.h"
 #include "estimator/bound.h"
 #include "estimator/joint.h"
 #include "estimator/joint_cost.h"
@@ -31,7 +32,7 @@ constexpr int kSmallestCount = 100;
 constexpr int kLargestCount = 1000000;
 // The latent ML keeps one attitude block per sample; at 10^6 samples one
 // solve takes minutes and gigabytes, so it stops at 10^5.
-constexpr int kLargestMlCount = 100000;
+constexpr int kLargestMlCount = 1000000;
 
 // The seed paper's simulation at n samples, made once per n.
 const Simulation& SimulationOf(int n) {
@@ -201,18 +202,20 @@ void BM_Bound(benchmark::State& state) {
   SetItems(state);
 }
 
-// From the joint solution, known noise, with its covariance (the bound at
-// the estimate); one thread, as CalibrateMl always runs.
+// From the joint solution, known noise, with its covariance and bias
+// correction; the threads are those of the work outside the solve, which
+// runs on one (MlOptions::num_threads).
 void BM_Ml(benchmark::State& state) {
   const Simulation& sim = SimulationOf(state.range(0));
   const Calibration initial =
       CalibrateJoint(sim.mag, sim.acc, TwoStepOf(state.range(0)),
-                     KnownNoise(sim, 1))
+                     KnownNoise(sim, 2))
           .value()
           .calibration;
   MlOptions options;
   options.mag_noise = sim.mag_noise;
   options.acc_noise = sim.acc_noise;
+  options.num_threads = state.range(1);
   for (auto _ : state) {
     StatusOr<MlResult> result = CalibrateMl(sim.mag, sim.acc, initial, options);
     CHECK(result.ok()) << result.status().message();
@@ -258,10 +261,19 @@ BENCHMARK(BM_Bound)->Apply([](auto* b) {
   SampleCounts(b, kLargestCount, false);
 });
 BENCHMARK(BM_Ml)->Apply([](auto* b) {
-  SampleCounts(b, kLargestMlCount, false);
+  SampleCounts(b, kLargestMlCount, true);
 });
 
 }  // namespace
 }  // namespace fieldcal
 
-BENCHMARK_MAIN();
+// The tool's allocator policy (apps/memory.h), so that the large sizes are
+// timed as the tool runs them.
+int main(int argc, char** argv) {
+  fieldcal::apps::RetainFreedMemory();
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}

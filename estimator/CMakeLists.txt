@@ -12,6 +12,7 @@ add_library(fieldcal_estimator
   models.cc
   ml.cc
   montecarlo.cc
+  parallel.cc
   parameters.cc
   robust.cc
   sample_ranges.cc

@@ -1,5 +1,6 @@
 #include "estimator/bound.h"
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <numeric>
@@ -9,6 +10,7 @@
 #include <Eigen/Eigenvalues>
 #include <Eigen/QR>
 
+#include "estimator/parallel.h"
 #include "estimator/parameters.h"
 #include "estimator/simulate.h"
 #include "residuals/latent_attitude.h"
@@ -25,6 +27,8 @@ constexpr double kAttitudeRankTolerance = 1e-8;
 // Poses whose rows are buffered before one matrix product adds them to the
 // information.
 constexpr int kPosesPerFlush = 256;
+// Poses per unit of work on a thread (ComputeLatentInformation).
+constexpr int kPosesPerChunk = 16384;
 
 // Rows (r_m, r_a); columns delta, then the free parameters.
 using PoseJacobian = Eigen::Matrix<double, kResiduals, Eigen::Dynamic, 0,
@@ -127,6 +131,123 @@ Eigen::Matrix3d TriadFrame(const Eigen::Vector3d& primary,
   return frame;
 }
 
+// The information of the poses in a range (ComputeLatentInformation).
+class PoseInformation {
+ public:
+  PoseInformation(const Calibration& calibration,
+                  const std::vector<Eigen::Quaterniond>& attitudes,
+                  const PoseCounts& counts, double mag_noise, double acc_noise)
+      : latent_(calibration, mag_noise, acc_noise),
+        attitudes_(attitudes),
+        counts_(counts),
+        mag_noise_(mag_noise),
+        acc_noise_(acc_noise),
+        mag_inverse_(calibration.mag.K.inverse()),
+        acc_inverse_(calibration.acc.K.inverse()),
+        h_w_(WorldField(calibration)),
+        g_w_(WorldGravity(calibration)) {}
+
+  LatentInformation Zero() const {
+    const int num_free = latent_.num_free();
+    LatentInformation information;
+    information.mag_reduced = Eigen::MatrixXd::Zero(num_free, num_free);
+    information.acc_reduced = Eigen::MatrixXd::Zero(num_free, num_free);
+    information.attitude_bias = Eigen::VectorXd::Zero(num_free);
+    return information;
+  }
+
+  // The information of poses [begin, end) into *out (reduced left unset).
+  Status Add(int begin, int end, LatentInformation* out) const {
+    *out = Zero();
+    const int num_free = latent_.num_free();
+    Eigen::MatrixXd mag_rows(3 * kPosesPerFlush, num_free);
+    Eigen::MatrixXd acc_rows(3 * kPosesPerFlush, num_free);
+    int filled = 0;
+    const auto flush = [&]() {
+      const int rows = 3 * filled;
+      out->mag_reduced.noalias() +=
+          mag_rows.topRows(rows).transpose() * mag_rows.topRows(rows);
+      out->acc_reduced.noalias() +=
+          acc_rows.topRows(rows).transpose() * acc_rows.topRows(rows);
+      filled = 0;
+    };
+    PoseJacobian J;
+    for (int p = begin; p < end; ++p) {
+      const int n_m = counts_.mag[p], n_a = counts_.acc[p];
+      if (n_m == 0 && n_a == 0) continue;
+      if (!attitudes_[p].coeffs().allFinite()) {
+        return InvalidInput("attitude " + std::to_string(p) +
+                            " is not finite");
+      }
+      // The readings at one attitude all have the same Jacobian (the
+      // readings do not enter it): n of them weigh sqrt(n) times one.
+      latent_.Evaluate(attitudes_[p], &J);
+      J.topRows<3>() *= std::sqrt(static_cast<double>(n_m));
+      J.bottomRows<3>() *= std::sqrt(static_cast<double>(n_a));
+      Eigen::ColPivHouseholderQR<Eigen::Matrix<double, kResiduals, kTangent>>
+          qr(J.leftCols<kTangent>());
+      qr.setThreshold(kAttitudeRankTolerance);
+      const int rank = n_m > 0 && n_a > 0 ? kTangent : kTangent - 1;
+      if (qr.rank() < rank) {
+        return Degenerate("attitude " + std::to_string(p) +
+                          " is not determined: the field is parallel to "
+                          "gravity, so the rotation about it is unobservable");
+      }
+      // Orthonormal basis of the determined attitude directions' columns.
+      const Eigen::Matrix<double, kResiduals, Eigen::Dynamic, 0, kResiduals,
+                          kTangent>
+          Q = (qr.householderQ() *
+               Eigen::Matrix<double, kResiduals, kTangent>::Identity())
+                  .leftCols(rank);
+      const FreeJacobian J_c = J.rightCols(num_free);
+      // The calibration Jacobian with the attitude eliminated:
+      // (1 - Q Q^T) J_c.
+      const FreeJacobian E = J_c - Q * (Q.transpose() * J_c);
+      // The second-order bias of eliminating the attitude (see bound.h):
+      // S = E[delta delta^T] = (J_q^T J_q)^+, whose null direction, for a
+      // pose seen by one sensor, is that sensor's world vector n;
+      // q = the residuals' curvature in delta contracted with S, where
+      // Exp(-delta) w = w - delta x w + (delta (delta . w) - w |delta|^2) / 2.
+      const Eigen::Matrix3d JqTJq =
+          J.leftCols<kTangent>().transpose() * J.leftCols<kTangent>();
+      Eigen::Matrix3d S;
+      if (rank == kTangent) {
+        S = JqTJq.inverse();
+      } else {
+        const Eigen::Vector3d n = (n_m > 0 ? h_w_ : g_w_).normalized();
+        S = (JqTJq + n * n.transpose()).inverse() - n * n.transpose();
+      }
+      const Eigen::Matrix3d R_t = attitudes_[p].toRotationMatrix().transpose();
+      Eigen::Matrix<double, kResiduals, 1> q;
+      q.head<3>() = std::sqrt(double(n_m)) / mag_noise_ * mag_inverse_ * R_t *
+                    (S * h_w_ - S.trace() * h_w_);
+      q.tail<3>() = std::sqrt(double(n_a)) / acc_noise_ * acc_inverse_ * R_t *
+                    (S * g_w_ - S.trace() * g_w_);
+      out->attitude_bias.noalias() += 0.5 * E.transpose() * q;
+      mag_rows.middleRows<3>(3 * filled) = E.topRows<3>();
+      acc_rows.middleRows<3>(3 * filled) = E.bottomRows<3>();
+      // The pose's determined attitude parameters, split by the rows'
+      // leverage.
+      out->mag_attitude_share += Q.topRows<3>().squaredNorm();
+      out->acc_attitude_share += Q.bottomRows<3>().squaredNorm();
+      if (++filled == kPosesPerFlush) flush();
+    }
+    flush();
+    return Status::Ok();
+  }
+
+ private:
+  const LatentJacobian latent_;
+  const std::vector<Eigen::Quaterniond>& attitudes_;
+  const PoseCounts& counts_;
+  const double mag_noise_;
+  const double acc_noise_;
+  const Eigen::Matrix3d mag_inverse_;
+  const Eigen::Matrix3d acc_inverse_;
+  const Eigen::Vector3d h_w_;
+  const Eigen::Vector3d g_w_;
+};
+
 StatusOr<Uncertainty> BoundInGauge(
     const Calibration& truth, const std::vector<Eigen::Quaterniond>& attitudes,
     const std::vector<int>* pose, double mag_noise, double acc_noise,
@@ -152,7 +273,7 @@ StatusOr<Uncertainty> BoundInGauge(
   StatusOr<LatentInformation> information = ComputeLatentInformation(
       in_gauge,
       frame ? attitudes : MoveAttitudes(attitudes, GaugeRotation(truth, gauge)),
-      *counts, mag_noise, acc_noise);
+      *counts, mag_noise, acc_noise, /*num_threads=*/1);
   if (!information.ok()) return information.status();
   return InvertInformation(information->reduced, in_gauge);
 }
@@ -194,7 +315,7 @@ StatusOr<PoseCounts> CountPoses(int num_attitudes,
 StatusOr<LatentInformation> ComputeLatentInformation(
     const Calibration& calibration,
     const std::vector<Eigen::Quaterniond>& attitudes, const PoseCounts& counts,
-    double mag_noise, double acc_noise) {
+    double mag_noise, double acc_noise, int num_threads) {
   if (!(mag_noise > 0.0) || !(acc_noise > 0.0) || !std::isfinite(mag_noise) ||
       !std::isfinite(acc_noise)) {
     return InvalidInput("the noise levels must be positive and finite");
@@ -202,88 +323,27 @@ StatusOr<LatentInformation> ComputeLatentInformation(
   const int num_poses = static_cast<int>(attitudes.size());
   CHECK_EQ(counts.mag.size(), attitudes.size());
   CHECK_EQ(counts.acc.size(), attitudes.size());
-  const LatentJacobian latent(calibration, mag_noise, acc_noise);
-  const int num_free = latent.num_free();
-  Eigen::MatrixXd mag_rows(3 * kPosesPerFlush, num_free);
-  Eigen::MatrixXd acc_rows(3 * kPosesPerFlush, num_free);
-  LatentInformation information;
-  information.attitude_bias = Eigen::VectorXd::Zero(num_free);
-  const Eigen::Matrix3d mag_inverse = calibration.mag.K.inverse();
-  const Eigen::Matrix3d acc_inverse = calibration.acc.K.inverse();
-  const Eigen::Vector3d h_w = WorldField(calibration);
-  const Eigen::Vector3d g_w = WorldGravity(calibration);
-  information.mag_reduced = Eigen::MatrixXd::Zero(num_free, num_free);
-  information.acc_reduced = Eigen::MatrixXd::Zero(num_free, num_free);
-  int filled = 0;
-  const auto flush = [&]() {
-    const int rows = 3 * filled;
-    information.mag_reduced.noalias() +=
-        mag_rows.topRows(rows).transpose() * mag_rows.topRows(rows);
-    information.acc_reduced.noalias() +=
-        acc_rows.topRows(rows).transpose() * acc_rows.topRows(rows);
-    filled = 0;
-  };
-  PoseJacobian J;
-  for (int p = 0; p < num_poses; ++p) {
-    const int n_m = counts.mag[p], n_a = counts.acc[p];
-    if (n_m == 0 && n_a == 0) continue;
-    if (!attitudes[p].coeffs().allFinite()) {
-      return InvalidInput("attitude " + std::to_string(p) +
-                          " is not finite");
-    }
-    // The readings at one attitude all have the same Jacobian (the readings
-    // do not enter it): n of them weigh sqrt(n) times one.
-    latent.Evaluate(attitudes[p], &J);
-    J.topRows<3>() *= std::sqrt(static_cast<double>(n_m));
-    J.bottomRows<3>() *= std::sqrt(static_cast<double>(n_a));
-    Eigen::ColPivHouseholderQR<Eigen::Matrix<double, kResiduals, kTangent>> qr(
-        J.leftCols<kTangent>());
-    qr.setThreshold(kAttitudeRankTolerance);
-    const int rank = n_m > 0 && n_a > 0 ? kTangent : kTangent - 1;
-    if (qr.rank() < rank) {
-      return Degenerate("attitude " + std::to_string(p) +
-                        " is not determined: the field is parallel to "
-                        "gravity, so the rotation about it is unobservable");
-    }
-    // Orthonormal basis of the determined attitude directions' columns.
-    const Eigen::Matrix<double, kResiduals, Eigen::Dynamic, 0, kResiduals,
-                        kTangent>
-        Q = (qr.householderQ() *
-             Eigen::Matrix<double, kResiduals, kTangent>::Identity())
-                .leftCols(rank);
-    const FreeJacobian J_c = J.rightCols(num_free);
-    // The calibration Jacobian with the attitude eliminated: (1 - Q Q^T) J_c.
-    const FreeJacobian E = J_c - Q * (Q.transpose() * J_c);
-    // The second-order bias of eliminating the attitude (see bound.h):
-    // S = E[delta delta^T] = (J_q^T J_q)^+, whose null direction, for a
-    // pose seen by one sensor, is that sensor's world vector n;
-    // q = the residuals' curvature in delta contracted with S, where
-    // Exp(-delta) w = w - delta x w + (delta (delta . w) - w |delta|^2) / 2.
-    const Eigen::Matrix3d JqTJq = J.leftCols<kTangent>().transpose() *
-                                  J.leftCols<kTangent>();
-    Eigen::Matrix3d S;
-    if (rank == kTangent) {
-      S = JqTJq.inverse();
-    } else {
-      const Eigen::Vector3d n = (n_m > 0 ? h_w : g_w).normalized();
-      S = (JqTJq + n * n.transpose()).inverse() - n * n.transpose();
-    }
-    const Eigen::Matrix3d R_t = attitudes[p].toRotationMatrix().transpose();
-    Eigen::Matrix<double, kResiduals, 1> q;
-    q.head<3>() = std::sqrt(double(n_m)) / mag_noise * mag_inverse * R_t *
-                  (S * h_w - S.trace() * h_w);
-    q.tail<3>() = std::sqrt(double(n_a)) / acc_noise * acc_inverse * R_t *
-                  (S * g_w - S.trace() * g_w);
-    information.attitude_bias.noalias() += 0.5 * E.transpose() * q;
-    mag_rows.middleRows<3>(3 * filled) = E.topRows<3>();
-    acc_rows.middleRows<3>(3 * filled) = E.bottomRows<3>();
-    // The pose's determined attitude parameters, split by the rows'
-    // leverage.
-    information.mag_attitude_share += Q.topRows<3>().squaredNorm();
-    information.acc_attitude_share += Q.bottomRows<3>().squaredNorm();
-    if (++filled == kPosesPerFlush) flush();
+  const PoseInformation poses(calibration, attitudes, counts, mag_noise,
+                              acc_noise);
+  // Fixed chunks, added up in their order: the same sums on any number of
+  // threads.
+  const int chunks = (num_poses + kPosesPerChunk - 1) / kPosesPerChunk;
+  std::vector<LatentInformation> partial(chunks);
+  std::vector<Status> status(chunks);
+  ParallelFor(chunks, num_threads, [&](int c) {
+    status[c] = poses.Add(c * kPosesPerChunk,
+                          std::min(num_poses, (c + 1) * kPosesPerChunk),
+                          &partial[c]);
+  });
+  LatentInformation information = poses.Zero();
+  for (int c = 0; c < chunks; ++c) {
+    if (!status[c].ok()) return status[c];
+    information.mag_reduced += partial[c].mag_reduced;
+    information.acc_reduced += partial[c].acc_reduced;
+    information.attitude_bias += partial[c].attitude_bias;
+    information.mag_attitude_share += partial[c].mag_attitude_share;
+    information.acc_attitude_share += partial[c].acc_attitude_share;
   }
-  flush();
   information.reduced = information.mag_reduced + information.acc_reduced;
   return information;
 }

@@ -108,11 +108,12 @@ StatusOr<PoseCounts> CountPoses(int num_attitudes,
 /// rotation about that sensor's vector, which no residual depends on: only
 /// its two determined directions are eliminated. InvalidInput for bad noise
 /// levels; Degenerate when an attitude seen by both sensors is not
-/// determined (field parallel to gravity).
+/// determined (field parallel to gravity). The same result on any number of
+/// threads.
 StatusOr<LatentInformation> ComputeLatentInformation(
     const Calibration& calibration,
     const std::vector<Eigen::Quaterniond>& attitudes, const PoseCounts& counts,
-    double mag_noise, double acc_noise);
+    double mag_noise, double acc_noise, int num_threads);
 
 /// The inverse of a reduced information of `calibration`'s free parameters,
 /// named. Goes through ComputeCovariance (a linear cost whose Jacobian is a

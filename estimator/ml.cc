@@ -13,6 +13,7 @@
 #include "estimator/bound.h"
 #include "estimator/joint_cost.h"
 #include "estimator/linear.h"
+#include "estimator/parallel.h"
 #include "estimator/parameters.h"
 #include "estimator/simulate.h"
 #include "residuals/latent_attitude.h"
@@ -37,6 +38,7 @@ constexpr double kLeaveOutScale = 2.0;
 // which matches gravity exactly, two reach the attitude's optimum for the
 // initial calibration to rounding at sigma 0.01.
 constexpr int kAttitudeSteps = 2;
+constexpr int kPosesPerChunk = 16384;  // poses per unit of work on a thread
 
 // One sensor's shared description for the latent residuals: its block is
 // the matrix's entries in their form (upper, symmetric or full), the bias,
@@ -160,6 +162,9 @@ class MlProblem {
     ceres::Problem::Options problem_options;
     problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
     problem_options.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+    // Each block is added once, with its size: Ceres' checks of that cost
+    // about a tenth of building the problem at 10^6 readings.
+    problem_options.disable_all_safety_checks = true;
     problem_ = std::make_unique<ceres::Problem>(problem_options);
     ordering_ = std::make_shared<ceres::ParameterBlockOrdering>();
     // Attitudes first in the elimination order: the reduced system is that
@@ -207,6 +212,11 @@ class MlProblem {
     // input must give the same file), and two threads gained the ML under
     // 5 % (benchmarks/RESULTS.md, Speed).
     solver_options.num_threads = 1;
+    // Levenberg-Marquardt damps by diag(J^T J) with or without Jacobi
+    // scaling, which only conditions the linear solve (Cholesky, insensitive
+    // to a diagonal scaling) and costs two passes over the Jacobian per
+    // iteration.
+    solver_options.jacobi_scaling = false;
     // The cost is half a chi-square of 6 N terms. Stopping at a relative
     // change of 1e-8 leaves the estimate a few thousandths of its stddev
     // from the optimum even at N = 10^6 (each step changed the cost by
@@ -280,12 +290,12 @@ class MlProblem {
     attitudes_ = TriadAttitudes(like_, mag_mean, acc_mean);
     const Eigen::Vector3d h_w = WorldField(like_), g_w = WorldGravity(like_);
     const Eigen::Matrix3d h_cross = CrossMatrix(h_w), g_cross = CrossMatrix(g_w);
-    for (int p = 0; p < num_poses; ++p) {
+    const auto refine = [&](int p) {
       if (mag_taken[p] == 0) {
         attitudes_[p] = Eigen::Quaterniond::Identity();
-        continue;
+        return;
       }
-      if (counts.mag[p] == 0 || counts.acc[p] == 0) continue;
+      if (counts.mag[p] == 0 || counts.acc[p] == 0) return;
       const double mag_weight = std::sqrt(double(counts.mag[p]));
       const double acc_weight = std::sqrt(double(counts.acc[p]));
       for (int step = 0; step < kAttitudeSteps; ++step) {
@@ -313,7 +323,14 @@ class MlProblem {
              attitudes_[p])
                 .normalized();
       }
-    }
+    };
+    const int chunks = (num_poses + kPosesPerChunk - 1) / kPosesPerChunk;
+    ParallelFor(chunks, options_.num_threads, [&](int c) {
+      for (int p = c * kPosesPerChunk;
+           p < std::min(num_poses, (c + 1) * kPosesPerChunk); ++p) {
+        refine(p);
+      }
+    });
   }
 
   const Samples3& mag_;
@@ -377,7 +394,8 @@ StatusOr<NoiseLevels> EstimateNoise(
     const std::vector<Eigen::Quaterniond>& attitudes, const NoiseLevels& noise,
     const MlOptions& options) {
   StatusOr<LatentInformation> information = ComputeLatentInformation(
-      calibration, attitudes, counts, noise.mag, noise.acc);
+      calibration, attitudes, counts, noise.mag, noise.acc,
+      options.num_threads);
   if (!information.ok()) return information.status();
   StatusOr<Uncertainty> uncertainty =
       InvertInformation(information->reduced, calibration);
@@ -550,7 +568,7 @@ StatusOr<MlResult> CalibrateMl(const Samples3& mag, const Samples3& acc,
     StatusOr<LatentInformation> information = ComputeLatentInformation(
         result.calibration, result.attitudes,
         CountReadings(num_poses, of_sample, use.mag, use.acc), noise.mag,
-        noise.acc);
+        noise.acc, options.num_threads);
     if (!information.ok()) return information.status();
     StatusOr<Uncertainty> uncertainty =
         InvertInformation(information->reduced, result.calibration);

@@ -50,6 +50,11 @@ struct MlOptions {
   double noise_tolerance = 1e-3;
   int max_iterations = 100;  ///< Levenberg-Marquardt iterations per solve
   bool compute_covariance = true;
+  /// Threads for the work on every pose outside the solve (the attitudes'
+  /// start, the noise estimates, the covariance and bias); the solve itself
+  /// runs on one (its result would otherwise change in the last digits from
+  /// run to run). The result is the same on any number.
+  int num_threads = 1;
   /// Subtract the estimate's first-order incidental-parameter bias
   /// (LatentInformation::attitude_bias), evaluated at the estimate. The
   /// attitudes stay those of the uncorrected estimate.

@@ -4,17 +4,15 @@
 
 #include <Eigen/Cholesky>
 #include <algorithm>
-#include <atomic>
 #include <chrono>
 #include <cmath>
-#include <mutex>
 #include <numeric>
 #include <optional>
-#include <thread>
 
 #include "estimator/bound.h"
 #include "estimator/linear.h"
 #include "estimator/ml.h"
+#include "estimator/parallel.h"
 #include "estimator/parameters.h"
 
 namespace fieldcal {
@@ -385,28 +383,6 @@ double TriadAttitudeErrorDeg(const Calibration& calibration,
     sum += angle * angle;
   }
   return kRadToDeg * std::sqrt(sum / n);
-}
-
-void ParallelFor(int count, int num_threads,
-                 const std::function<void(int)>& body,
-                 const std::function<void(int)>& after) {
-  std::atomic<int> next{0};
-  std::mutex mutex;
-  int done = 0;
-  const auto work = [&]() {
-    for (int i = next++; i < count; i = next++) {
-      body(i);
-      if (after) {
-        std::lock_guard<std::mutex> lock(mutex);
-        after(++done);
-      }
-    }
-  };
-  const int threads = std::clamp(num_threads, 1, std::max(1, count));
-  std::vector<std::thread> pool;
-  for (int t = 1; t < threads; ++t) pool.emplace_back(work);
-  work();
-  for (std::thread& thread : pool) thread.join();
 }
 
 MethodSummary Summarize(const std::vector<RunRecord>& runs, int method_index,

@@ -91,12 +91,6 @@ std::vector<Estimate> RunMethods(const Simulation& simulation,
 double TriadAttitudeErrorDeg(const Calibration& calibration,
                              const Simulation& simulation);
 
-/// Runs body(0), ..., body(count - 1) on num_threads threads (each index
-/// once; order unspecified). after(done) is called, serialised, after each.
-void ParallelFor(int count, int num_threads,
-                 const std::function<void(int)>& body,
-                 const std::function<void(int)>& after = nullptr);
-
 struct MonteCarloOptions {
   SimulationOptions simulation;  ///< the seed is replaced per run
   int runs = 100;

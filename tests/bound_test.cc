@@ -309,7 +309,7 @@ TEST(ComputeLatentInformation, SensorSharesAddUp) {
   StatusOr<LatentInformation> information =
       ComputeLatentInformation(sim.truth, sim.attitude,
                                *CountPoses(int(sim.attitude.size()), nullptr),
-                               0.02, 0.005);
+                               0.02, 0.005, 1);
   ASSERT_TRUE(information.ok()) << information.status().message();
   EXPECT_LT(
       RelativeDifference(information->mag_reduced + information->acc_reduced,
@@ -319,6 +319,21 @@ TEST(ComputeLatentInformation, SensorSharesAddUp) {
               3.0 * sim.attitude.size(), kExactTolerance * sim.attitude.size());
   // The quieter accelerometer takes the larger share of the attitudes.
   EXPECT_GT(information->acc_attitude_share, information->mag_attitude_share);
+}
+
+// Several chunks of poses on one thread and on three: the same sums, bit
+// for bit.
+TEST(ComputeLatentInformation, SameOnAnyNumberOfThreads) {
+  const Simulation sim = NoiseFree(40000, 16);
+  const PoseCounts counts = *CountPoses(int(sim.attitude.size()), nullptr);
+  StatusOr<LatentInformation> one =
+      ComputeLatentInformation(sim.truth, sim.attitude, counts, 0.02, 0.005, 1);
+  StatusOr<LatentInformation> three =
+      ComputeLatentInformation(sim.truth, sim.attitude, counts, 0.02, 0.005, 3);
+  ASSERT_TRUE(one.ok() && three.ok());
+  EXPECT_TRUE(one->reduced == three->reduced);
+  EXPECT_TRUE(one->attitude_bias == three->attitude_bias);
+  EXPECT_EQ(one->mag_attitude_share, three->mag_attitude_share);
 }
 
 // An attitude seen by one sensor only: eliminating its two determined
@@ -335,17 +350,17 @@ TEST(ComputeLatentInformation, OneSensorAttitudeIsTheLimitOfAWorthlessOther) {
                                         sim.attitude.begin() + 10);
   for (int p = 0; p < 10; ++p) counts.acc[p] = 0;
   StatusOr<LatentInformation> one =
-      ComputeLatentInformation(sim.truth, sim.attitude, counts, 0.02, 0.005);
+      ComputeLatentInformation(sim.truth, sim.attitude, counts, 0.02, 0.005, 1);
   ASSERT_TRUE(one.ok()) << one.status().message();
   // The same readings, the ten accelerometer readings at noise 1e3: their
   // own information in a separate problem, subtracted.
   const PoseCounts ten = *CountPoses(10, nullptr);
   StatusOr<LatentInformation> rest_both =
-      ComputeLatentInformation(sim.truth, sim.attitude, both, 0.02, 0.005);
+      ComputeLatentInformation(sim.truth, sim.attitude, both, 0.02, 0.005, 1);
   StatusOr<LatentInformation> ten_clean =
-      ComputeLatentInformation(sim.truth, first, ten, 0.02, 0.005);
+      ComputeLatentInformation(sim.truth, first, ten, 0.02, 0.005, 1);
   StatusOr<LatentInformation> ten_worthless =
-      ComputeLatentInformation(sim.truth, first, ten, 0.02, 1e3);
+      ComputeLatentInformation(sim.truth, first, ten, 0.02, 1e3, 1);
   ASSERT_TRUE(rest_both.ok() && ten_clean.ok() && ten_worthless.ok());
   const Eigen::MatrixXd limit =
       rest_both->reduced - ten_clean->reduced + ten_worthless->reduced;
@@ -355,7 +370,7 @@ TEST(ComputeLatentInformation, OneSensorAttitudeIsTheLimitOfAWorthlessOther) {
   // A one-sensor attitude's two parameters come out of that sensor.
   StatusOr<LatentInformation> only_mag = ComputeLatentInformation(
       sim.truth, first, PoseCounts{ten.mag, std::vector<int>(10, 0)}, 0.02,
-      0.005);
+      0.005, 1);
   ASSERT_TRUE(only_mag.ok()) << only_mag.status().message();
   EXPECT_NEAR(only_mag->mag_attitude_share, 20.0, kExactTolerance * 20);
   EXPECT_EQ(only_mag->acc_attitude_share, 0.0);

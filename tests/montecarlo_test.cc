@@ -2,6 +2,7 @@
 // attitude error, determinism over thread counts, sane numbers against the
 // Cramer-Rao bound; and the crlb subcommand against the library's bound.
 #include "estimator/montecarlo.h"
+#include "estimator/parallel.h"
 
 #include <gtest/gtest.h>
 #include <sys/wait.h>
