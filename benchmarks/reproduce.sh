@@ -24,7 +24,7 @@ if [ "$part" = all ] || [ "$part" = montecarlo ]; then
     --runs 500 --num_threads 2 --output "$out/outliers_cauchy.json" \
     --markdown "$out/outliers_cauchy.md" > /dev/null
   "$build/apps/fieldcal" montecarlo --samples 30000 --runs 40 \
-    --methods two_step,joint --known_noise --num_threads 2 \
+    --methods two_step,joint,ml --known_noise --num_threads 2 \
     --output "$out/seed_paper_n30000.json" \
     --markdown "$out/seed_paper_n30000.md" > /dev/null
 fi

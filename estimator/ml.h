@@ -4,7 +4,9 @@
 // (residuals/latent_attitude.h),
 // the attitudes eliminated by a Schur solver. Its covariance is the
 // Cramer-Rao bound (estimator/bound.h) at the estimate, which for this
-// model is the Gauss-Newton covariance with the attitudes eliminated.
+// model is the Gauss-Newton covariance with the attitudes eliminated; the
+// first-order bias of fitting an attitude per pose is subtracted from the
+// estimate (MlOptions::correct_bias).
 #pragma once
 
 #include <vector>
