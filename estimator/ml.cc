@@ -578,10 +578,6 @@ StatusOr<MlResult> CalibrateMl(const Samples3& mag, const Samples3& acc,
           CalibrationBlocks::FromCalibration(result.calibration);
       const Eigen::VectorXd bias =
           uncertainty->covariance * information->attitude_bias;
-      result.bias_removed_sigma =
-          (bias.array() / uncertainty->covariance.diagonal().array().sqrt())
-              .abs()
-              .maxCoeff();
       blocks.Unpack(blocks.Pack() - bias);
       result.calibration = blocks.ToCalibration(result.calibration);
     }

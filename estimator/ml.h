@@ -59,7 +59,8 @@ struct MlOptions {
   int num_threads = 1;
   /// Subtract the estimate's first-order incidental-parameter bias
   /// (LatentInformation::attitude_bias), evaluated at the estimate. The
-  /// attitudes stay those of the uncorrected estimate.
+  /// attitudes and the covariance stay those of the uncorrected estimate
+  /// (the correction is O(sigma^2): a fraction of a standard deviation).
   bool correct_bias = true;
   /// Static pose of each sample (not owned; null: one attitude per sample).
   /// Samples with the same index share one attitude.
@@ -82,9 +83,6 @@ struct MlResult {
   /// reading the use vectors allow beyond loss_scale at the estimate (as the
   /// joint estimator reports them); those beyond twice it were left out.
   std::vector<int> rejected;
-  /// Largest bias correction of a parameter, in its standard deviations
-  /// (0 without correct_bias).
-  double bias_removed_sigma = 0.0;
   int iterations = 0;         ///< LM iterations over all solves
   int solves = 0;  ///< solves (one per noise re-estimate or outlier choice)
   double solve_seconds = 0.0;
