@@ -37,67 +37,72 @@ using FreeJacobian =
     Eigen::Matrix<double, kResiduals, Eigen::Dynamic, 0, kResiduals, kMaxFree>;
 
 // Jacobian of one sample's latent residuals with respect to (delta, the free
-// parameters in CalibrationBlocks order), at R = Exp(delta) R_i, delta = 0,
-// where x = R^T w moves by R_i^T [w]x delta. The readings do not enter the
-// Jacobian (residuals/latent_attitude.h), so they are taken as zero.
+// parameters in CalibrationBlocks order), at R = Exp(delta) R_i, delta = 0:
+// the readings' costs (residuals/latent_attitude.h), their quaternion
+// derivative taken along dq/ddelta = (delta / 2, 0) R_i. The readings do not
+// enter the Jacobian, so they are taken as zero.
 class LatentJacobian {
  public:
   LatentJacobian(const Calibration& calibration, double mag_noise,
-                 double acc_noise)
-      : calibration_(calibration),
-        noise_{mag_noise, acc_noise},
-        world_{WorldField(calibration), WorldGravity(calibration)} {
-    const CalibrationBlocks blocks =
-        CalibrationBlocks::FromCalibration(calibration);
+                 double acc_noise) {
+    CalibrationBlocks blocks = CalibrationBlocks::FromCalibration(calibration);
     num_free_ = blocks.NumFree();
     CHECK_LE(num_free_, kMaxFree);
     const std::vector<int> sizes = blocks.Sizes();
+    std::array<int, kNumBlocks> column;  // of each free block's first entry
     for (int b = 0, c = kTangent; b < kNumBlocks; ++b) {
-      column_[b] = blocks.constant[b] ? -1 : c;
+      column[b] = blocks.constant[b] ? -1 : c;
       if (!blocks.constant[b]) c += sizes[b];
     }
-    form_ = {blocks.mag_form, blocks.acc_form};
+    const std::vector<double*> pointers = blocks.Pointers();
+    for (int s = 0; s < 2; ++s) {
+      const bool magnetometer = s == 0;
+      sensor_[s] = LatentSensorOf(
+          blocks, magnetometer,
+          magnetometer ? calibration.field_norm : calibration.gravity_norm,
+          magnetometer ? mag_noise : acc_noise);
+      for (BlockIndex b : LatentSensorParts(magnetometer)) {
+        for (int k = 0; k < sizes[b]; ++k) {
+          values_[s].push_back(pointers[b][k]);
+          columns_[s].push_back(column[b] < 0 ? -1 : column[b] + k);
+        }
+      }
+    }
   }
 
   int num_free() const { return num_free_; }
 
   void Evaluate(const Eigen::Quaterniond& attitude, PoseJacobian* J) const {
     J->setZero(kResiduals, kTangent + num_free_);
-    const Eigen::Matrix3d R_t = attitude.toRotationMatrix().transpose();
-    const SensorCalibration* sensor[] = {&calibration_.mag, &calibration_.acc};
-    const BlockIndex matrix_block[] = {kMagMatrix, kAccMatrix};
-    const BlockIndex bias_block[] = {kMagBias, kAccBias};
+    Eigen::Matrix<double, 4, kTangent> dq;
+    for (int k = 0; k < kTangent; ++k) {
+      Eigen::Quaterniond half_axis(0.0, 0.0, 0.0, 0.0);
+      half_axis.vec()[k] = 0.5;
+      dq.col(k) = (half_axis * attitude).coeffs();
+    }
     for (int s = 0; s < 2; ++s) {
-      LatentReadingJacobian d;
-      LatentReadingResidual(Eigen::Vector3d::Zero(), noise_[s],
-                            R_t * world_[s], sensor[s]->K, sensor[s]->b, &d);
+      const LatentReadingCost cost(&sensor_[s], Eigen::Vector3d::Zero());
+      const int size = static_cast<int>(values_[s].size());
+      double residual[3];
+      Eigen::Matrix<double, 3, 4, Eigen::RowMajor> d_attitude;
+      Eigen::Matrix<double, 3, Eigen::Dynamic, Eigen::RowMajor, 3, 13> d_block(
+          3, size);
+      const double* parameters[] = {attitude.coeffs().data(),
+                                    values_[s].data()};
+      double* jacobians[] = {d_attitude.data(), d_block.data()};
+      CHECK(cost.Evaluate(parameters, residual, jacobians));
       auto rows = J->middleRows<3>(3 * s);
-      rows.leftCols<kTangent>() = d.position * R_t * CrossMatrix(world_[s]);
-      if (const int c = column_[matrix_block[s]]; c >= 0) {
-        for (int e = 0; e < 9; ++e) {
-          const int k = EntryParameter(form_[s], e / 3, e % 3);
-          if (k >= 0) rows.col(c + k) += d.matrix.col(e);
-        }
-      }
-      if (const int c = column_[bias_block[s]]; c >= 0) {
-        rows.middleCols<3>(c).diagonal().setConstant(d.bias);
-      }
-      if (const int c = column_[kAngle]; s == 0 && c >= 0) {
-        const double theta = calibration_.angle_rad;
-        const Eigen::Vector3d dh_w = calibration_.field_norm *
-                                     Eigen::Vector3d(std::cos(theta), 0.0,
-                                                     -std::sin(theta));
-        rows.col(c) = d.position * R_t * dh_w;
+      rows.leftCols<kTangent>() = d_attitude * dq;
+      for (int k = 0; k < size; ++k) {
+        if (columns_[s][k] >= 0) rows.col(columns_[s][k]) = d_block.col(k);
       }
     }
   }
 
  private:
-  const Calibration calibration_;
-  const std::array<double, 2> noise_;           // mag, acc
-  const std::array<Eigen::Vector3d, 2> world_;  // h_w, g_w
-  std::array<MatrixForm, 2> form_;
-  std::array<int, kNumBlocks> column_;  // of each free block's first entry
+  std::array<LatentSensor, 2> sensor_;          // mag, acc
+  std::array<std::vector<double>, 2> values_;   // their parameter blocks
+  std::array<std::vector<int>, 2> columns_;     // J's column of each, or -1
   int num_free_ = 0;
 };
 
@@ -279,6 +284,25 @@ StatusOr<Uncertainty> BoundInGauge(
 }
 
 }  // namespace
+
+std::vector<BlockIndex> LatentSensorParts(bool magnetometer) {
+  if (magnetometer) return {kMagMatrix, kMagBias, kAngle};
+  return {kAccMatrix, kAccBias};
+}
+
+LatentSensor LatentSensorOf(const CalibrationBlocks& blocks, bool magnetometer,
+                            double norm, double sigma) {
+  const MatrixForm form = magnetometer ? blocks.mag_form : blocks.acc_form;
+  LatentSensor sensor;
+  for (int e = 0; e < 9; ++e) {
+    sensor.layout[e] = EntryParameter(form, e / 3, e % 3);
+  }
+  sensor.matrix_entries = FreeEntries(form);
+  sensor.with_angle = magnetometer;
+  sensor.norm = norm;
+  sensor.sigma = sigma;
+  return sensor;
+}
 
 PoseCounts CountReadings(int num_attitudes, const std::vector<int>& of_sample,
                          const std::vector<bool>& mag_used,

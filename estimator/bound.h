@@ -23,7 +23,9 @@
 
 #include "estimator/calibration.h"
 #include "estimator/covariance.h"
+#include "estimator/parameters.h"
 #include "estimator/status.h"
+#include "residuals/latent_attitude.h"
 
 namespace fieldcal {
 
@@ -58,6 +60,15 @@ std::vector<Eigen::Quaterniond> TriadAttitudes(const Calibration& calibration,
 
 // The pieces shared with the latent ML estimator (estimator/ml.h), whose
 // covariance is this bound at the estimated parameters, attitudes and noise.
+
+/// The calibration blocks a sensor's latent parameter block gathers, in its
+/// order: the matrix, the bias and, for the magnetometer, the angle.
+std::vector<BlockIndex> LatentSensorParts(bool magnetometer);
+
+/// The description of a sensor's latent residuals for blocks' matrix form;
+/// norm: H for the magnetometer, G for the accelerometer.
+LatentSensor LatentSensorOf(const CalibrationBlocks& blocks, bool magnetometer,
+                            double norm, double sigma);
 
 /// Fisher information of the latent model with the attitudes eliminated,
 /// over the free parameters in CalibrationBlocks order, and its split by

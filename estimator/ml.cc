@@ -40,24 +40,10 @@ constexpr double kLeaveOutScale = 2.0;
 constexpr int kAttitudeSteps = 2;
 constexpr int kPosesPerChunk = 16384;  // poses per unit of work on a thread
 
-// One sensor's shared description for the latent residuals: its block is
-// the matrix's entries in their form (upper, symmetric or full), the bias,
-// then for the magnetometer the angle. One calibration block per sensor,
-// rather than one per matrix, bias and angle, leaves the Schur eliminator
-// two block products per sample instead of fifteen.
-LatentSensor SensorOf(MatrixForm form, bool with_angle, double norm) {
-  LatentSensor sensor;
-  for (int e = 0; e < 9; ++e) {
-    sensor.layout[e] = EntryParameter(form, e / 3, e % 3);
-  }
-  sensor.matrix_entries = FreeEntries(form);
-  sensor.with_angle = with_angle;
-  sensor.norm = norm;
-  return sensor;
-}
-
-// The calibration blocks of one sensor (matrix, bias, for the magnetometer
-// the angle) gathered into the one parameter block OverSensorBlock takes;
+// The calibration blocks of one sensor (LatentSensorParts) gathered into the
+// one parameter block its LatentReadingCost takes (one calibration block per
+// sensor, rather than one per matrix, bias and angle, leaves the Schur
+// eliminator two block products per sample instead of fifteen);
 // the entries of blocks held constant stay constant (SubsetManifold).
 class SensorBlock {
  public:
@@ -133,14 +119,14 @@ class MlProblem {
         acc_(acc),
         like_(initial),
         blocks_(CalibrationBlocks::FromCalibration(initial)),
-        mag_block_(&blocks_, {kMagMatrix, kMagBias, kAngle}),
-        acc_block_(&blocks_, {kAccMatrix, kAccBias}),
+        mag_block_(&blocks_, LatentSensorParts(true)),
+        acc_block_(&blocks_, LatentSensorParts(false)),
         of_sample_(of_sample),
         options_(options),
         loss_(MakeLoss(options.loss, std::sqrt(double(kSensorResiduals)) *
                                          options.loss_scale)),
-        mag_sensor_(SensorOf(blocks_.mag_form, true, initial.field_norm)),
-        acc_sensor_(SensorOf(blocks_.acc_form, false, initial.gravity_norm)) {
+        mag_sensor_(LatentSensorOf(blocks_, true, initial.field_norm, 1.0)),
+        acc_sensor_(LatentSensorOf(blocks_, false, initial.gravity_norm, 1.0)) {
     InitializeAttitudes(num_poses, use, noise);
   }
 
