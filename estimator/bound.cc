@@ -344,6 +344,11 @@ StatusOr<LatentInformation> ComputeLatentInformation(
       !std::isfinite(acc_noise)) {
     return InvalidInput("the noise levels must be positive and finite");
   }
+  for (const Eigen::Matrix3d* K : {&calibration.mag.K, &calibration.acc.K}) {
+    if (!K->allFinite() || K->determinant() == 0.0) {
+      return InvalidInput("the calibration has a singular matrix");
+    }
+  }
   const int num_poses = static_cast<int>(attitudes.size());
   CHECK_EQ(counts.mag.size(), attitudes.size());
   CHECK_EQ(counts.acc.size(), attitudes.size());

@@ -118,7 +118,7 @@ StatusOr<PoseCounts> CountPoses(int num_attitudes,
 /// parameters). An attitude seen by one sensor only is determined up to the
 /// rotation about that sensor's vector, which no residual depends on: only
 /// its two determined directions are eliminated. InvalidInput for bad noise
-/// levels; Degenerate when an attitude seen by both sensors is not
+/// levels or a singular matrix; Degenerate when an attitude seen by both sensors is not
 /// determined (field parallel to gravity). The same result on any number of
 /// threads.
 StatusOr<LatentInformation> ComputeLatentInformation(

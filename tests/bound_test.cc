@@ -432,6 +432,15 @@ TEST(CramerRaoBound, RefusesBadInput) {
                 .status()
                 .code(),
             StatusCode::kInvalidInput);
+  Calibration singular = sim.truth;
+  singular.acc.K.row(2).setZero();
+  EXPECT_EQ(ComputeLatentInformation(
+                singular, sim.attitude,
+                *CountPoses(int(sim.attitude.size()), nullptr), kSigma, kSigma,
+                1)
+                .status()
+                .code(),
+            StatusCode::kInvalidInput);
 }
 
 }  // namespace
