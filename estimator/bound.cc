@@ -257,10 +257,8 @@ StatusOr<Uncertainty> BoundInGauge(
     const Calibration& truth, const std::vector<Eigen::Quaterniond>& attitudes,
     const std::vector<int>* pose, double mag_noise, double acc_noise,
     Gauge gauge) {
-  for (const Eigen::Matrix3d* K : {&truth.mag.K, &truth.acc.K}) {
-    if (!K->allFinite() || K->determinant() == 0.0) {
-      return InvalidInput("the calibration has a singular matrix");
-    }
+  if (!HasInvertibleMatrices(truth)) {
+    return InvalidInput("the calibration has a singular matrix");
   }
   // A frame gauge is fixed by restricted sensor models, not reached by a
   // rotation: the truth must come in it.
@@ -344,10 +342,8 @@ StatusOr<LatentInformation> ComputeLatentInformation(
       !std::isfinite(acc_noise)) {
     return InvalidInput("the noise levels must be positive and finite");
   }
-  for (const Eigen::Matrix3d* K : {&calibration.mag.K, &calibration.acc.K}) {
-    if (!K->allFinite() || K->determinant() == 0.0) {
-      return InvalidInput("the calibration has a singular matrix");
-    }
+  if (!HasInvertibleMatrices(calibration)) {
+    return InvalidInput("the calibration has a singular matrix");
   }
   const int num_poses = static_cast<int>(attitudes.size());
   CHECK_EQ(counts.mag.size(), attitudes.size());

@@ -66,6 +66,13 @@ bool ParseSensorModel(const std::string& name, SensorModel* model) {
   return false;
 }
 
+bool HasInvertibleMatrices(const Calibration& calibration) {
+  for (const Eigen::Matrix3d* K : {&calibration.mag.K, &calibration.acc.K}) {
+    if (!K->allFinite() || K->determinant() == 0.0) return false;
+  }
+  return true;
+}
+
 Eigen::Matrix3d NearestRotation(const Eigen::Matrix3d& M) {
   Eigen::JacobiSVD<Eigen::Matrix3d> svd(M, Eigen::ComputeFullU |
                                                Eigen::ComputeFullV);

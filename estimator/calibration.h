@@ -89,6 +89,10 @@ Calibration ToGauge(const Calibration& calibration, Gauge gauge);
 /// acc_upper).
 Eigen::Matrix3d GaugeRotation(const Calibration& calibration, Gauge gauge);
 
+/// Whether both sensors' matrices are finite and invertible (what ToGauge,
+/// the bound and the latent ML require).
+bool HasInvertibleMatrices(const Calibration& calibration);
+
 /// The rotation nearest to M (orthogonal polar factor; det M > 0).
 Eigen::Matrix3d NearestRotation(const Eigen::Matrix3d& M);
 

@@ -1,7 +1,6 @@
 #include "estimator/ml.h"
 
 #include <algorithm>
-#include <array>
 #include <chrono>
 #include <cmath>
 #include <memory>
@@ -431,10 +430,8 @@ Calibration InForm(const Calibration& initial) {
 Status CheckInputs(const Samples3& mag, const Samples3& acc,
                    const Calibration& initial, const MlOptions& options) {
   if (Status s = CheckSamples(mag, acc); !s.ok()) return s;
-  for (const Eigen::Matrix3d* K : {&initial.mag.K, &initial.acc.K}) {
-    if (!K->allFinite() || K->determinant() == 0.0) {
-      return InvalidInput("the initial calibration has a singular matrix");
-    }
+  if (!HasInvertibleMatrices(initial)) {
+    return InvalidInput("the initial calibration has a singular matrix");
   }
   if (FullModels(initial) && (initial.gauge == Gauge::kMagFrame ||
                               initial.gauge == Gauge::kAccFrame)) {
@@ -542,12 +539,9 @@ StatusOr<MlResult> CalibrateMl(const Samples3& mag, const Samples3& acc,
       }
     }
   }
-  for (const Eigen::Matrix3d* K :
-       {&result.calibration.mag.K, &result.calibration.acc.K}) {
-    if (!K->allFinite() || K->determinant() == 0.0) {
-      return FitFailed(
-          "the latent-attitude fit gave a singular calibration matrix");
-    }
+  if (!HasInvertibleMatrices(result.calibration)) {
+    return FitFailed(
+        "the latent-attitude fit gave a singular calibration matrix");
   }
   if (options.compute_covariance || options.correct_bias) {
     const auto covariance_start = std::chrono::steady_clock::now();
