@@ -169,7 +169,7 @@ void PrintSubcommandHelp(const Subcommand& s) {
 }  // namespace fieldcal::apps
 
 int main(int argc, char** argv) {
-  fieldcal::apps::RetainFreedMemory();
+  fieldcal::apps::SetAllocatorPolicy();
   using fieldcal::apps::Subcommands;
   if (argc < 2 || std::strcmp(argv[1], "--help") == 0 ||
       std::strcmp(argv[1], "-h") == 0 || std::strcmp(argv[1], "help") == 0) {

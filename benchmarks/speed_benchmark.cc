@@ -270,7 +270,7 @@ BENCHMARK(BM_Ml)->Apply([](auto* b) {
 // The tool's allocator policy (apps/memory.h), so that the large sizes are
 // timed as the tool runs them.
 int main(int argc, char** argv) {
-  fieldcal::apps::RetainFreedMemory();
+  fieldcal::apps::SetAllocatorPolicy();
   benchmark::Initialize(&argc, argv);
   if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
   benchmark::RunSpecifiedBenchmarks();
