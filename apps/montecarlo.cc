@@ -133,7 +133,6 @@ json SummaryToJson(const MethodSummary& s) {
           {"max_parameter_rmse_over_bound", Number(s.max_parameter_ratio)},
           {"nees_per_dof", Number(s.nees_per_dof)},
           {"nees_median_per_dof", Number(s.nees_median_per_dof)},
-          {"nees_inverse_per_dof", Number(s.nees_inverse_per_dof)},
           {"triad_attitude_error_deg", Number(s.attitude_error_deg)},
           {"seconds_per_run", Number(s.seconds_per_run)},
           {"cpu_seconds_per_run", Number(s.cpu_seconds_per_run)},
@@ -204,9 +203,9 @@ std::string ResultToMarkdown(const Scenario& scenario,
       << (options.method.known_noise ? "given" : "estimated") << ".\n\n";
   out << "| method | runs ok | failed | total RMSE | RMSE at bound | "
          "RMSE / bound | mean param RMSE / bound | max | NEES / dof | "
-         "median NEES / dof | NEES / dof in K^-1 | TRIAD error (deg) | ms / run | "
+         "median NEES / dof | TRIAD error (deg) | ms / run | "
          "CPU ms / run |\n"
-         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+         "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
   for (const MethodSummary& s : result.methods) {
     out << "| " << MethodName(s.method) << " | " << s.runs_ok << " | "
         << s.failures << " | " << Format("%.4g", s.total_rmse) << " | "
@@ -216,7 +215,6 @@ std::string ResultToMarkdown(const Scenario& scenario,
         << Format("%.2f", s.max_parameter_ratio) << " | "
         << Format("%.3f", s.nees_per_dof) << " | "
         << Format("%.3f", s.nees_median_per_dof) << " | "
-        << Format("%.3f", s.nees_inverse_per_dof) << " | "
         << Format("%.4f", s.attitude_error_deg) << " | "
         << Format("%.3f", 1e3 * s.seconds_per_run) << " | "
         << Format("%.3f", 1e3 * s.cpu_seconds_per_run) << " |\n";

@@ -6,6 +6,8 @@
 #include <set>
 #include <sstream>
 #include <thread>
+#include <utility>
+#include <vector>
 
 #include <Eigen/Eigenvalues>
 
@@ -163,6 +165,83 @@ Eigen::MatrixXd PropagateCovariance(
     J.col(k) = (f(plus) - f(minus)) / (2.0 * h);
   }
   return J * covariance * J.transpose();
+}
+
+Uncertainty SecondOrderUncertainty(const Uncertainty& first_order,
+                                   const Calibration& calibration) {
+  CalibrationBlocks blocks = CalibrationBlocks::FromCalibration(calibration);
+  CHECK(first_order.names == blocks.Names());
+  const int n = blocks.NumFree();
+  // d(K^-1 parameters) / d(K parameters), and the Hessians H_i (empty:
+  // zero). With E_k the pattern of parameter k in its matrix,
+  //   dM/dk = -M E_k M,   d^2 K / dm_a dm_b = K E_a K E_b K + K E_b K E_a K,
+  // each read at an entry the parameter sits in (inversion keeps a form).
+  Eigen::MatrixXd to_inverse = Eigen::MatrixXd::Identity(n, n);
+  std::vector<Eigen::MatrixXd> hessian(n);
+  const std::vector<double*> pointers = blocks.Pointers();
+  const std::vector<int> sizes = blocks.Sizes();
+  int offset = 0;
+  for (int block = 0; block < kNumBlocks; ++block) {
+    if (blocks.constant[block]) continue;
+    if (block == kMagMatrix || block == kAccMatrix) {
+      const MatrixForm form =
+          block == kMagMatrix ? blocks.mag_form : blocks.acc_form;
+      const int size = FreeEntries(form);
+      std::vector<Eigen::Matrix3d> pattern(size, Eigen::Matrix3d::Zero());
+      std::vector<std::pair<int, int>> entry(size, {-1, -1});
+      for (int r = 0; r < 3; ++r) {
+        for (int c = 0; c < 3; ++c) {
+          const int k = EntryParameter(form, r, c);
+          if (k < 0) continue;
+          pattern[k](r, c) = 1.0;
+          if (entry[k].first < 0) entry[k] = {r, c};
+        }
+      }
+      const Eigen::Matrix3d K = ExpandMatrix(form, pointers[block]);
+      const Eigen::Matrix3d M = K.inverse();
+      for (int k = 0; k < size; ++k) {
+        const Eigen::Matrix3d dM = -M * pattern[k] * M;
+        for (int a = 0; a < size; ++a) {
+          to_inverse(offset + a, offset + k) = dM(entry[a].first, entry[a].second);
+        }
+      }
+      for (int a = 0; a < size; ++a) {
+        hessian[offset + a] = Eigen::MatrixXd::Zero(n, n);
+      }
+      for (int b = 0; b < size; ++b) {
+        for (int c = 0; c < size; ++c) {
+          const Eigen::Matrix3d d2K =
+              K * pattern[b] * K * pattern[c] * K +
+              K * pattern[c] * K * pattern[b] * K;
+          for (int a = 0; a < size; ++a) {
+            hessian[offset + a](offset + b, offset + c) =
+                d2K(entry[a].first, entry[a].second);
+          }
+        }
+      }
+    }
+    offset += sizes[block];
+  }
+  const Eigen::MatrixXd inverse_covariance =
+      to_inverse * first_order.covariance * to_inverse.transpose();
+  std::vector<Eigen::MatrixXd> h_c(n);  // H_i C_M
+  Eigen::VectorXd t = Eigen::VectorXd::Zero(n);
+  for (int i = 0; i < n; ++i) {
+    if (hessian[i].size() == 0) continue;
+    h_c[i] = hessian[i] * inverse_covariance;
+    t[i] = h_c[i].trace();
+  }
+  Uncertainty out = first_order;
+  out.covariance += 0.25 * t * t.transpose();
+  for (int i = 0; i < n; ++i) {
+    for (int j = 0; j <= i; ++j) {
+      if (h_c[i].size() == 0 || h_c[j].size() == 0) continue;
+      const double s = 0.5 * h_c[i].cwiseProduct(h_c[j].transpose()).sum();
+      out.covariance(i, j) += s;
+      if (j != i) out.covariance(j, i) += s;
+    }
+  }
+  return out;
 }
 
 }  // namespace fieldcal

@@ -289,7 +289,8 @@ StatusOr<JointResult> CalibrateJoint(const Samples3& mag, const Samples3& acc,
     StatusOr<Uncertainty> uncertainty = ComputeCovariance(
         joint.problem(), joint.blocks(), options.num_threads);
     if (!uncertainty.ok()) return uncertainty.status();
-    result.uncertainty = *uncertainty;
+    result.uncertainty =
+        SecondOrderUncertainty(*uncertainty, result.calibration);
     result.covariance_seconds = Seconds(covariance_start);
   }
   return result;

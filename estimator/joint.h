@@ -64,7 +64,9 @@ struct JointResult {
   double mag_noise = 0.0;  ///< used (given or estimated), raw units
   double acc_noise = 0.0;
   bool noise_estimated = false;
-  Uncertainty uncertainty;  ///< empty names when not computed
+  /// Covariance of the free parameters, to second order
+  /// (SecondOrderUncertainty); empty names when not computed.
+  Uncertainty uncertainty;
   std::vector<int> rejected;  ///< samples the loss treated as outliers
   /// Ceres' cost at the solution with the final weights: half the sum of
   /// the robust loss of the normalised residuals, the prior's included.

@@ -562,7 +562,8 @@ StatusOr<MlResult> CalibrateMl(const Samples3& mag, const Samples3& acc,
       result.calibration = blocks.ToCalibration(result.calibration);
     }
     if (options.compute_covariance) {
-      result.uncertainty = *uncertainty;
+      result.uncertainty =
+          SecondOrderUncertainty(*uncertainty, result.calibration);
       result.covariance_seconds = Seconds(covariance_start);
     }
   }

@@ -4,7 +4,8 @@
 // (residuals/latent_attitude.h),
 // the attitudes eliminated by a Schur solver. Its covariance is the
 // Cramer-Rao bound (estimator/bound.h) at the estimate, which for this
-// model is the Gauss-Newton covariance with the attitudes eliminated; the
+// model is the Gauss-Newton covariance with the attitudes eliminated,
+// carried to second order (SecondOrderUncertainty); the
 // first-order bias of fitting an attitude per pose is subtracted from the
 // estimate (MlOptions::correct_bias).
 #pragma once
@@ -76,8 +77,8 @@ struct MlResult {
   double acc_noise = 0.0;
   bool noise_estimated = false;
   /// Covariance of the free calibration parameters with the attitudes
-  /// eliminated, from the samples the loss kept; empty names when not
-  /// computed.
+  /// eliminated, from the samples the loss kept, to second order
+  /// (SecondOrderUncertainty); empty names when not computed.
   Uncertainty uncertainty;
   /// Samples the loss treats as outliers: a normalised residual of a
   /// reading the use vectors allow beyond loss_scale at the estimate (as the

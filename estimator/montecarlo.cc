@@ -245,24 +245,10 @@ RunRecord RunOne(const MonteCarloOptions& options, int run) {
       method_run.error =
           ParameterError(estimate.calibration, sim.truth, gauge);
       const Uncertainty& u = estimate.uncertainty;
-      method_run.nees = method_run.nees_inverse = NAN;
+      method_run.nees = NAN;
       if (!u.names.empty()) {
         method_run.nees = method_run.error.dot(
             u.covariance.ldlt().solve(method_run.error));
-        const Calibration in_gauge = ToGauge(estimate.calibration, gauge);
-        const CalibrationBlocks blocks =
-            CalibrationBlocks::FromCalibration(in_gauge);
-        const auto inverse = [&](const Eigen::VectorXd& packed) {
-          CalibrationBlocks moved = blocks;
-          moved.Unpack(packed);
-          return PackInverse(moved.ToCalibration(in_gauge));
-        };
-        const Eigen::VectorXd error =
-            PackInverse(in_gauge) - PackInverse(ToGauge(sim.truth, gauge));
-        method_run.nees_inverse = error.dot(
-            PropagateCovariance(inverse, blocks.Pack(), u.covariance)
-                .ldlt()
-                .solve(error));
       }
       method_run.attitude_error_deg =
           TriadAttitudeErrorDeg(estimate.calibration, sim);
@@ -396,7 +382,6 @@ MethodSummary Summarize(const std::vector<RunRecord>& runs, int method_index,
   bool bound = true;
   double seconds = 0.0, cpu_seconds = 0.0, attitude = 0.0;
   std::vector<double> nees;
-  double nees_inverse = 0.0;
   for (const RunRecord& run : runs) {
     const MethodRun& m = run.methods[method_index];
     if (!m.estimate.status.ok()) {
@@ -419,7 +404,6 @@ MethodSummary Summarize(const std::vector<RunRecord>& runs, int method_index,
       bound = false;
     }
     if (std::isfinite(m.nees)) nees.push_back(m.nees / p);
-    nees_inverse += m.nees_inverse / p;  // NaN without a covariance
     seconds += m.estimate.seconds;
     cpu_seconds += m.estimate.cpu_seconds;
     attitude += m.attitude_error_deg;
@@ -429,7 +413,6 @@ MethodSummary Summarize(const std::vector<RunRecord>& runs, int method_index,
     summary.total_rmse = summary.total_bound = summary.total_ratio = NAN;
     summary.mean_parameter_ratio = summary.max_parameter_ratio = NAN;
     summary.nees_per_dof = summary.nees_median_per_dof = NAN;
-    summary.nees_inverse_per_dof = NAN;
     summary.attitude_error_deg = NAN;
     summary.seconds_per_run = summary.cpu_seconds_per_run = NAN;
     return summary;
@@ -449,7 +432,6 @@ MethodSummary Summarize(const std::vector<RunRecord>& runs, int method_index,
     std::nth_element(nees.begin(), nees.begin() + nees.size() / 2, nees.end());
     summary.nees_median_per_dof = nees[nees.size() / 2];
   }
-  summary.nees_inverse_per_dof = nees_inverse / n;
   summary.attitude_error_deg = attitude / n;
   summary.seconds_per_run = seconds / n;
   summary.cpu_seconds_per_run = cpu_seconds / n;

@@ -107,9 +107,6 @@ struct MethodRun {
   Estimate estimate;
   Eigen::VectorXd error;  ///< ParameterError, in the options' gauge
   double nees = 0.0;      ///< error^T C^-1 error; NaN without a covariance
-  /// The same in the inverse matrices' parameters (PackInverse), the
-  /// covariance carried there to first order.
-  double nees_inverse = 0.0;
   double attitude_error_deg = 0.0;  ///< TriadAttitudeErrorDeg
 };
 
@@ -149,8 +146,6 @@ struct MethodSummary {
   /// chi-square(22) / 22); far below the mean when a few runs, where the
   /// first-order covariance fails, dominate it.
   double nees_median_per_dof = 0.0;
-  /// Mean NEES / 22 in the inverse matrices' parameters (MethodRun).
-  double nees_inverse_per_dof = 0.0;
   double attitude_error_deg = 0.0;   ///< mean over runs of the per-run RMS
   double seconds_per_run = 0.0;      ///< wall
   double cpu_seconds_per_run = 0.0;  ///< CPU of the run's thread

@@ -102,13 +102,6 @@ Eigen::VectorXd ParameterError(const Calibration& estimate,
          CalibrationBlocks::FromCalibration(ToGauge(truth, gauge)).Pack();
 }
 
-Eigen::VectorXd PackInverse(const Calibration& calibration) {
-  Calibration inverse = calibration;
-  inverse.mag.K = calibration.mag.K.inverse();
-  inverse.acc.K = calibration.acc.K.inverse();
-  return CalibrationBlocks::FromCalibration(inverse).Pack();
-}
-
 namespace {
 
 void PackMatrix(MatrixForm form, const Eigen::Matrix3d& K, double* block) {

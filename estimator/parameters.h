@@ -97,13 +97,6 @@ void LayoutBlocks(Gauge gauge, SensorModel mag_model, SensorModel acc_model,
 /// two full models, else the frame of the (first) restricted sensor.
 Gauge ModelGauge(Gauge gauge, SensorModel mag_model, SensorModel acc_model);
 
-/// The free parameters of a calibration already in its gauge and models,
-/// in Pack() order, with each matrix K replaced by K^-1 (of the same form):
-/// the parameters the latent model u = K^-1 R^T w + b is linear in for
-/// given attitudes, where a first-order covariance holds far longer than in
-/// K's (benchmarks/RESULTS.md, tilt20).
-Eigen::VectorXd PackInverse(const Calibration& calibration);
-
 /// Estimate minus truth over the free parameters, both moved into `gauge`
 /// (one of the three rotation gauges): how estimates are compared.
 Eigen::VectorXd ParameterError(const Calibration& estimate,

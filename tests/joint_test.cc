@@ -5,6 +5,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <memory>
 #include <random>
 
@@ -206,6 +207,73 @@ TEST(Covariance, MatchesCeresCovariance) {
       theirs.data()));
   EXPECT_LT((ours->covariance - theirs).norm(),
             kRelativeTolerance * theirs.norm());
+}
+
+// An error Gaussian in the inverse matrices' parameters, with one weak
+// entry (the accelerometer's M22 = K22^-1, 8 %) of which the combination
+// G M22 + b2, the mean vertical reading, is known 80 times better, as at
+// small tilts: in K's parameters the error is curved. Over samples of it,
+// the first-order covariance is far too narrow across the curve and the
+// second-order one holds it.
+TEST(Covariance, SecondOrderHoldsTheCurvedErrorOfTheMatrices) {
+  constexpr int kSamples = 20000;
+  constexpr double kWeak = 0.08, kTight = 1e-3, kOther = 1e-4;
+  SimulationOptions options;
+  options.random_truth = true;
+  options.seed = 5;
+  const Calibration truth = Simulate(options).truth;
+  const CalibrationBlocks blocks = CalibrationBlocks::FromCalibration(truth);
+  const auto inverted = [](Calibration c) {
+    c.mag.K = c.mag.K.inverse();
+    c.acc.K = c.acc.K.inverse();
+    return c;
+  };
+  // K's parameters from the inverse matrices' (and back: the same map).
+  const auto invert = [&](const Eigen::VectorXd& packed) {
+    CalibrationBlocks moved = blocks;
+    moved.Unpack(packed);
+    return CalibrationBlocks::FromCalibration(
+               inverted(moved.ToCalibration(truth)))
+        .Pack();
+  };
+  const Eigen::VectorXd inverse = invert(blocks.Pack());
+  const std::vector<std::string> names = blocks.Names();
+  const int n = static_cast<int>(names.size());
+  const int m22 = std::find(names.begin(), names.end(), "acc.K22") - names.begin();
+  const int b2 = std::find(names.begin(), names.end(), "acc.b2") - names.begin();
+  ASSERT_LT(std::max(m22, b2), n);
+  const double weak = kWeak * std::abs(inverse[m22]), g = truth.gravity_norm;
+  Eigen::MatrixXd inverse_covariance =
+      kOther * kOther * Eigen::MatrixXd::Identity(n, n);
+  inverse_covariance(m22, m22) = weak * weak;
+  inverse_covariance(b2, b2) = g * g * weak * weak + kTight * kTight;
+  inverse_covariance(m22, b2) = inverse_covariance(b2, m22) = -g * weak * weak;
+  const Uncertainty first_order{
+      names, PropagateCovariance(invert, inverse, inverse_covariance)};
+  const Uncertainty second_order =
+      SecondOrderUncertainty(first_order, truth);
+
+  const Eigen::MatrixXd root = inverse_covariance.llt().matrixL();
+  std::mt19937_64 rng(7);
+  std::normal_distribution<double> normal;
+  // And over (K22, b2) alone, where the curve is: its bias (t / 2) is a
+  // third of the second moment there.
+  const std::vector<std::string> curved = {"acc.K22", "acc.b2"};
+  const Uncertainty curved_second{
+      curved, second_order.covariance({m22, b2}, {m22, b2})};
+  double nees_first = 0.0, nees_second = 0.0, nees_curved = 0.0;
+  for (int s = 0; s < kSamples; ++s) {
+    Eigen::VectorXd z(n);
+    for (int k = 0; k < n; ++k) z[k] = normal(rng);
+    const Eigen::VectorXd error = invert(inverse + root * z) - blocks.Pack();
+    nees_first += Nees(error, first_order) / (n * kSamples);
+    nees_second += Nees(error, second_order) / (n * kSamples);
+    nees_curved +=
+        Nees(error({m22, b2}), curved_second) / (curved.size() * kSamples);
+  }
+  EXPECT_GT(nees_first, 3.0);
+  EXPECT_NEAR(nees_second, 1.0, 0.05);
+  EXPECT_NEAR(nees_curved, 1.0, 0.1);
 }
 
 TEST(Joint, NoiseFreeRoundTripInEveryGauge) {

@@ -157,15 +157,6 @@ TEST(RunMonteCarlo, TinyScenarioGivesFiniteSaneNumbers) {
   EXPECT_TRUE(std::isnan(result->methods[2].nees_per_dof));
   EXPECT_TRUE(std::isfinite(result->methods[3].nees_per_dof));
   EXPECT_TRUE(std::isfinite(result->methods[4].nees_per_dof));
-  // In the inverse matrices' parameters the NEES is the same to first order
-  // (a smooth reparametrisation, and errors small at sigma 0.01).
-  EXPECT_TRUE(std::isnan(result->methods[2].nees_inverse_per_dof));
-  for (int m : {3, 4}) {
-    EXPECT_NEAR(result->methods[m].nees_inverse_per_dof /
-                    result->methods[m].nees_per_dof,
-                1.0, 0.05)
-        << MethodName(result->methods[m].method);
-  }
   // No calibration and separate fits are far worse than the joint one.
   EXPECT_GT(result->methods[0].attitude_error_deg,
             10 * result->methods[3].attitude_error_deg);
