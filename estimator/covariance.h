@@ -43,16 +43,17 @@ Eigen::MatrixXd PropagateCovariance(
     const Eigen::VectorXd& mean, const Eigen::MatrixXd& covariance);
 
 /// The uncertainty of a calibration's free parameters (in its gauge's
-/// form) carried to second order. `first_order`, the inverse information,
-/// is moved into the parameters with each matrix K replaced by M = K^-1
-/// (PackInverse), where the models are nearly linear and the estimate's
-/// error nearly Gaussian, and carried back to K's to second order in the
-/// error e: C + t t^T / 4 + S / 2, with H_i the Hessian of K parameter i in
-/// M's, C_M the covariance there, t_i = tr(H_i C_M) (t / 2 is K's bias) and
-/// S_ij = tr(H_i C_M H_j C_M). The result is the second moment of the
-/// error about the truth. Where a direction is weakly determined, K's error
-/// is curved (K = M^-1) and C alone, too narrow across the curve, gave a
-/// NEES of 10 per dof at 20 degrees of tilt (benchmarks/RESULTS.md).
+/// form) carried to second order. `first_order` (C, the inverse
+/// information) is moved to first order into the parameters with each
+/// matrix K replaced by M = K^-1 (same form), where the sensor model
+/// u = M v + b is linear and the estimate's error nearly Gaussian
+/// (covariance C_M there), and carried back to K's to second order:
+/// C + t t^T / 4 + S / 2, with H_i the Hessian of K's parameter i in M's,
+/// t_i = tr(H_i C_M) (t / 2 is K's bias) and S_ij = tr(H_i C_M H_j C_M).
+/// The result is the second moment of the error about the truth. Where a
+/// direction is weakly determined, K's error is curved and C alone, too
+/// narrow across the curve, gave a NEES of 10 per dof at 20 degrees of tilt
+/// (benchmarks/RESULTS.md, item 2).
 Uncertainty SecondOrderUncertainty(const Uncertainty& first_order,
                                    const Calibration& calibration);
 
