@@ -202,7 +202,8 @@ Uncertainty SecondOrderUncertainty(const Uncertainty& first_order,
       for (int k = 0; k < size; ++k) {
         const Eigen::Matrix3d dM = -M * pattern[k] * M;
         for (int a = 0; a < size; ++a) {
-          to_inverse(offset + a, offset + k) = dM(entry[a].first, entry[a].second);
+          to_inverse(offset + a, offset + k) =
+              dM(entry[a].first, entry[a].second);
         }
       }
       for (int a = 0; a < size; ++a) {

@@ -239,8 +239,11 @@ TEST(Covariance, SecondOrderHoldsTheCurvedErrorOfTheMatrices) {
   const Eigen::VectorXd inverse = invert(blocks.Pack());
   const std::vector<std::string> names = blocks.Names();
   const int n = static_cast<int>(names.size());
-  const int m22 = std::find(names.begin(), names.end(), "acc.K22") - names.begin();
-  const int b2 = std::find(names.begin(), names.end(), "acc.b2") - names.begin();
+  const auto index = [&](const std::string& name) {
+    return static_cast<int>(std::find(names.begin(), names.end(), name) -
+                            names.begin());
+  };
+  const int m22 = index("acc.K22"), b2 = index("acc.b2");
   ASSERT_LT(std::max(m22, b2), n);
   const double weak = kWeak * std::abs(inverse[m22]), g = truth.gravity_norm;
   Eigen::MatrixXd inverse_covariance =
