@@ -203,8 +203,7 @@ std::string ResultToMarkdown(const Scenario& scenario,
       << (options.method.known_noise ? "given" : "estimated") << ".\n\n";
   out << "| method | runs ok | failed | total RMSE | RMSE at bound | "
          "RMSE / bound | mean param RMSE / bound | max | NEES / dof | "
-         "median NEES / dof | TRIAD error (deg) | ms / run | "
-         "CPU ms / run |\n"
+         "median NEES / dof | TRIAD error (deg) | ms / run | CPU ms / run |\n"
          "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
   for (const MethodSummary& s : result.methods) {
     out << "| " << MethodName(s.method) << " | " << s.runs_ok << " | "

@@ -27,8 +27,6 @@ constexpr double kAttitudeRankTolerance = 1e-8;
 // Poses whose rows are buffered before one matrix product adds them to the
 // information.
 constexpr int kPosesPerFlush = 256;
-// Poses per unit of work on a thread (ComputeLatentInformation).
-constexpr int kPosesPerChunk = 16384;
 
 // Rows (r_m, r_a); columns delta, then the free parameters.
 using PoseJacobian = Eigen::Matrix<double, kResiduals, Eigen::Dynamic, 0,
@@ -49,11 +47,7 @@ class LatentJacobian {
     num_free_ = blocks.NumFree();
     CHECK_LE(num_free_, kMaxFree);
     const std::vector<int> sizes = blocks.Sizes();
-    std::array<int, kNumBlocks> column;  // of each free block's first entry
-    for (int b = 0, c = kTangent; b < kNumBlocks; ++b) {
-      column[b] = blocks.constant[b] ? -1 : c;
-      if (!blocks.constant[b]) c += sizes[b];
-    }
+    const std::array<int, kNumBlocks> offset = blocks.FreeOffsets();
     const std::vector<double*> pointers = blocks.Pointers();
     for (int s = 0; s < 2; ++s) {
       const bool magnetometer = s == 0;
@@ -64,7 +58,7 @@ class LatentJacobian {
       for (BlockIndex b : LatentSensorParts(magnetometer)) {
         for (int k = 0; k < sizes[b]; ++k) {
           values_[s].push_back(pointers[b][k]);
-          columns_[s].push_back(column[b] < 0 ? -1 : column[b] + k);
+          columns_[s].push_back(offset[b] < 0 ? -1 : kTangent + offset[b] + k);
         }
       }
     }
@@ -350,15 +344,12 @@ StatusOr<LatentInformation> ComputeLatentInformation(
   CHECK_EQ(counts.acc.size(), attitudes.size());
   const PoseInformation poses(calibration, attitudes, counts, mag_noise,
                               acc_noise);
-  // Fixed chunks, added up in their order: the same sums on any number of
-  // threads.
-  const int chunks = (num_poses + kPosesPerChunk - 1) / kPosesPerChunk;
+  // Chunks added up in their order: the same sums on any number of threads.
+  const int chunks = NumChunks(num_poses);
   std::vector<LatentInformation> partial(chunks);
   std::vector<Status> status(chunks);
-  ParallelFor(chunks, num_threads, [&](int c) {
-    status[c] = poses.Add(c * kPosesPerChunk,
-                          std::min(num_poses, (c + 1) * kPosesPerChunk),
-                          &partial[c]);
+  ParallelForChunks(num_poses, num_threads, [&](int c, int begin, int end) {
+    status[c] = poses.Add(begin, end, &partial[c]);
   });
   LatentInformation information = poses.Zero();
   for (int c = 0; c < chunks; ++c) {

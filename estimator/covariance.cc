@@ -1,6 +1,7 @@
 #include "estimator/covariance.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <map>
 #include <set>
@@ -179,49 +180,46 @@ Uncertainty SecondOrderUncertainty(const Uncertainty& first_order,
   Eigen::MatrixXd to_inverse = Eigen::MatrixXd::Identity(n, n);
   std::vector<Eigen::MatrixXd> hessian(n);
   const std::vector<double*> pointers = blocks.Pointers();
-  const std::vector<int> sizes = blocks.Sizes();
-  int offset = 0;
-  for (int block = 0; block < kNumBlocks; ++block) {
-    if (blocks.constant[block]) continue;
-    if (block == kMagMatrix || block == kAccMatrix) {
-      const MatrixForm form =
-          block == kMagMatrix ? blocks.mag_form : blocks.acc_form;
-      const int size = FreeEntries(form);
-      std::vector<Eigen::Matrix3d> pattern(size, Eigen::Matrix3d::Zero());
-      std::vector<std::pair<int, int>> entry(size, {-1, -1});
-      for (int r = 0; r < 3; ++r) {
-        for (int c = 0; c < 3; ++c) {
-          const int k = EntryParameter(form, r, c);
-          if (k < 0) continue;
-          pattern[k](r, c) = 1.0;
-          if (entry[k].first < 0) entry[k] = {r, c};
-        }
+  const std::array<int, kNumBlocks> offsets = blocks.FreeOffsets();
+  for (BlockIndex block : {kMagMatrix, kAccMatrix}) {
+    const int offset = offsets[block];
+    if (offset < 0) continue;  // held
+    const MatrixForm form =
+        block == kMagMatrix ? blocks.mag_form : blocks.acc_form;
+    const int size = FreeEntries(form);
+    std::vector<Eigen::Matrix3d> pattern(size, Eigen::Matrix3d::Zero());
+    std::vector<std::pair<int, int>> entry(size, {-1, -1});
+    for (int r = 0; r < 3; ++r) {
+      for (int c = 0; c < 3; ++c) {
+        const int k = EntryParameter(form, r, c);
+        if (k < 0) continue;
+        pattern[k](r, c) = 1.0;
+        if (entry[k].first < 0) entry[k] = {r, c};
       }
-      const Eigen::Matrix3d K = ExpandMatrix(form, pointers[block]);
-      const Eigen::Matrix3d M = K.inverse();
-      for (int k = 0; k < size; ++k) {
-        const Eigen::Matrix3d dM = -M * pattern[k] * M;
-        for (int a = 0; a < size; ++a) {
-          to_inverse(offset + a, offset + k) =
-              dM(entry[a].first, entry[a].second);
-        }
-      }
+    }
+    const Eigen::Matrix3d K = ExpandMatrix(form, pointers[block]);
+    const Eigen::Matrix3d M = K.inverse();
+    for (int k = 0; k < size; ++k) {
+      const Eigen::Matrix3d dM = -M * pattern[k] * M;
       for (int a = 0; a < size; ++a) {
-        hessian[offset + a] = Eigen::MatrixXd::Zero(n, n);
+        to_inverse(offset + a, offset + k) =
+            dM(entry[a].first, entry[a].second);
       }
-      for (int b = 0; b < size; ++b) {
-        for (int c = 0; c < size; ++c) {
-          const Eigen::Matrix3d d2K =
-              K * pattern[b] * K * pattern[c] * K +
-              K * pattern[c] * K * pattern[b] * K;
-          for (int a = 0; a < size; ++a) {
-            hessian[offset + a](offset + b, offset + c) =
-                d2K(entry[a].first, entry[a].second);
-          }
+    }
+    for (int a = 0; a < size; ++a) {
+      hessian[offset + a] = Eigen::MatrixXd::Zero(n, n);
+    }
+    for (int b = 0; b < size; ++b) {
+      for (int c = 0; c < size; ++c) {
+        const Eigen::Matrix3d d2K =
+            K * pattern[b] * K * pattern[c] * K +
+            K * pattern[c] * K * pattern[b] * K;
+        for (int a = 0; a < size; ++a) {
+          hessian[offset + a](offset + b, offset + c) =
+              d2K(entry[a].first, entry[a].second);
         }
       }
     }
-    offset += sizes[block];
   }
   const Eigen::MatrixXd inverse_covariance =
       to_inverse * first_order.covariance * to_inverse.transpose();

@@ -266,10 +266,7 @@ StatusOr<JointResult> CalibrateJoint(const Samples3& mag, const Samples3& acc,
   result.mag_noise = noise.mag_sigma;
   result.acc_noise = noise.acc_sigma;
   result.noise_estimated = estimate_noise;
-  if (!result.calibration.mag.K.allFinite() ||
-      !result.calibration.acc.K.allFinite() ||
-      std::abs(result.calibration.mag.K.determinant()) == 0.0 ||
-      std::abs(result.calibration.acc.K.determinant()) == 0.0) {
+  if (!HasInvertibleMatrices(result.calibration)) {
     return FitFailed("the joint fit gave a singular calibration matrix");
   }
 

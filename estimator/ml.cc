@@ -37,7 +37,6 @@ constexpr double kLeaveOutScale = 2.0;
 // which matches gravity exactly, two reach the attitude's optimum for the
 // initial calibration to rounding at sigma 0.01.
 constexpr int kAttitudeSteps = 2;
-constexpr int kPosesPerChunk = 16384;  // poses per unit of work on a thread
 
 // The calibration blocks of one sensor (LatentSensorParts) gathered into the
 // one parameter block its LatentReadingCost takes (one calibration block per
@@ -274,7 +273,8 @@ class MlProblem {
     }
     attitudes_ = TriadAttitudes(like_, mag_mean, acc_mean);
     const Eigen::Vector3d h_w = WorldField(like_), g_w = WorldGravity(like_);
-    const Eigen::Matrix3d h_cross = CrossMatrix(h_w), g_cross = CrossMatrix(g_w);
+    const Eigen::Matrix3d h_cross = CrossMatrix(h_w);
+    const Eigen::Matrix3d g_cross = CrossMatrix(g_w);
     const auto refine = [&](int p) {
       if (mag_taken[p] == 0) {
         attitudes_[p] = Eigen::Quaterniond::Identity();
@@ -309,13 +309,10 @@ class MlProblem {
                 .normalized();
       }
     };
-    const int chunks = (num_poses + kPosesPerChunk - 1) / kPosesPerChunk;
-    ParallelFor(chunks, options_.num_threads, [&](int c) {
-      for (int p = c * kPosesPerChunk;
-           p < std::min(num_poses, (c + 1) * kPosesPerChunk); ++p) {
-        refine(p);
-      }
-    });
+    ParallelForChunks(num_poses, options_.num_threads,
+                      [&](int, int begin, int end) {
+                        for (int p = begin; p < end; ++p) refine(p);
+                      });
   }
 
   const Samples3& mag_;

@@ -60,8 +60,9 @@ struct MlOptions {
   int num_threads = 1;
   /// Subtract the estimate's first-order incidental-parameter bias
   /// (LatentInformation::attitude_bias), evaluated at the estimate. The
-  /// attitudes and the covariance stay those of the uncorrected estimate
-  /// (the correction is O(sigma^2): a fraction of a standard deviation).
+  /// attitudes and the first-order covariance stay those of the uncorrected
+  /// estimate (the correction is O(sigma^2): a fraction of a standard
+  /// deviation).
   bool correct_bias = true;
   /// Static pose of each sample (not owned; null: one attitude per sample).
   /// Samples with the same index share one attitude.

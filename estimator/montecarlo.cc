@@ -245,11 +245,10 @@ RunRecord RunOne(const MonteCarloOptions& options, int run) {
       method_run.error =
           ParameterError(estimate.calibration, sim.truth, gauge);
       const Uncertainty& u = estimate.uncertainty;
-      method_run.nees = NAN;
-      if (!u.names.empty()) {
-        method_run.nees = method_run.error.dot(
-            u.covariance.ldlt().solve(method_run.error));
-      }
+      method_run.nees = u.names.empty()
+                            ? NAN
+                            : method_run.error.dot(
+                                  u.covariance.ldlt().solve(method_run.error));
       method_run.attitude_error_deg =
           TriadAttitudeErrorDeg(estimate.calibration, sim);
     }

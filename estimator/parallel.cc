@@ -30,4 +30,16 @@ void ParallelFor(int count, int num_threads,
   for (std::thread& thread : pool) thread.join();
 }
 
+int NumChunks(int count) {
+  return (count + kIndicesPerChunk - 1) / kIndicesPerChunk;
+}
+
+void ParallelForChunks(
+    int count, int num_threads,
+    const std::function<void(int chunk, int begin, int end)>& body) {
+  ParallelFor(NumChunks(count), num_threads, [&](int c) {
+    body(c, c * kIndicesPerChunk, std::min(count, (c + 1) * kIndicesPerChunk));
+  });
+}
+
 }  // namespace fieldcal

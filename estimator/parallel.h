@@ -13,4 +13,18 @@ void ParallelFor(int count, int num_threads,
                  const std::function<void(int)>& body,
                  const std::function<void(int)>& after = nullptr);
 
+/// Indices per chunk of ParallelForChunks.
+constexpr int kIndicesPerChunk = 16384;
+
+/// Number of chunks ParallelForChunks splits [0, count) into.
+int NumChunks(int count);
+
+/// ParallelFor over fixed chunks of [0, count): body(chunk, begin, end) for
+/// chunk c = [c kIndicesPerChunk, min(count, (c + 1) kIndicesPerChunk)).
+/// The chunks do not depend on num_threads, so neither do per-chunk results
+/// combined in chunk order.
+void ParallelForChunks(
+    int count, int num_threads,
+    const std::function<void(int chunk, int begin, int end)>& body);
+
 }  // namespace fieldcal

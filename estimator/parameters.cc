@@ -171,6 +171,16 @@ int CalibrationBlocks::NumFree() const {
   return n;
 }
 
+std::array<int, kNumBlocks> CalibrationBlocks::FreeOffsets() const {
+  const std::vector<int> sizes = Sizes();
+  std::array<int, kNumBlocks> offsets;
+  for (int b = 0, k = 0; b < kNumBlocks; ++b) {
+    offsets[b] = constant[b] ? -1 : k;
+    if (!constant[b]) k += sizes[b];
+  }
+  return offsets;
+}
+
 std::vector<int> CalibrationBlocks::Sizes() const {
   return {FreeEntries(mag_form), 3, FreeEntries(acc_form), 3, 1};
 }

@@ -66,6 +66,8 @@ struct CalibrationBlocks {
 
   /// Free parameters: those of the blocks not held constant.
   int NumFree() const;
+  /// Index in Pack() of each block's first parameter, -1 for a held block.
+  std::array<int, kNumBlocks> FreeOffsets() const;
   /// "mag.K00", ..., "mag.b0", ..., "acc.K..", "acc.b..", "angle_rad"; a
   /// sphere's common scale is "mag.scale" / "acc.scale".
   std::vector<std::string> Names() const;
