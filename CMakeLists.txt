@@ -22,8 +22,10 @@ find_package(nlohmann_json 3 REQUIRED)
 
 add_compile_options(-Wall -Wextra)
 
-add_subdirectory(residuals)
-add_subdirectory(estimator)
+add_subdirectory(fieldcal/residuals)
+add_subdirectory(fieldcal/estimator)
+add_subdirectory(fieldcal/io)
+add_subdirectory(fieldcal/plot)
 add_subdirectory(apps)
 
 if(FIELDCAL_BUILD_TESTS)
@@ -37,13 +39,17 @@ if(FIELDCAL_BUILD_BENCHMARKS)
   add_subdirectory(benchmarks)
 endif()
 
-# Installation: libraries, headers, and a package config for find_package(fieldcal).
+# Installation: the libraries, their headers under include/fieldcal/ (included
+# as <fieldcal/estimator/joint.h>), and a package config for
+# find_package(fieldcal) with the targets fieldcal::estimator, fieldcal::io,
+# fieldcal::plot and fieldcal::residuals.
 include(CMakePackageConfigHelpers)
-install(TARGETS fieldcal_residuals fieldcal_estimator EXPORT fieldcalTargets
+install(TARGETS fieldcal_residuals fieldcal_estimator fieldcal_io fieldcal_plot
+        EXPORT fieldcalTargets
         ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
         LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
         INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
-install(DIRECTORY residuals estimator DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/fieldcal
+install(DIRECTORY fieldcal DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}
         FILES_MATCHING PATTERN "*.h")
 install(EXPORT fieldcalTargets NAMESPACE fieldcal::
         DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/fieldcal)

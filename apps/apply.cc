@@ -7,8 +7,8 @@
 #include <gflags/gflags.h>
 
 #include "apps/commands.h"
-#include "apps/io/atomic_file.h"
-#include "apps/io/calibration_file.h"
+#include "fieldcal/io/atomic_file.h"
+#include "fieldcal/io/calibration_file.h"
 
 DEFINE_string(calibration, "", "Calibration file (JSON) written by "
               "'fieldcal calibrate'");

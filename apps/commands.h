@@ -4,9 +4,9 @@
 
 #include <string>
 
-#include "apps/io/recording.h"
+#include "fieldcal/io/recording.h"
 #include "apps/summary.h"
-#include "estimator/status.h"
+#include "fieldcal/estimator/status.h"
 
 namespace fieldcal::apps {
 

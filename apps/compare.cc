@@ -15,11 +15,11 @@
 #include <sstream>
 
 #include "apps/commands.h"
-#include "apps/io/atomic_file.h"
-#include "apps/io/calibration_file.h"
-#include "apps/io/table.h"
+#include "fieldcal/io/atomic_file.h"
+#include "fieldcal/io/calibration_file.h"
+#include "fieldcal/io/table.h"
 #include "apps/sample_selection.h"
-#include "estimator/attitude.h"
+#include "fieldcal/estimator/attitude.h"
 
 DEFINE_string(calibrations, "", "compare: comma-separated calibration files");
 DEFINE_string(peer_input, "",

@@ -12,10 +12,10 @@
 #include <vector>
 
 #include "apps/commands.h"
-#include "apps/io/atomic_file.h"
-#include "apps/io/calibration_file.h"
-#include "apps/io/table.h"
-#include "estimator/bound.h"
+#include "fieldcal/io/atomic_file.h"
+#include "fieldcal/io/calibration_file.h"
+#include "fieldcal/io/table.h"
+#include "fieldcal/estimator/bound.h"
 
 DEFINE_string(truth, "",
               "crlb: the true calibration (a calibration file, "

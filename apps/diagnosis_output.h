@@ -5,7 +5,7 @@
 #include <nlohmann/json.hpp>
 #include <ostream>
 
-#include "estimator/diagnosis.h"
+#include "fieldcal/estimator/diagnosis.h"
 
 namespace fieldcal::apps {
 

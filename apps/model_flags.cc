@@ -2,7 +2,7 @@
 
 #include <gflags/gflags.h>
 
-#include "apps/io/calibration_file.h"
+#include "fieldcal/io/calibration_file.h"
 
 DEFINE_string(mag_model, "full", "Magnetometer parameters estimated: full, "
               "symmetric, diagonal, sphere, bias (K held), fixed (nothing), "

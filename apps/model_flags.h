@@ -5,10 +5,10 @@
 #include <optional>
 #include <string>
 
-#include "estimator/joint.h"
-#include "estimator/linear.h"
-#include "estimator/models.h"
-#include "estimator/status.h"
+#include "fieldcal/estimator/joint.h"
+#include "fieldcal/estimator/linear.h"
+#include "fieldcal/estimator/models.h"
+#include "fieldcal/estimator/status.h"
 
 namespace fieldcal::apps {
 

@@ -1,6 +1,6 @@
 // fieldcal montecarlo: the estimators' accuracy over seeded simulations of a
 // scenario, against the Cramer-Rao bound (estimator/montecarlo.h).
-#include "estimator/montecarlo.h"
+#include "fieldcal/estimator/montecarlo.h"
 
 #include <gflags/gflags.h>
 
@@ -14,7 +14,7 @@
 #include <vector>
 
 #include "apps/commands.h"
-#include "apps/io/atomic_file.h"
+#include "fieldcal/io/atomic_file.h"
 
 DEFINE_string(scenario, "seed_paper",
               "montecarlo: seed_paper, tilt45, "

@@ -5,11 +5,11 @@
 #include <cmath>
 
 #include "apps/commands.h"
-#include "apps/io/atomic_file.h"
-#include "apps/io/calibration_file.h"
+#include "fieldcal/io/atomic_file.h"
+#include "fieldcal/io/calibration_file.h"
 #include "apps/report/page.h"
 #include "apps/sample_selection.h"
-#include "estimator/joint_cost.h"
+#include "fieldcal/estimator/joint_cost.h"
 
 DECLARE_string(calibration);
 DECLARE_string(output);

@@ -7,11 +7,11 @@
 #include <string>
 #include <vector>
 
-#include "apps/io/recording.h"
-#include "estimator/covariance.h"
-#include "estimator/diagnosis.h"
-#include "estimator/selection.h"
-#include "estimator/status.h"
+#include "fieldcal/io/recording.h"
+#include "fieldcal/estimator/covariance.h"
+#include "fieldcal/estimator/diagnosis.h"
+#include "fieldcal/estimator/selection.h"
+#include "fieldcal/estimator/status.h"
 
 namespace fieldcal::apps {
 

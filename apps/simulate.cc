@@ -5,9 +5,9 @@
 #include <gflags/gflags.h>
 
 #include "apps/commands.h"
-#include "apps/io/atomic_file.h"
-#include "apps/io/calibration_file.h"
-#include "estimator/simulate.h"
+#include "fieldcal/io/atomic_file.h"
+#include "fieldcal/io/calibration_file.h"
+#include "fieldcal/estimator/simulate.h"
 
 DEFINE_string(truth_output, "", "simulate: the truth, as a calibration file "
               "with the noise levels");

@@ -6,9 +6,9 @@
 #include <thread>
 
 #include "apps/diagnosis_output.h"
-#include "apps/io/calibration_file.h"
-#include "estimator/derived.h"
-#include "estimator/parameters.h"
+#include "fieldcal/io/calibration_file.h"
+#include "fieldcal/estimator/derived.h"
+#include "fieldcal/estimator/parameters.h"
 
 namespace fieldcal::apps {
 namespace {

@@ -8,11 +8,11 @@
 
 #include <nlohmann/json.hpp>
 
-#include "estimator/calibration.h"
-#include "estimator/diagnosis.h"
-#include "estimator/joint.h"
-#include "estimator/models.h"
-#include "estimator/sample_ranges.h"
+#include "fieldcal/estimator/calibration.h"
+#include "fieldcal/estimator/diagnosis.h"
+#include "fieldcal/estimator/joint.h"
+#include "fieldcal/estimator/models.h"
+#include "fieldcal/estimator/sample_ranges.h"
 
 namespace fieldcal::apps {
 

@@ -24,9 +24,9 @@
 #include <string>
 #include <vector>
 
-#include "apps/io/atomic_file.h"
+#include "fieldcal/io/atomic_file.h"
 #include "benchmarks/svg_plot.h"
-#include "estimator/montecarlo.h"
+#include "fieldcal/estimator/montecarlo.h"
 
 DEFINE_int32(runs, 10000, "Monte Carlo runs of Figures 1 and 2");
 DEFINE_int32(samples, 300, "samples per run of Figures 1 and 2");

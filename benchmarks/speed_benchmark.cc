@@ -15,15 +15,15 @@
 #include <string>
 #include <vector>
 
-#include "apps/io/atomic_file.h"
-#include "apps/io/recording.h"
+#include "fieldcal/io/atomic_file.h"
+#include "fieldcal/io/recording.h"
 #include "apps/memory.h"
-#include "estimator/bound.h"
-#include "estimator/joint.h"
-#include "estimator/joint_cost.h"
-#include "estimator/linear.h"
-#include "estimator/ml.h"
-#include "estimator/simulate.h"
+#include "fieldcal/estimator/bound.h"
+#include "fieldcal/estimator/joint.h"
+#include "fieldcal/estimator/joint_cost.h"
+#include "fieldcal/estimator/linear.h"
+#include "fieldcal/estimator/ml.h"
+#include "fieldcal/estimator/simulate.h"
 
 namespace fieldcal {
 namespace {

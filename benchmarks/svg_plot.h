@@ -1,4 +1,4 @@
-// The benchmark figures as line plots (drawn by apps/report/svg.h): axes with
+// The benchmark figures as line plots (drawn by fieldcal/plot/svg.h): axes with
 // ticks, several named series, a legend. Output is a self-contained SVG file
 // any browser shows.
 #pragma once
@@ -6,7 +6,7 @@
 #include <string>
 #include <vector>
 
-#include "apps/report/svg.h"
+#include "fieldcal/plot/svg.h"
 
 namespace fieldcal::benchmarks {
 

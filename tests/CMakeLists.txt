@@ -1,18 +1,22 @@
-fieldcal_add_test(io_test io_test.cc LIBS fieldcal_io)
+fieldcal_add_test(io_test io_test.cc LIBS fieldcal::io)
 fieldcal_add_test(linear_test linear_test.cc)
 fieldcal_add_test(joint_test joint_test.cc)
 fieldcal_add_test(bound_test bound_test.cc)
 fieldcal_add_test(ml_test ml_test.cc)
 fieldcal_add_test(degenerate_test degenerate_test.cc)
-fieldcal_add_test(cli_test cli_test.cc LIBS fieldcal_io)
+fieldcal_add_test(cli_test cli_test.cc LIBS fieldcal::io)
 fieldcal_add_test(models_test models_test.cc)
 fieldcal_add_test(montecarlo_test montecarlo_test.cc LIBS nlohmann_json::nlohmann_json)
 fieldcal_add_test(selection_test selection_test.cc)
 fieldcal_add_test(diagnosis_test diagnosis_test.cc)
-fieldcal_add_test(report_test report_test.cc LIBS fieldcal_io)
+fieldcal_add_test(report_test report_test.cc LIBS fieldcal::io)
 fieldcal_add_test(attitude_test attitude_test.cc)
 
 option(FIELDCAL_BUILD_FUZZERS "Build the libFuzzer targets (clang only)" OFF)
 if(FIELDCAL_BUILD_FUZZERS)
   add_subdirectory(fuzz)
 endif()
+
+# The installed package, used from a project of its own (tests/install).
+add_test(NAME install_consumer
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/install/run.sh ${PROJECT_BINARY_DIR})

@@ -1,6 +1,6 @@
 // TRIAD and the fit of the two constant frame rotations used to compare an
 // attitude with motion capture.
-#include "estimator/attitude.h"
+#include "fieldcal/estimator/attitude.h"
 
 #include <gtest/gtest.h>
 

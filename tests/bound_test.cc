@@ -12,10 +12,10 @@
 #include <Eigen/Eigenvalues>
 #include <gtest/gtest.h>
 
-#include "estimator/bound.h"
-#include "estimator/parameters.h"
-#include "estimator/simulate.h"
-#include "residuals/latent_attitude.h"
+#include "fieldcal/estimator/bound.h"
+#include "fieldcal/estimator/parameters.h"
+#include "fieldcal/estimator/simulate.h"
+#include "fieldcal/residuals/latent_attitude.h"
 
 namespace fieldcal {
 namespace {

@@ -11,10 +11,10 @@
 #include <string>
 #include <vector>
 
-#include "estimator/joint.h"
-#include "estimator/linear.h"
-#include "estimator/parameters.h"
-#include "estimator/simulate.h"
+#include "fieldcal/estimator/joint.h"
+#include "fieldcal/estimator/linear.h"
+#include "fieldcal/estimator/parameters.h"
+#include "fieldcal/estimator/simulate.h"
 
 namespace fieldcal {
 namespace {

@@ -1,14 +1,14 @@
 // Diagnosis: coverage of directions, ranking of the weakest parameters with
 // advice, and the verdict on full-sphere against limited-tilt data.
-#include "estimator/diagnosis.h"
+#include "fieldcal/estimator/diagnosis.h"
 
 #include <gtest/gtest.h>
 
 #include <random>
 
-#include "estimator/joint.h"
-#include "estimator/linear.h"
-#include "estimator/simulate.h"
+#include "fieldcal/estimator/joint.h"
+#include "fieldcal/estimator/linear.h"
+#include "fieldcal/estimator/simulate.h"
 
 namespace fieldcal {
 namespace {

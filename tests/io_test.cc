@@ -11,9 +11,9 @@
 
 #include <gtest/gtest.h>
 
-#include "apps/io/atomic_file.h"
-#include "apps/io/recording.h"
-#include "apps/io/table.h"
+#include "fieldcal/io/atomic_file.h"
+#include "fieldcal/io/recording.h"
+#include "fieldcal/io/table.h"
 
 namespace fieldcal::io {
 namespace {

@@ -1,7 +1,7 @@
 // The joint estimator: derivatives, residual normalisation, round trips,
 // agreement of errors with the reported covariance, robustness, and the
 // message for data that cannot determine the calibration.
-#include "estimator/joint.h"
+#include "fieldcal/estimator/joint.h"
 
 #include <gtest/gtest.h>
 
@@ -9,11 +9,11 @@
 #include <memory>
 #include <random>
 
-#include "estimator/compressed_cost.h"
-#include "estimator/joint_cost.h"
-#include "estimator/linear.h"
-#include "estimator/parameters.h"
-#include "estimator/simulate.h"
+#include "fieldcal/estimator/compressed_cost.h"
+#include "fieldcal/estimator/joint_cost.h"
+#include "fieldcal/estimator/linear.h"
+#include "fieldcal/estimator/parameters.h"
+#include "fieldcal/estimator/simulate.h"
 
 namespace fieldcal {
 namespace {

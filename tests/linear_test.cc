@@ -1,9 +1,9 @@
 // The linear two-step: noise-free round trips in every gauge, degenerate data.
 #include <gtest/gtest.h>
 
-#include "estimator/linear.h"
-#include "estimator/simulate.h"
-#include "estimator/parameters.h"
+#include "fieldcal/estimator/linear.h"
+#include "fieldcal/estimator/simulate.h"
+#include "fieldcal/estimator/parameters.h"
 
 namespace fieldcal {
 namespace {

@@ -9,11 +9,11 @@
 
 #include <gtest/gtest.h>
 
-#include "estimator/bound.h"
-#include "estimator/linear.h"
-#include "estimator/ml.h"
-#include "estimator/parameters.h"
-#include "estimator/simulate.h"
+#include "fieldcal/estimator/bound.h"
+#include "fieldcal/estimator/linear.h"
+#include "fieldcal/estimator/ml.h"
+#include "fieldcal/estimator/parameters.h"
+#include "fieldcal/estimator/simulate.h"
 
 namespace fieldcal {
 namespace {

@@ -4,13 +4,13 @@
 #include <algorithm>
 #include <sstream>
 
-#include "estimator/diagnosis.h"
-#include "estimator/joint.h"
-#include "estimator/linear.h"
-#include "estimator/models.h"
-#include "estimator/parameters.h"
-#include "estimator/sample_ranges.h"
-#include "estimator/simulate.h"
+#include "fieldcal/estimator/diagnosis.h"
+#include "fieldcal/estimator/joint.h"
+#include "fieldcal/estimator/linear.h"
+#include "fieldcal/estimator/models.h"
+#include "fieldcal/estimator/parameters.h"
+#include "fieldcal/estimator/sample_ranges.h"
+#include "fieldcal/estimator/simulate.h"
 
 namespace fieldcal {
 namespace {

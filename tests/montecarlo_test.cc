@@ -1,8 +1,8 @@
 // The Monte Carlo harness: presets, the comparison in one gauge, the TRIAD
 // attitude error, determinism over thread counts, sane numbers against the
 // Cramer-Rao bound; and the crlb subcommand against the library's bound.
-#include "estimator/montecarlo.h"
-#include "estimator/parallel.h"
+#include "fieldcal/estimator/montecarlo.h"
+#include "fieldcal/estimator/parallel.h"
 
 #include <gtest/gtest.h>
 #include <sys/wait.h>
@@ -16,8 +16,8 @@
 #include <sstream>
 #include <string>
 
-#include "estimator/bound.h"
-#include "estimator/simulate.h"
+#include "fieldcal/estimator/bound.h"
+#include "fieldcal/estimator/simulate.h"
 
 namespace fieldcal {
 namespace {

@@ -1,6 +1,6 @@
 // Sample selection: still and moving segments, gyroscope, clipped readings,
 // flags carried between streams, averaging of static intervals.
-#include "estimator/selection.h"
+#include "fieldcal/estimator/selection.h"
 
 #include <gtest/gtest.h>
 

@@ -5,10 +5,10 @@
 #include <cmath>
 #include <cstdio>
 
-#include "apps/report/svg.h"
-#include "estimator/derived.h"
-#include "estimator/joint_cost.h"
-#include "estimator/parameters.h"
+#include "fieldcal/plot/svg.h"
+#include "fieldcal/estimator/derived.h"
+#include "fieldcal/estimator/joint_cost.h"
+#include "fieldcal/estimator/parameters.h"
 
 namespace fieldcal::apps::report {
 namespace {

@@ -7,11 +7,11 @@
 #include <optional>
 #include <string>
 
-#include "apps/io/recording.h"
+#include "fieldcal/io/recording.h"
 #include "apps/sample_selection.h"
-#include "estimator/calibration.h"
-#include "estimator/covariance.h"
-#include "estimator/diagnosis.h"
+#include "fieldcal/estimator/calibration.h"
+#include "fieldcal/estimator/covariance.h"
+#include "fieldcal/estimator/diagnosis.h"
 
 namespace fieldcal::apps::report {
 

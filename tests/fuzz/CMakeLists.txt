@@ -12,9 +12,9 @@ endif()
 # Each target is built from the sources it exercises, all instrumented
 # (coverage, ASan, UBSan), rather than linked against fieldcal_io, which
 # would compile the whole estimator: the fuzz build compiles six files.
-set(table_fuzzer_sources apps/io/table.cc)
-set(calibration_file_fuzzer_sources apps/io/calibration_file.cc
-    estimator/calibration.cc estimator/parameters.cc)
+set(table_fuzzer_sources fieldcal/io/table.cc)
+set(calibration_file_fuzzer_sources fieldcal/io/calibration_file.cc
+    fieldcal/estimator/calibration.cc fieldcal/estimator/parameters.cc)
 set(FIELDCAL_FUZZERS table_fuzzer calibration_file_fuzzer)
 foreach(fuzzer ${FIELDCAL_FUZZERS})
   list(TRANSFORM ${fuzzer}_sources PREPEND ${PROJECT_SOURCE_DIR}/)

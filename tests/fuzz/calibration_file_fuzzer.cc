@@ -1,4 +1,4 @@
-// libFuzzer target: the calibration-file reader (apps/io/calibration_file.h)
+// libFuzzer target: the calibration-file reader (fieldcal/io/calibration_file.h)
 // on arbitrary bytes, through a file as `apply` and `crlb` read it. What it
 // accepts must keep its promises (finite, both matrices invertible, positive
 // norms): it is moved into every gauge, as the estimators do, and written
@@ -14,7 +14,7 @@
 #include <string>
 #include <system_error>
 
-#include "apps/io/calibration_file.h"
+#include "fieldcal/io/calibration_file.h"
 
 namespace fieldcal::io {
 namespace {

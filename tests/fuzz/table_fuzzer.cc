@@ -1,4 +1,4 @@
-// libFuzzer target: the delimited-table parser (apps/io/table.h) on
+// libFuzzer target: the delimited-table parser (fieldcal/io/table.h) on
 // arbitrary bytes, then column specs resolved against what it parsed. A
 // crash, a sanitizer report or a table that breaks the parser's promises
 // (rows of one width, finite values, increasing line numbers, one-line
@@ -8,7 +8,7 @@
 #include <cstdlib>
 #include <string>
 
-#include "apps/io/table.h"
+#include "fieldcal/io/table.h"
 
 namespace fieldcal::io {
 namespace {

@@ -1,0 +1,28 @@
+add_library(fieldcal_estimator
+  attitude.cc
+  bound.cc
+  calibration.cc
+  compressed_cost.cc
+  covariance.cc
+  derived.cc
+  diagnosis.cc
+  joint.cc
+  joint_cost.cc
+  linear.cc
+  models.cc
+  ml.cc
+  montecarlo.cc
+  parallel.cc
+  parameters.cc
+  robust.cc
+  sample_ranges.cc
+  selection.cc
+  simulate.cc)
+add_library(fieldcal::estimator ALIAS fieldcal_estimator)
+target_include_directories(fieldcal_estimator PUBLIC
+  $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}>
+  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_link_libraries(fieldcal_estimator PUBLIC fieldcal::residuals Ceres::ceres
+                      Eigen3::Eigen glog::glog)
+set_target_properties(fieldcal_estimator PROPERTIES POSITION_INDEPENDENT_CODE ON)
+set_target_properties(fieldcal_estimator PROPERTIES EXPORT_NAME estimator)

@@ -1,0 +1,246 @@
+#include "fieldcal/estimator/covariance.h"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <map>
+#include <set>
+#include <sstream>
+#include <thread>
+#include <utility>
+#include <vector>
+
+#include <Eigen/Eigenvalues>
+
+namespace fieldcal {
+namespace {
+
+// Relative eigenvalue of the information matrix under which a direction
+// counts as undetermined.
+constexpr double kUndeterminedRatio = 1e-12;
+// Share of an undetermined direction a parameter must carry to be named.
+constexpr double kNamedLoading = 0.3;
+
+using RowMajorMatrix =
+    Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+
+// J^T J of the problem over the free blocks, in the blocks' parameter order:
+// each residual block's Jacobian evaluated and accumulated on its own, so
+// the full Jacobian is never stored. Residual blocks are split among the
+// threads, each summing its own information.
+Eigen::MatrixXd Information(ceres::Problem* problem, CalibrationBlocks* blocks,
+                            int num_threads) {
+  const std::vector<double*> free = blocks->FreePointers();
+  std::map<const double*, int> column;  // first column of each free block
+  int columns = 0;
+  for (double* block : free) {
+    column[block] = columns;
+    columns += problem->ParameterBlockSize(block);
+  }
+  std::vector<ceres::ResidualBlockId> residual_blocks;
+  problem->GetResidualBlocks(&residual_blocks);
+  const int threads = std::max(1, num_threads);
+  std::vector<Eigen::MatrixXd> partial(
+      threads, Eigen::MatrixXd::Zero(columns, columns));
+  const auto accumulate = [&](int thread) {
+    std::vector<double*> parameters;
+    RowMajorMatrix jacobian;
+    std::vector<RowMajorMatrix> block_jacobians;
+    std::vector<double*> jacobian_blocks;
+    Eigen::VectorXd residuals;
+    for (size_t r = thread; r < residual_blocks.size(); r += threads) {
+      const ceres::ResidualBlockId id = residual_blocks[r];
+      CHECK(problem->GetLossFunctionForResidualBlock(id) == nullptr)
+          << "the covariance expects the loss inside the cost (joint_cost.h)";
+      const ceres::CostFunction* cost =
+          problem->GetCostFunctionForResidualBlock(id);
+      problem->GetParameterBlocksForResidualBlock(id, &parameters);
+      const int rows = cost->num_residuals();
+      residuals.resize(rows);
+      jacobian = RowMajorMatrix::Zero(rows, columns);
+      block_jacobians.resize(parameters.size());
+      jacobian_blocks.assign(parameters.size(), nullptr);
+      for (size_t b = 0; b < parameters.size(); ++b) {
+        if (column.count(parameters[b]) == 0) continue;  // held constant
+        block_jacobians[b].resize(rows, cost->parameter_block_sizes()[b]);
+        jacobian_blocks[b] = block_jacobians[b].data();
+      }
+      if (!cost->Evaluate(parameters.data(), residuals.data(),
+                          jacobian_blocks.data())) {
+        partial[thread].setConstant(NAN);  // reported as not finite
+        return;
+      }
+      for (size_t b = 0; b < parameters.size(); ++b) {
+        if (jacobian_blocks[b] == nullptr) continue;
+        jacobian.middleCols(column.at(parameters[b]),
+                            block_jacobians[b].cols()) += block_jacobians[b];
+      }
+      partial[thread].selfadjointView<Eigen::Lower>().rankUpdate(
+          jacobian.transpose());
+    }
+  };
+  std::vector<std::thread> workers;
+  for (int t = 1; t < threads; ++t) workers.emplace_back(accumulate, t);
+  accumulate(0);
+  for (std::thread& worker : workers) worker.join();
+  Eigen::MatrixXd information = Eigen::MatrixXd::Zero(columns, columns);
+  for (const Eigen::MatrixXd& p : partial) information += p;
+  return information.selfadjointView<Eigen::Lower>();
+}
+
+// Names the parameters of the eigenvectors (of the unit-diagonal
+// information) whose eigenvalues are negligible.
+std::string DescribeUndetermined(
+    const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>& eig,
+    const std::vector<std::string>& names) {
+  const double largest = eig.eigenvalues().maxCoeff();
+  std::set<std::string> weak;
+  for (int k = 0; k < eig.eigenvalues().size(); ++k) {
+    if (eig.eigenvalues()[k] > kUndeterminedRatio * largest) break;
+    for (int i = 0; i < eig.eigenvectors().rows(); ++i) {
+      if (std::abs(eig.eigenvectors()(i, k)) > kNamedLoading) {
+        weak.insert(names[i]);
+      }
+    }
+  }
+  bool mag = false, acc = false;
+  std::ostringstream m;
+  m << "the data cannot determine";
+  for (const std::string& name : weak) {
+    m << " " << name;
+    mag |= name.rfind("mag", 0) == 0;
+    acc |= name.rfind("acc", 0) == 0 || name == "angle_rad";
+  }
+  m << ":";
+  if (mag) m << " rotate the board about all three axes so the magnetometer "
+                "sees the field from many directions;";
+  if (acc) m << " tilt the board through many attitudes, far from level, "
+                "so the accelerometer sees gravity from many directions;";
+  return m.str();
+}
+
+}  // namespace
+
+StatusOr<Uncertainty> CovarianceFromInformation(
+    const Eigen::MatrixXd& information, std::vector<std::string> names) {
+  CHECK_EQ(information.rows(), static_cast<int>(names.size()));
+  if (!information.allFinite()) {
+    return InvalidInput("the information matrix is not finite");
+  }
+  Uncertainty out;
+  out.names = std::move(names);
+  // Invert through the eigen-decomposition of the unit-diagonal information,
+  // so parameters of different units compare and undetermined directions
+  // are found rather than inverted.
+  const Eigen::VectorXd d =
+      information.diagonal().cwiseMax(1e-300).cwiseSqrt().cwiseInverse();
+  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(
+      d.asDiagonal() * information * d.asDiagonal());
+  if (!(eig.eigenvalues().minCoeff() >
+        kUndeterminedRatio * eig.eigenvalues().maxCoeff())) {
+    return Degenerate(DescribeUndetermined(eig, out.names));
+  }
+  out.covariance = d.asDiagonal() * eig.eigenvectors() *
+                   eig.eigenvalues().cwiseInverse().asDiagonal() *
+                   eig.eigenvectors().transpose() * d.asDiagonal();
+  return out;
+}
+
+StatusOr<Uncertainty> ComputeCovariance(ceres::Problem* problem,
+                                        CalibrationBlocks* blocks,
+                                        int num_threads) {
+  return CovarianceFromInformation(Information(problem, blocks, num_threads),
+                                   blocks->Names());
+}
+
+Eigen::MatrixXd PropagateCovariance(
+    const std::function<Eigen::VectorXd(const Eigen::VectorXd&)>& f,
+    const Eigen::VectorXd& mean, const Eigen::MatrixXd& covariance) {
+  const Eigen::VectorXd y0 = f(mean);
+  Eigen::MatrixXd J(y0.size(), mean.size());
+  for (int k = 0; k < mean.size(); ++k) {
+    const double h = 1e-6 * std::max(1.0, std::abs(mean[k]));
+    Eigen::VectorXd plus = mean, minus = mean;
+    plus[k] += h;
+    minus[k] -= h;
+    J.col(k) = (f(plus) - f(minus)) / (2.0 * h);
+  }
+  return J * covariance * J.transpose();
+}
+
+Uncertainty SecondOrderUncertainty(const Uncertainty& first_order,
+                                   const Calibration& calibration) {
+  CalibrationBlocks blocks = CalibrationBlocks::FromCalibration(calibration);
+  CHECK(first_order.names == blocks.Names());
+  const int n = blocks.NumFree();
+  // d(K^-1 parameters) / d(K parameters), and the Hessians H_i (empty:
+  // zero). With E_k the pattern of parameter k in its matrix,
+  //   dM/dk = -M E_k M,   d^2 K / dm_a dm_b = K E_a K E_b K + K E_b K E_a K,
+  // each read at an entry the parameter sits in (inversion keeps a form).
+  Eigen::MatrixXd to_inverse = Eigen::MatrixXd::Identity(n, n);
+  std::vector<Eigen::MatrixXd> hessian(n);
+  const std::vector<double*> pointers = blocks.Pointers();
+  const std::array<int, kNumBlocks> offsets = blocks.FreeOffsets();
+  for (BlockIndex block : {kMagMatrix, kAccMatrix}) {
+    const int offset = offsets[block];
+    if (offset < 0) continue;  // held
+    const MatrixForm form =
+        block == kMagMatrix ? blocks.mag_form : blocks.acc_form;
+    const int size = FreeEntries(form);
+    std::vector<Eigen::Matrix3d> pattern(size, Eigen::Matrix3d::Zero());
+    std::vector<std::pair<int, int>> entry(size, {-1, -1});
+    for (int r = 0; r < 3; ++r) {
+      for (int c = 0; c < 3; ++c) {
+        const int k = EntryParameter(form, r, c);
+        if (k < 0) continue;
+        pattern[k](r, c) = 1.0;
+        if (entry[k].first < 0) entry[k] = {r, c};
+      }
+    }
+    const Eigen::Matrix3d K = ExpandMatrix(form, pointers[block]);
+    const Eigen::Matrix3d M = K.inverse();
+    for (int k = 0; k < size; ++k) {
+      const Eigen::Matrix3d dM = -M * pattern[k] * M;
+      for (int a = 0; a < size; ++a) {
+        to_inverse(offset + a, offset + k) =
+            dM(entry[a].first, entry[a].second);
+      }
+    }
+    for (int a = 0; a < size; ++a) {
+      hessian[offset + a] = Eigen::MatrixXd::Zero(n, n);
+    }
+    for (int b = 0; b < size; ++b) {
+      for (int c = 0; c < size; ++c) {
+        const Eigen::Matrix3d d2K =
+            K * pattern[b] * K * pattern[c] * K +
+            K * pattern[c] * K * pattern[b] * K;
+        for (int a = 0; a < size; ++a) {
+          hessian[offset + a](offset + b, offset + c) =
+              d2K(entry[a].first, entry[a].second);
+        }
+      }
+    }
+  }
+  const Eigen::MatrixXd inverse_covariance =
+      to_inverse * first_order.covariance * to_inverse.transpose();
+  std::vector<Eigen::MatrixXd> h_c(n);  // H_i C_M
+  Eigen::VectorXd t = Eigen::VectorXd::Zero(n);
+  for (int i = 0; i < n; ++i) {
+    if (hessian[i].size() == 0) continue;
+    h_c[i] = hessian[i] * inverse_covariance;
+    t[i] = h_c[i].trace();
+  }
+  Uncertainty out = first_order;
+  out.covariance += 0.25 * t * t.transpose();
+  for (int i = 0; i < n; ++i) {
+    for (int j = 0; j <= i; ++j) {
+      if (h_c[i].size() == 0 || h_c[j].size() == 0) continue;
+      const double s = 0.5 * h_c[i].cwiseProduct(h_c[j].transpose()).sum();
+      out.covariance(i, j) += s;
+      if (j != i) out.covariance(j, i) += s;
+    }
+  }
+  return out;
+}
+
+}  // namespace fieldcal

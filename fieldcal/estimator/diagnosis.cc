@@ -1,0 +1,349 @@
+#include "fieldcal/estimator/diagnosis.h"
+
+#include <glog/logging.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+
+#include "fieldcal/estimator/parameters.h"
+
+namespace fieldcal {
+namespace {
+
+constexpr double kDeg = 180.0 / M_PI;
+// Advice when parameters are weak, whatever the motion.
+constexpr char kFewerParameters[] =
+    "or estimate fewer parameters: --model auto keeps what the data "
+    "determines; --acc_model bias --acc_calibration FILE holds a factory "
+    "matrix";
+const char* const kAxes[3] = {"x", "y", "z"};
+
+std::string Printf(const char* format, double a, double b = 0.0) {
+  char text[160];
+  std::snprintf(text, sizeof text, format, a, b);
+  return text;
+}
+
+// "+z", or "between +x and -z" when two components are comparable.
+std::string DirectionName(const Eigen::Vector3d& d) {
+  int order[3] = {0, 1, 2};
+  std::sort(order, order + 3,
+            [&](int a, int b) { return std::abs(d[a]) > std::abs(d[b]); });
+  const auto axis = [&](int i) {
+    return std::string(d[i] < 0 ? "-" : "+") + kAxes[i];
+  };
+  if (std::abs(d[order[1]]) > 0.5 * std::abs(d[order[0]])) {
+    return "between " + axis(order[0]) + " and " + axis(order[1]);
+  }
+  return axis(order[0]);
+}
+
+// The two axes other than `axis`, as "y and z".
+std::string OtherAxes(int axis) {
+  return std::string(kAxes[(axis + 1) % 3]) + " and " + kAxes[(axis + 2) % 3];
+}
+
+std::string AxisAdvice(bool mag, int axis) {
+  if (mag) {
+    return "rotate about the " + OtherAxes(axis) +
+           " axes so the magnetometer's " + kAxes[axis] +
+           " axis points along and against the field";
+  }
+  if (axis == 2) {
+    return "tilt further from level: hold the board with its z axis up, on "
+           "its sides and upside down";
+  }
+  return std::string("turn the board so its ") + kAxes[axis] +
+         " axis points up and then down (rotate about the " + OtherAxes(axis) +
+         " axes)";
+}
+
+std::string GapAdvice(bool mag, const Eigen::Vector3d& direction) {
+  if (mag) {
+    return "point the board's " + DirectionName(direction) +
+           " direction along the field";
+  }
+  return "hold the board still with its " + DirectionName(direction) +
+         " direction pointing up";
+}
+
+// Advice for a parameter named as CalibrationBlocks::Names() does.
+std::string ParameterAdvice(const std::string& name) {
+  const bool mag = name.rfind("mag.", 0) == 0;
+  if (name.size() == 7 && name[4] == 'K') {  // "mag.Krc"
+    const int row = name[5] - '0', col = name[6] - '0';
+    if (row == col) return AxisAdvice(mag, col);
+    return std::string("include attitudes with the ") +
+           (mag ? "field" : "vertical") + " between the " + kAxes[row] +
+           " and " + kAxes[col] + " axes; " + AxisAdvice(mag, col);
+  }
+  if (name.size() == 6 && name[4] == 'b') return AxisAdvice(mag, name[5] - '0');
+  return "hold the board still in more attitudes, far apart";
+}
+
+double MeanGain(const Eigen::Matrix3d& K) {
+  return K.diagonal().cwiseAbs().mean();
+}
+
+// Unit vectors of the non-zero columns.
+std::vector<Eigen::Vector3d> Directions(const Samples3& vectors) {
+  std::vector<Eigen::Vector3d> out;
+  for (int i = 0; i < vectors.cols(); ++i) {
+    const double norm = vectors.col(i).norm();
+    if (norm > 0 && std::isfinite(norm)) out.push_back(vectors.col(i) / norm);
+  }
+  return out;
+}
+
+int CellOf(const Eigen::Vector3d& d, int bands, int sectors) {
+  const int band = std::clamp(int((d.z() + 1.0) / 2.0 * bands), 0, bands - 1);
+  double azimuth = std::atan2(d.y(), d.x());
+  if (azimuth < 0) azimuth += 2 * M_PI;
+  const int sector =
+      std::clamp(int(azimuth / (2 * M_PI) * sectors), 0, sectors - 1);
+  return band * sectors + sector;
+}
+
+// Mean and stddev of the finite values.
+void MeanStddev(const std::vector<double>& values, double* mean,
+                double* stddev) {
+  double sum = 0.0, sum_squares = 0.0;
+  for (double v : values) sum += v;
+  *mean = values.empty() ? 0.0 : sum / values.size();
+  for (double v : values) sum_squares += (v - *mean) * (v - *mean);
+  *stddev =
+      values.size() < 2 ? 0.0 : std::sqrt(sum_squares / (values.size() - 1));
+}
+
+Consistency ComputeConsistency(const Samples3& v_m, const Samples3& v_a,
+                               const std::vector<bool>& acc_used) {
+  std::vector<double> field, gravity, angle;
+  for (int i = 0; i < v_m.cols(); ++i) {
+    field.push_back(v_m.col(i).norm());
+    if (!acc_used.empty() && !acc_used[i]) continue;
+    gravity.push_back(v_a.col(i).norm());
+    const double cosine = std::clamp(
+        v_m.col(i).normalized().dot(v_a.col(i).normalized()), -1.0, 1.0);
+    angle.push_back(std::acos(cosine) * kDeg);
+  }
+  Consistency c;
+  double mean = 0.0, stddev = 0.0;
+  MeanStddev(field, &mean, &stddev);
+  c.field_norm_spread = mean > 0 ? stddev / mean : 0.0;
+  MeanStddev(gravity, &mean, &stddev);
+  c.gravity_norm_spread = mean > 0 ? stddev / mean : 0.0;
+  MeanStddev(angle, &c.angle_mean_deg, &c.angle_spread_deg);
+  return c;
+}
+
+// Level of a "smaller is better" criterion.
+Verdict LevelBelow(double value, double good, double usable) {
+  if (value <= good) return Verdict::kGood;
+  return value <= usable ? Verdict::kUsable : Verdict::kPoor;
+}
+
+void CheckCoverage(bool mag, const Coverage& coverage,
+                   const DiagnosisOptions& options, Diagnosis* diagnosis) {
+  if (coverage.fraction >= options.good_coverage) return;
+  const Verdict level = coverage.fraction >= options.usable_coverage
+                            ? Verdict::kUsable
+                            : Verdict::kPoor;
+  const std::string reason =
+      std::string(mag ? "the magnetometer saw the field"
+                      : "the accelerometer saw gravity (still samples)") +
+      Printf(" from %.0f %% of directions", 100 * coverage.fraction) +
+      Printf("; largest gap %.0f deg around ", coverage.largest_gap_deg) +
+      DirectionName(coverage.largest_gap_direction);
+  diagnosis->AddConcern(level, reason,
+                        GapAdvice(mag, coverage.largest_gap_direction));
+}
+
+}  // namespace
+
+const char* VerdictName(Verdict verdict) {
+  switch (verdict) {
+    case Verdict::kGood:
+      return "good";
+    case Verdict::kUsable:
+      return "usable";
+    case Verdict::kPoor:
+      return "poor";
+  }
+  return "unknown";
+}
+
+Eigen::Vector3d Coverage::CellCentre(int band, int sector) const {
+  const double z = -1.0 + (2.0 * band + 1.0) / bands;
+  const double azimuth = 2 * M_PI * (sector + 0.5) / sectors;
+  const double r = std::sqrt(std::max(0.0, 1.0 - z * z));
+  return Eigen::Vector3d(r * std::cos(azimuth), r * std::sin(azimuth), z);
+}
+
+Coverage ComputeCoverage(const Samples3& vectors,
+                         const DiagnosisOptions& options) {
+  CHECK(options.coverage_bands > 0 && options.coverage_sectors > 0);
+  Coverage c;
+  c.bands = options.coverage_bands;
+  c.sectors = options.coverage_sectors;
+  const int cells = c.bands * c.sectors;
+  c.counts.assign(cells, 0);
+  c.seen.assign(cells, false);
+  const std::vector<Eigen::Vector3d> directions = Directions(vectors);
+  c.samples = static_cast<int>(directions.size());
+  for (const Eigen::Vector3d& d : directions) {
+    ++c.counts[CellOf(d, c.bands, c.sectors)];
+  }
+  const double radius_cos = std::cos(options.coverage_radius_deg / kDeg);
+  double worst_cos = 2.0;
+  int num_seen = 0;
+  for (int band = 0; band < c.bands; ++band) {
+    for (int sector = 0; sector < c.sectors; ++sector) {
+      const Eigen::Vector3d centre = c.CellCentre(band, sector);
+      double nearest_cos = -1.0;  // cosine of the angle to the nearest sample
+      for (const Eigen::Vector3d& d : directions) {
+        nearest_cos = std::max(nearest_cos, centre.dot(d));
+      }
+      const int cell = band * c.sectors + sector;
+      c.seen[cell] = !directions.empty() && nearest_cos >= radius_cos;
+      num_seen += c.seen[cell];
+      if (nearest_cos < worst_cos) {
+        worst_cos = nearest_cos;
+        c.largest_gap_direction = centre;
+      }
+    }
+  }
+  c.fraction = double(num_seen) / cells;
+  c.largest_gap_deg = directions.empty()
+                          ? 180.0
+                          : std::acos(std::clamp(worst_cos, -1.0, 1.0)) * kDeg;
+  return c;
+}
+
+std::vector<ParameterDetermination> RankParameters(
+    const Calibration& calibration, const Uncertainty& uncertainty) {
+  const CalibrationBlocks blocks =
+      CalibrationBlocks::FromCalibration(calibration);
+  const std::vector<std::string> names = blocks.Names();
+  CHECK(names == uncertainty.names)
+      << "the covariance is of another gauge's parameters";
+  const Eigen::VectorXd values = blocks.Pack();
+  const Eigen::VectorXd stddev = uncertainty.Stddev();
+  const double mag_gain = MeanGain(calibration.mag.K);
+  const double acc_gain = MeanGain(calibration.acc.K);
+  std::vector<ParameterDetermination> out;
+  for (size_t i = 0; i < names.size(); ++i) {
+    const bool mag = names[i].rfind("mag.", 0) == 0;
+    const bool acc = names[i].rfind("acc.", 0) == 0;
+    const double gain = mag ? mag_gain : acc_gain;
+    const double norm = mag ? calibration.field_norm : calibration.gravity_norm;
+    double scale = 1.0;  // the angle, in radians
+    if (mag || acc) {
+      scale = names[i][4] == 'K' ? gain : norm / gain;
+    }
+    out.push_back({names[i], values[i], stddev[i], stddev[i] / scale,
+                   ParameterAdvice(names[i])});
+  }
+  std::stable_sort(
+      out.begin(), out.end(),
+      [](const ParameterDetermination& a, const ParameterDetermination& b) {
+        return a.relative_stddev > b.relative_stddev;
+      });
+  return out;
+}
+
+void Diagnosis::AddConcern(Verdict level, const std::string& reason,
+                           const std::string& what_to_do) {
+  verdict = std::max(verdict, level);
+  if (!reason.empty()) {  // empty: advice only
+    reasons.push_back(std::string(VerdictName(level)) + ": " + reason);
+  }
+  if (!what_to_do.empty() &&
+      std::find(advice.begin(), advice.end(), what_to_do) == advice.end()) {
+    advice.push_back(what_to_do);
+  }
+}
+
+Diagnosis Diagnose(const Samples3& mag, const Samples3& acc,
+                   const std::vector<bool>& acc_used,
+                   const Calibration& calibration,
+                   const Uncertainty* uncertainty, int num_rejected,
+                   const DiagnosisOptions& options) {
+  CHECK_EQ(mag.cols(), acc.cols());
+  CHECK(acc_used.empty() || acc_used.size() == size_t(mag.cols()));
+  const Samples3 v_m = calibration.mag.Apply(mag);
+  const Samples3 v_a = calibration.acc.Apply(acc);
+  Diagnosis d;
+  d.samples = static_cast<int>(mag.cols());
+  Samples3 still_acc(3, v_a.cols());
+  for (int i = 0; i < v_a.cols(); ++i) {
+    if (acc_used.empty() || acc_used[i])
+      still_acc.col(d.acc_samples++) = v_a.col(i);
+  }
+  still_acc.conservativeResize(3, d.acc_samples);
+  d.mag_coverage = ComputeCoverage(v_m, options);
+  d.acc_coverage = ComputeCoverage(still_acc, options);
+  d.consistency = ComputeConsistency(v_m, v_a, acc_used);
+  d.outlier_fraction = d.samples > 0 ? double(num_rejected) / d.samples : 0.0;
+
+  if (d.acc_samples < options.usable_acc_samples) {
+    d.AddConcern(Verdict::kPoor,
+                 "only " + std::to_string(d.acc_samples) +
+                     " samples carry the accelerometer residuals (still "
+                     "samples): too few attitudes for its 12 parameters",
+                 "hold the board still for a second in a dozen or more "
+                 "attitudes, far apart");
+  }
+  CheckCoverage(true, d.mag_coverage, options, &d);
+  CheckCoverage(false, d.acc_coverage, options, &d);
+  if (uncertainty != nullptr && uncertainty->covariance.size() > 0) {
+    d.weakest = RankParameters(calibration, *uncertainty);
+    d.weakest.resize(std::min<size_t>(d.weakest.size(), options.weakest_count));
+    for (const ParameterDetermination& p : d.weakest) {
+      const Verdict level =
+          LevelBelow(p.relative_stddev, options.good_relative_stddev,
+                     options.usable_relative_stddev);
+      if (level == Verdict::kGood) continue;
+      d.AddConcern(level,
+                   p.name + Printf(" is determined to %.2g %% only (one sigma, "
+                                   "relative to its scale)",
+                                   100 * p.relative_stddev),
+                   p.advice);
+      d.AddConcern(level, "", kFewerParameters);
+    }
+  }
+  const Consistency& c = d.consistency;
+  if (Verdict level = LevelBelow(c.field_norm_spread, options.good_field_spread,
+                                 options.usable_field_spread);
+      level != Verdict::kGood) {
+    d.AddConcern(level,
+                 Printf("the calibrated field norm varies by %.2g %% "
+                        "(stddev / mean)",
+                        100 * c.field_norm_spread),
+                 "keep away from iron and magnets while recording; check "
+                 "the outliers");
+  }
+  if (Verdict level =
+          LevelBelow(c.angle_spread_deg, options.good_angle_spread_deg,
+                     options.usable_angle_spread_deg);
+      level != Verdict::kGood && d.acc_samples > 1) {
+    d.AddConcern(level,
+                 Printf("the field-gravity angle varies by %.2g deg (stddev "
+                        "over the samples with gravity residuals)",
+                        c.angle_spread_deg),
+                 "hold the board still where gravity is used; stay away "
+                 "from magnetic disturbances");
+  }
+  if (Verdict level =
+          LevelBelow(d.outlier_fraction, options.good_outlier_fraction,
+                     options.usable_outlier_fraction);
+      level != Verdict::kGood) {
+    d.AddConcern(level,
+                 Printf("the robust loss rejected %.0f %% of the samples",
+                        100 * d.outlier_fraction),
+                 "record away from disturbances and with slower motion");
+  }
+  return d;
+}
+
+}  // namespace fieldcal

@@ -1,0 +1,131 @@
+// Is a calibration good, and if not, what motion would make it so?
+// (DESIGN.md §6.) From the data and the covariance:
+//
+// - coverage: the fraction of the sphere of directions each sensor saw,
+//   its calibrated unit vectors binned on an equal-area grid (bands of equal
+//   height in z times sectors of equal azimuth: by Archimedes' hat-box
+//   theorem every cell has the same area); a cell counts as seen when some
+//   sample direction lies within `coverage_radius_deg` of its centre;
+// - the weakest-determined parameters: one-sigma uncertainty relative to the
+//   parameter's natural scale (matrix entries: the sensor's mean gain, the
+//   mean |K_ii|; biases: the sphere's radius in raw units, H over the mean
+//   gain; the angle: one radian), with the motion that would determine them;
+// - consistency after calibration: spread of |v_m| / mean (all samples), of
+//   |v_a| / mean and of the field-gravity angle (samples whose accelerometer
+//   residuals are used, i.e. still ones);
+// - the outlier fraction (samples the robust loss rejected);
+// and a verdict, the worst of the criteria, with the reasons.
+#pragma once
+
+#include <Eigen/Core>
+#include <string>
+#include <vector>
+
+#include "fieldcal/estimator/calibration.h"
+#include "fieldcal/estimator/covariance.h"
+
+namespace fieldcal {
+
+enum class Verdict { kGood = 0, kUsable = 1, kPoor = 2 };
+/// "good", "usable", "poor".
+const char* VerdictName(Verdict verdict);
+
+/// Thresholds: a criterion at or below its `good_` value is good, at or
+/// below `usable_` usable, above it poor (coverage: at or above).
+struct DiagnosisOptions {
+  /// Coverage grid: bands of equal height in z, sectors of equal azimuth.
+  int coverage_bands = 12;
+  int coverage_sectors = 24;
+  /// A cell is seen when a sample lies within this angle of its centre.
+  /// Default 20 deg: one still pose covers 3 % of the sphere.
+  double coverage_radius_deg = 20.0;
+  /// Fraction of the sphere seen, per sensor.
+  double good_coverage = 0.5;
+  double usable_coverage = 0.2;
+  /// Largest relative one-sigma parameter uncertainty.
+  double good_relative_stddev = 0.01;
+  double usable_relative_stddev = 0.05;
+  /// Spread (stddev / mean) of the calibrated field norm.
+  double good_field_spread = 0.02;
+  double usable_field_spread = 0.05;
+  /// Stddev of the field-gravity angle on still samples, degrees.
+  double good_angle_spread_deg = 1.0;
+  double usable_angle_spread_deg = 3.0;
+  /// Share of samples the robust loss rejected.
+  double good_outlier_fraction = 0.05;
+  double usable_outlier_fraction = 0.2;
+  /// Fewest samples with accelerometer residuals for a usable
+  /// accelerometer part (12 free parameters and the angle).
+  int usable_acc_samples = 30;
+  /// Parameters listed as the weakest.
+  int weakest_count = 3;
+};
+
+/// Which directions a sensor saw. Cell (band, sector) is index
+/// band * sectors + sector; band 0 is around -z, sector 0 starts at +x.
+struct Coverage {
+  int bands = 0;
+  int sectors = 0;
+  int samples = 0;
+  std::vector<int> counts;  ///< samples per cell
+  std::vector<bool> seen;   ///< cell centre within the radius of a sample
+  double fraction = 0.0;    ///< seen cells / cells (equal areas)
+  /// Centre of the cell farthest from every sample, and that distance.
+  Eigen::Vector3d largest_gap_direction = Eigen::Vector3d::UnitZ();
+  double largest_gap_deg = 180.0;
+  Eigen::Vector3d CellCentre(int band, int sector) const;
+};
+
+/// Coverage of the directions of the columns of `vectors` (any lengths;
+/// zero columns are skipped).
+Coverage ComputeCoverage(const Samples3& vectors,
+                         const DiagnosisOptions& options);
+
+struct ParameterDetermination {
+  std::string name;  ///< as CalibrationBlocks::Names()
+  double value = 0.0;
+  double stddev = 0.0;
+  double relative_stddev = 0.0;  ///< stddev / the parameter's scale
+  std::string advice;            ///< the motion that would determine it
+};
+
+struct Consistency {
+  double field_norm_spread = 0.0;    ///< stddev / mean of |v_m|
+  double gravity_norm_spread = 0.0;  ///< stddev / mean of |v_a|, still
+  double angle_mean_deg = 0.0;       ///< field-gravity angle, still
+  double angle_spread_deg = 0.0;     ///< its stddev
+};
+
+struct Diagnosis {
+  Coverage mag_coverage;
+  Coverage acc_coverage;  ///< of the samples with accelerometer residuals
+  /// Weakest first; empty without a covariance.
+  std::vector<ParameterDetermination> weakest;
+  Consistency consistency;
+  int samples = 0;
+  int acc_samples = 0;  ///< with accelerometer residuals
+  double outlier_fraction = 0.0;
+  Verdict verdict = Verdict::kGood;
+  std::vector<std::string> reasons;  ///< why not good, one per concern
+  std::vector<std::string> advice;   ///< what to do, without repeats
+
+  /// Records a concern: the verdict becomes at least `level`.
+  void AddConcern(Verdict level, const std::string& reason,
+                  const std::string& what_to_do);
+};
+
+/// The relative one-sigma uncertainty of every free parameter, weakest
+/// first, with advice.
+std::vector<ParameterDetermination> RankParameters(
+    const Calibration& calibration, const Uncertainty& uncertainty);
+
+/// `acc_used`: per column, whether its accelerometer residuals were used
+/// (empty: all). `uncertainty` may be null (no covariance: the parameter
+/// criterion is skipped). `num_rejected`: samples the robust loss rejected.
+Diagnosis Diagnose(const Samples3& mag, const Samples3& acc,
+                   const std::vector<bool>& acc_used,
+                   const Calibration& calibration,
+                   const Uncertainty* uncertainty, int num_rejected,
+                   const DiagnosisOptions& options);
+
+}  // namespace fieldcal

@@ -1,0 +1,296 @@
+#include "fieldcal/estimator/joint.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <memory>
+#include <sstream>
+
+#include <Eigen/Cholesky>
+#include <ceres/dynamic_autodiff_cost_function.h>
+
+#include "fieldcal/estimator/compressed_cost.h"
+#include "fieldcal/estimator/joint_cost.h"
+#include "fieldcal/estimator/linear.h"
+#include "fieldcal/estimator/parameters.h"
+#include "fieldcal/residuals/prior.h"
+
+namespace fieldcal {
+
+ResidualRms ComputeResidualRms(const Samples3& mag, const Samples3& acc,
+                               const Calibration& calibration) {
+  const Samples3 v_m = calibration.mag.Apply(mag);
+  const Samples3 v_a = calibration.acc.Apply(acc);
+  ResidualRms rms;
+  const int n = static_cast<int>(mag.cols());
+  for (int i = 0; i < n; ++i) {
+    const double field = v_m.col(i).norm() - calibration.field_norm;
+    const double gravity = v_a.col(i).norm() - calibration.gravity_norm;
+    const double cosine = std::clamp(
+        v_m.col(i).normalized().dot(v_a.col(i).normalized()), -1.0, 1.0);
+    const double angle = (std::acos(cosine) - calibration.angle_rad) * 180 / M_PI;
+    rms.field_norm += field * field;
+    rms.gravity_norm += gravity * gravity;
+    rms.angle_deg += angle * angle;
+  }
+  rms.field_norm = std::sqrt(rms.field_norm / n);
+  rms.gravity_norm = std::sqrt(rms.gravity_norm / n);
+  rms.angle_deg = std::sqrt(rms.angle_deg / n);
+  return rms;
+}
+
+namespace {
+
+SampleUse UseOf(const JointOptions& options) {
+  SampleUse use;
+  if (!options.mag_used.empty()) use.mag = &options.mag_used;
+  if (!options.acc_used.empty()) use.acc = &options.acc_used;
+  return use;
+}
+
+// Scale of a residual family: RMS for least squares, the MAD for a robust
+// loss; times sqrt(n / (n - p)) for the parameters fitted to it.
+double ResidualScale(const Eigen::VectorXd& all, bool robust, int parameters) {
+  std::vector<double> finite;  // residuals of unused samples are NaN
+  for (double v : all) {
+    if (std::isfinite(v)) finite.push_back(v);
+  }
+  Eigen::VectorXd r = Eigen::Map<Eigen::VectorXd>(finite.data(), finite.size());
+  const int n = static_cast<int>(r.size());
+  if (n == 0) return 1.0;
+  const double dof = std::sqrt(double(n) / std::max(1, n - parameters));
+  if (!robust) return dof * std::sqrt(r.squaredNorm() / n);
+  return dof * MadSigma(r);
+}
+
+class JointProblem {
+ public:
+  JointProblem(const Samples3& mag, const Samples3& acc,
+               const Calibration& initial, const JointOptions& options)
+      : mag_(mag),
+        acc_(acc),
+        like_(initial),
+        blocks_(CalibrationBlocks::FromCalibration(initial)),
+        options_(options),
+        loss_(MakeLoss(options.loss, options.loss_scale)) {}
+
+  Calibration calibration() const { return blocks_.ToCalibration(like_); }
+  CalibrationBlocks* blocks() { return &blocks_; }
+  SampleUse use() const { return UseOf(options_); }
+  ceres::Problem* problem() { return problem_.get(); }
+
+  // The prior as a residual over the calibration blocks, or why not.
+  Status PreparePrior() {
+    if (!options_.prior) return Status::Ok();
+    const ParameterPrior& prior = *options_.prior;
+    const int k = static_cast<int>(prior.names.size());
+    if (k == 0 || prior.mean.size() != k || prior.covariance.rows() != k ||
+        prior.covariance.cols() != k || !prior.mean.allFinite() ||
+        !prior.covariance.allFinite()) {
+      return InvalidInput("the prior needs as many means and covariance rows "
+                          "as names, all finite");
+    }
+    std::vector<std::pair<int, int>> slots(k);
+    for (int i = 0; i < k; ++i) {
+      if (!blocks_.FindFree(prior.names[i], &slots[i].first, &slots[i].second)) {
+        return InvalidInput("the prior's parameter '" + prior.names[i] +
+                            "' is not a free parameter here (gauge " +
+                            GaugeName(like_.gauge) +
+                            "); give the prior in the same gauge and models");
+      }
+    }
+    Eigen::LLT<Eigen::MatrixXd> llt(prior.covariance);
+    if (llt.info() != Eigen::Success) {
+      return InvalidInput("the prior's covariance is not positive definite");
+    }
+    const Eigen::MatrixXd sqrt_information =
+        llt.matrixL().solve(Eigen::MatrixXd::Identity(k, k));
+    prior_ = std::make_unique<GaussianPriorResidual>(slots, prior.mean,
+                                                     sqrt_information);
+    return Status::Ok();
+  }
+
+  // Builds the problem for these noise levels, from the current estimate.
+  void Build(const NoiseModel& noise) {
+    ceres::Problem::Options problem_options;
+    problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+    problem_ = std::make_unique<ceres::Problem>(problem_options);
+    const std::vector<double*> pointers = blocks_.Pointers();
+    const std::vector<int> sizes = blocks_.Sizes();
+    for (size_t b = 0; b < pointers.size(); ++b) {
+      problem_->AddParameterBlock(pointers[b], sizes[b]);
+      if (blocks_.constant[b]) problem_->SetParameterBlockConstant(pointers[b]);
+    }
+    const int n = static_cast<int>(mag_.cols());
+    for (int begin = 0; begin < n; begin += kSamplesPerBatch) {
+      const int end = std::min(n, begin + kSamplesPerBatch);
+      problem_->AddResidualBlock(
+          new CompressedCost(std::make_unique<SampleBatchCost>(
+              mag_, acc_, begin, end, blocks_.mag_form, blocks_.acc_form,
+              noise, loss_.get(), use())),
+          nullptr, pointers);
+    }
+    if (prior_) {
+      auto* cost = new ceres::DynamicAutoDiffCostFunction<
+          GaussianPriorResidual, 4>(new GaussianPriorResidual(*prior_));
+      for (int size : sizes) cost->AddParameterBlock(size);
+      cost->SetNumResiduals(prior_->size());
+      problem_->AddResidualBlock(cost, nullptr, pointers);
+    }
+  }
+
+  StatusOr<int> Solve() {
+    ceres::Solver::Options solver_options;
+    solver_options.linear_solver_type = ceres::DENSE_NORMAL_CHOLESKY;
+    solver_options.max_num_iterations = options_.max_iterations;
+    solver_options.num_threads = options_.num_threads;
+    solver_options.function_tolerance = 1e-12;
+    solver_options.gradient_tolerance = 1e-14;
+    solver_options.parameter_tolerance = 1e-12;
+    solver_options.logging_type = ceres::SILENT;
+    ceres::Solver::Summary summary;
+    ceres::Solve(solver_options, problem_.get(), &summary);
+    if (!summary.IsSolutionUsable() ||
+        summary.termination_type != ceres::CONVERGENCE) {
+      return FitFailed("the joint fit did not converge (" +
+                       summary.message + "); try --method two_step to see "
+                       "the linear solution, or a robust --loss");
+    }
+    return static_cast<int>(summary.iterations.size()) - 1;
+  }
+
+ private:
+  const Samples3& mag_;
+  const Samples3& acc_;
+  const Calibration like_;
+  CalibrationBlocks blocks_;
+  const JointOptions options_;
+  std::unique_ptr<ceres::LossFunction> loss_;
+  std::unique_ptr<GaussianPriorResidual> prior_;
+  std::unique_ptr<ceres::Problem> problem_;
+};
+
+// Normalised residuals with those of readings left out NaN.
+Eigen::Matrix<double, 3, Eigen::Dynamic> UsedResiduals(
+    const Samples3& mag, const Samples3& acc, const Calibration& calibration,
+    const NoiseModel& noise, const JointOptions& options) {
+  Eigen::Matrix<double, 3, Eigen::Dynamic> r =
+      NormalizedResiduals(mag, acc, calibration, noise);
+  const SampleUse use = UseOf(options);
+  for (int i = 0; i < r.cols(); ++i) {
+    for (int f = 0; f < 3; ++f) {
+      if (!use.Uses(static_cast<ResidualFamily>(f), i)) r(f, i) = NAN;
+    }
+  }
+  return r;
+}
+
+double Seconds(std::chrono::steady_clock::time_point since) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - since)
+      .count();
+}
+
+// Noise levels to start from: given, or StartingNoise's.
+NoiseModel InitialNoise(const Samples3& mag, const Samples3& acc,
+                        const Calibration& calibration,
+                        const JointOptions& options) {
+  NoiseModel noise =
+      StartingNoise(mag, acc, calibration, options.mag_used, options.acc_used);
+  if (options.mag_noise > 0) noise.mag_sigma = options.mag_noise;
+  if (options.acc_noise > 0) noise.acc_sigma = options.acc_noise;
+  return noise;
+}
+
+}  // namespace
+
+StatusOr<JointResult> CalibrateJoint(const Samples3& mag, const Samples3& acc,
+                                     const Calibration& initial,
+                                     const JointOptions& options) {
+  if (Status s = CheckSamples(mag, acc); !s.ok()) return s;
+  for (const std::vector<bool>* used : {&options.acc_used, &options.mag_used}) {
+    CHECK(used->empty() || used->size() == size_t(mag.cols()))
+        << "a sample-use vector must flag every sample";
+  }
+  const auto start = std::chrono::steady_clock::now();
+  JointProblem joint(mag, acc, initial, options);
+  if (Status s = joint.PreparePrior(); !s.ok()) return s;
+  NoiseModel noise = InitialNoise(mag, acc, initial, options);
+  const bool estimate_noise = !(options.mag_noise > 0 && options.acc_noise > 0);
+  const bool robust = options.loss != LossType::kNone;
+  // Free parameters of each sensor, for the degrees of freedom.
+  const CalibrationBlocks& blocks = *joint.blocks();
+  const std::vector<int> sizes = blocks.Sizes();
+  const auto free_size = [&](int b) { return blocks.constant[b] ? 0 : sizes[b]; };
+  const int mag_params = free_size(kMagMatrix) + free_size(kMagBias);
+  const int acc_params = free_size(kAccMatrix) + free_size(kAccBias);
+
+  JointResult result;
+  for (int round = 0;; ++round) {
+    joint.Build(noise);
+    StatusOr<int> iterations = joint.Solve();
+    if (!iterations.ok()) return iterations.status();
+    result.iterations += *iterations;
+    ++result.solves;
+    if (!estimate_noise || round + 1 >= options.max_noise_iterations) break;
+    // Variance components: rescale each sensor's sigma by the spread of its
+    // normalised norm residuals, then re-solve until the levels settle.
+    const Eigen::Matrix<double, 3, Eigen::Dynamic> r = UsedResiduals(
+        mag, acc, joint.calibration(), noise, options);
+    NoiseModel next = noise;
+    if (!(options.mag_noise > 0)) {
+      next.mag_sigma *= ResidualScale(r.row(kFieldNorm), robust, mag_params);
+    }
+    if (!(options.acc_noise > 0)) {
+      next.acc_sigma *= ResidualScale(r.row(kGravityNorm), robust, acc_params);
+    }
+    const double change =
+        std::max(std::abs(next.mag_sigma / noise.mag_sigma - 1.0),
+                 std::abs(next.acc_sigma / noise.acc_sigma - 1.0));
+    noise.mag_sigma = std::max(next.mag_sigma, 1e-300);
+    noise.acc_sigma = std::max(next.acc_sigma, 1e-300);
+    if (change < options.noise_tolerance) {
+      joint.Build(noise);  // the covariance needs the final weights
+      break;
+    }
+  }
+  result.solve_seconds = Seconds(start);
+  joint.problem()->Evaluate(ceres::Problem::EvaluateOptions(), &result.cost,
+                            nullptr, nullptr, nullptr);
+  const SampleUse use = UseOf(options);
+  for (int i = 0; i < mag.cols(); ++i) {
+    for (ResidualFamily f : {kFieldNorm, kGravityNorm, kDotProduct}) {
+      result.residuals += use.Uses(f, i);
+    }
+  }
+  result.calibration = joint.calibration();
+  result.mag_noise = noise.mag_sigma;
+  result.acc_noise = noise.acc_sigma;
+  result.noise_estimated = estimate_noise;
+  if (!HasInvertibleMatrices(result.calibration)) {
+    return FitFailed("the joint fit gave a singular calibration matrix");
+  }
+
+  if (robust) {
+    const Eigen::Matrix<double, 3, Eigen::Dynamic> r = UsedResiduals(
+        mag, acc, result.calibration, noise, options);
+    for (int i = 0; i < r.cols(); ++i) {
+      // NaN (a reading left out) compares false: not counted as rejected.
+      const bool outlier = (r.col(i).array().abs() > options.loss_scale).any();
+      if (outlier) {
+        result.rejected.push_back(i);
+      }
+    }
+  }
+  if (options.compute_covariance) {
+    const auto covariance_start = std::chrono::steady_clock::now();
+    StatusOr<Uncertainty> uncertainty = ComputeCovariance(
+        joint.problem(), joint.blocks(), options.num_threads);
+    if (!uncertainty.ok()) return uncertainty.status();
+    result.uncertainty =
+        SecondOrderUncertainty(*uncertainty, result.calibration);
+    result.covariance_seconds = Seconds(covariance_start);
+  }
+  return result;
+}
+
+}  // namespace fieldcal

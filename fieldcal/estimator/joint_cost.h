@@ -1,0 +1,92 @@
+// The joint problem's cost for a contiguous batch of samples: per sample the
+// magnetometer norm, accelerometer norm and dot-product residuals of
+// residuals/, differentiated in forward mode with ceres::Jet.
+//
+// Why batches rather than one residual block per sample: Ceres' per-block
+// overhead then dominated the solve. Why the robust loss is applied here:
+// it must act per residual, not per batch. Each residual r becomes
+// sign(r) sqrt(rho(r²)), so Ceres' cost ½ Σ rho(r²) is exactly the robust
+// cost and the Jacobian is its exact derivative (no reweighting).
+#pragma once
+
+#include <vector>
+
+#include <ceres/ceres.h>
+
+#include "fieldcal/estimator/calibration.h"
+#include "fieldcal/estimator/parameters.h"
+
+namespace fieldcal {
+
+/// What the residuals are normalised with.
+struct NoiseModel {
+  double mag_sigma = 1.0;  ///< magnetometer raw-noise stddev, raw units
+  double acc_sigma = 1.0;  ///< accelerometer raw-noise stddev, raw units
+  double field_norm = 1.0;
+  double gravity_norm = 1.0;
+};
+
+/// Residual families, the rows of NormalizedResiduals.
+enum ResidualFamily { kFieldNorm = 0, kGravityNorm = 1, kDotProduct = 2 };
+
+/// Which samples' readings count, per sensor (null: all). A magnetometer
+/// reading left out (a disturbance) drops the field-norm and dot-product
+/// residuals of its sample, an accelerometer reading (motion) the
+/// gravity-norm and dot-product ones. The vectors must outlive the user.
+struct SampleUse {
+  const std::vector<bool>* mag = nullptr;
+  const std::vector<bool>* acc = nullptr;
+
+  bool Uses(ResidualFamily family, int sample) const {
+    const bool m = mag == nullptr || (*mag)[sample];
+    const bool a = acc == nullptr || (*acc)[sample];
+    return family == kFieldNorm ? m : family == kGravityNorm ? a : m && a;
+  }
+};
+
+/// Samples per SampleBatchCost in the joint problem.
+constexpr int kSamplesPerBatch = 128;
+
+class SampleBatchCost : public ceres::CostFunction {
+ public:
+  /// Samples [begin, end) of mag and acc, which must outlive the cost.
+  /// loss may be null (plain least squares); it is not owned. Residuals of
+  /// readings `use` leaves out are zero.
+  SampleBatchCost(const Samples3& mag, const Samples3& acc, int begin,
+                  int end, MatrixForm mag_form, MatrixForm acc_form,
+                  const NoiseModel& noise, const ceres::LossFunction* loss,
+                  const SampleUse& use);
+
+  bool Evaluate(double const* const* parameters, double* residuals,
+                double** jacobians) const override;
+
+ private:
+  const Samples3& mag_;
+  const Samples3& acc_;
+  const int begin_;
+  const int end_;
+  const MatrixForm mag_form_;
+  const MatrixForm acc_form_;
+  const NoiseModel noise_;
+  const ceres::LossFunction* loss_;
+  const SampleUse use_;
+};
+
+/// The normalised residuals (no loss) of every sample, 3 x N, rows as in
+/// ResidualFamily.
+Eigen::Matrix<double, 3, Eigen::Dynamic> NormalizedResiduals(
+    const Samples3& mag, const Samples3& acc, const Calibration& calibration,
+    const NoiseModel& noise);
+
+/// The noise levels an estimator starts from, for `calibration`'s norms:
+/// per sensor the robust spread (MadSigma) of its normalised norm residuals
+/// computed with unit sigmas, which are then in raw units, over the readings
+/// flagged used (empty: all; 1 when none is used), and never below 1e-12 of
+/// the sensor's RMS raw reading, so that noise-free data still gives finite
+/// normalised residuals.
+NoiseModel StartingNoise(const Samples3& mag, const Samples3& acc,
+                         const Calibration& calibration,
+                         const std::vector<bool>& mag_used,
+                         const std::vector<bool>& acc_used);
+
+}  // namespace fieldcal

@@ -1,0 +1,427 @@
+#include "fieldcal/estimator/linear.h"
+
+#include "fieldcal/estimator/robust.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include <glog/logging.h>
+#include <limits>
+#include <optional>
+#include <random>
+#include <sstream>
+
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
+
+namespace fieldcal {
+namespace {
+
+// Scatter of the centred readings: singular values tell whether the motion
+// spanned three dimensions.
+Eigen::Vector3d SpreadStddev(const Samples3& x) {
+  const Eigen::Vector3d mean = x.rowwise().mean();
+  const Samples3 centred = x.colwise() - mean;
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(
+      centred * centred.transpose() / double(x.cols()));
+  return eig.eigenvalues().cwiseMax(0.0).cwiseSqrt();  // ascending
+}
+
+// Smallest eigenvector of the scatter of the rows of D (homogeneous least
+// squares), and the two smallest eigenvalues relative to the largest.
+template <int kCols>
+Eigen::Matrix<double, kCols, 1> SmallestSingularVector(
+    const Eigen::Matrix<double, kCols, kCols>& scatter,
+    double* second_smallest_ratio) {
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, kCols, kCols>> eig(
+      scatter);
+  const auto& values = eig.eigenvalues();
+  *second_smallest_ratio = std::sqrt(std::max(values[1], 0.0) /
+                                     values[kCols - 1]);
+  return eig.eigenvectors().col(0);
+}
+
+// Relative size of the smallest singular value of the design under which the
+// second-smallest is taken as zero: the fit is then not unique.
+constexpr double kNullSpaceRatio = 1e-9;
+// Stddev of the thinnest direction of the magnetometer readings relative to
+// the widest under which the motion counts as planar.
+constexpr double kPlanarRatio = 0.05;
+// Spread relative to the mean reading under which the samples are all the
+// same (rounding aside).
+constexpr double kConstantRatio = 1e-12;
+// |cos(theta)| above which field and gravity count as parallel (2 degrees).
+const double kParallelCos = std::cos(2.0 * M_PI / 180.0);
+
+}  // namespace
+
+Status CheckSamples(const Samples3& mag, const Samples3& acc) {
+  if (mag.cols() != acc.cols()) {
+    return InvalidInput("magnetometer and accelerometer sample counts differ");
+  }
+  if (mag.cols() < kMinSamples) {
+    return InvalidInput("too few samples: " + std::to_string(mag.cols()) +
+                        " (at least " + std::to_string(kMinSamples) +
+                        " needed; a few hundred over many attitudes is "
+                        "better)");
+  }
+  if (!mag.allFinite() || !acc.allFinite()) {
+    return InvalidInput("samples contain NaN or infinite values");
+  }
+  const Eigen::Vector3d spread = SpreadStddev(mag);
+  if (!std::isfinite(spread[2])) {
+    return InvalidInput("magnetometer readings too large to process (a value "
+                        "near the limit of double precision): check the "
+                        "samples' units and columns");
+  }
+  if (spread[2] <= kConstantRatio * mag.colwise().norm().mean()) {
+    return Degenerate("the magnetometer samples are all the same: the board "
+                      "did not move; rotate it through many attitudes");
+  }
+  if (!std::isfinite(SpreadStddev(acc)[2])) {
+    return InvalidInput("accelerometer readings too large to process (a value "
+                        "near the limit of double precision): check the "
+                        "samples' units and columns");
+  }
+  if (spread[0] < kPlanarRatio * spread[2]) {
+    std::ostringstream m;
+    m << "the magnetometer readings lie in a plane (spread "
+      << spread.transpose()
+      << "): the board was rotated about one axis only; rotate it about "
+         "the other axes too, so the readings cover an ellipsoid";
+    return Degenerate(m.str());
+  }
+  return Status::Ok();
+}
+
+StatusOr<SensorCalibration> FitEllipsoid(const Samples3& mag,
+                                         double field_norm) {
+  const int n = static_cast<int>(mag.cols());
+  // Centre and scale (DESIGN.md §2): x = (u - mean) / rms_radius.
+  const Eigen::Vector3d mean = mag.rowwise().mean();
+  const Samples3 centred = mag.colwise() - mean;
+  const double scale = std::sqrt(centred.squaredNorm() / n);
+  if (!(scale > 0.0)) return Degenerate("magnetometer readings are constant");
+  // Quadric x^T A x + p^T x + c = 0, coefficients
+  // (a00 a11 a22 a01 a02 a12 p0 p1 p2 c), row [x² y² z² 2xy 2xz 2yz x y z 1].
+  Eigen::Matrix<double, 10, 10> scatter = Eigen::Matrix<double, 10, 10>::Zero();
+  for (int i = 0; i < n; ++i) {
+    const Eigen::Vector3d x = centred.col(i) / scale;
+    Eigen::Matrix<double, 10, 1> row;
+    row << x[0] * x[0], x[1] * x[1], x[2] * x[2], 2 * x[0] * x[1],
+        2 * x[0] * x[2], 2 * x[1] * x[2], x[0], x[1], x[2], 1.0;
+    scatter.noalias() += row * row.transpose();
+  }
+  double ratio = 0.0;
+  const Eigen::Matrix<double, 10, 1> q = SmallestSingularVector(scatter, &ratio);
+  if (ratio < kNullSpaceRatio) {
+    return Degenerate(
+        "the magnetometer readings do not determine a unique ellipsoid: "
+        "rotate the board through more attitudes (about all three axes)");
+  }
+  Eigen::Matrix3d A;
+  A << q[0], q[3], q[4], q[3], q[1], q[5], q[4], q[5], q[2];
+  Eigen::Vector3d p(q[6], q[7], q[8]);
+  double c = q[9];
+  if (A.trace() < 0) {
+    A = -A;
+    p = -p;
+    c = -c;
+  }
+  const Eigen::Vector3d eigenvalues =
+      Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(A).eigenvalues();
+  if (!(eigenvalues[0] > 0.0)) {
+    return FitFailed(
+        "the magnetometer readings do not fit an ellipsoid (the fitted "
+        "quadric is a hyperboloid or degenerate): the field changed during "
+        "the recording (a magnetic disturbance, a magnet or iron near the "
+        "board), or too few directions were covered");
+  }
+  const Eigen::Vector3d centre = -0.5 * A.ldlt().solve(p);
+  const double denominator = centre.dot(A * centre) - c;
+  if (!(denominator > 0.0)) {
+    return FitFailed("the fitted ellipsoid is empty (imaginary): the "
+                     "magnetometer readings are not from a constant field");
+  }
+  // (x - centre)^T Q (x - centre) = 1 with Q = A / denominator; in raw units
+  // (u - b)^T (Q / scale²) (u - b) = 1, and K^T K = H² Q / scale².
+  SensorCalibration out;
+  out.b = mean + scale * centre;
+  const Eigen::Matrix3d M =
+      (field_norm * field_norm / (scale * scale * denominator)) * A;
+  out.K = Eigen::LLT<Eigen::Matrix3d>(M).matrixU();
+  return out;
+}
+
+StatusOr<Calibration> FitProjection(const Samples3& mag, const Samples3& acc,
+                                    const SensorCalibration& mag_calibration,
+                                    const TwoStepOptions& options) {
+  const int n = static_cast<int>(acc.cols());
+  const double G = options.gravity_norm;
+  const Eigen::Vector3d mean = acc.rowwise().mean();
+  const Samples3 centred = acc.colwise() - mean;
+  const double scale = std::sqrt(centred.squaredNorm() / n);
+  if (!(scale > 0.0)) {
+    return Degenerate("accelerometer readings are constant: tilt the board "
+                      "through many attitudes");
+  }
+  // In scaled coordinates x = (u_a - mean) / scale, K_a (u_a - b_a) = K' x - c'
+  // with K' = scale K_a and c' = K_a (b_a - mean). Unknowns z = (vec K' row
+  // major, c', d): w^T K' x - w^T c' - d = 0, d = G cos(theta).
+  const Samples3 w = mag_calibration.Apply(mag).colwise().normalized();
+  Eigen::Matrix<double, 13, 13> scatter = Eigen::Matrix<double, 13, 13>::Zero();
+  for (int i = 0; i < n; ++i) {
+    const Eigen::Vector3d x = centred.col(i) / scale;
+    Eigen::Matrix<double, 13, 1> row;
+    for (int r = 0; r < 3; ++r) {
+      for (int col = 0; col < 3; ++col) row[3 * r + col] = w(r, i) * x[col];
+    }
+    row.segment<3>(9) = -w.col(i);
+    row[12] = -1.0;
+    scatter.noalias() += row * row.transpose();
+  }
+  double ratio = 0.0;
+  const Eigen::Matrix<double, 13, 1> z = SmallestSingularVector(scatter, &ratio);
+  if (ratio < kNullSpaceRatio) {
+    return Degenerate(
+        "the accelerometer readings do not determine its calibration "
+        "against the magnetometer: tilt the board through more attitudes");
+  }
+  Eigen::Matrix3d K_scaled;
+  K_scaled << z[0], z[1], z[2], z[3], z[4], z[5], z[6], z[7], z[8];
+  const double det = K_scaled.determinant();
+  if (!(std::abs(det) > 0.0)) {
+    return FitFailed("the accelerometer fit gave a singular matrix");
+  }
+  const Eigen::Vector3d c_scaled = z.segment<3>(9);
+  // Scale: mean |K' x - c'| = G; sign: det K_a > 0.
+  double mean_norm = 0.0;
+  for (int i = 0; i < n; ++i) {
+    mean_norm += (K_scaled * (centred.col(i) / scale) - c_scaled).norm();
+  }
+  mean_norm /= n;
+  const double lambda = std::copysign(G / mean_norm, det);
+  K_scaled *= lambda;
+
+  Calibration out;
+  out.mag = mag_calibration;
+  out.acc.K = K_scaled / scale;
+  out.acc.b = mean + scale * K_scaled.inverse() * (lambda * c_scaled);
+  out.field_norm = options.field_norm;
+  out.gravity_norm = G;
+  const double cos_angle = std::clamp(lambda * z[12] / G, -1.0, 1.0);
+  out.angle_rad = std::acos(cos_angle);
+  out.gauge = Gauge::kMagUpper;
+  if (std::abs(cos_angle) > kParallelCos) {
+    std::ostringstream m;
+    m << "the field is nearly parallel to gravity (angle "
+      << out.angle_rad * 180.0 / M_PI
+      << " deg): the rotation between the two sensors about the vertical "
+         "cannot be determined here; calibrate at a site with a smaller dip";
+    return Degenerate(m.str());
+  }
+  return out;
+}
+
+namespace {
+
+// The consensus ellipsoid replaces the plain fit (kAuto) when its median
+// field-norm residual is below this fraction of the plain fit's.
+constexpr double kConsensusGain = 0.5;
+// Samples per random sphere fit (4 determine one; two spare for noise).
+constexpr int kSubsetSize = 6;
+// Samples each trial is scored on: enough for the median, bounded for speed.
+constexpr int kScoredSamples = 2000;
+// Inliers lie within this many robust sigmas of the consensus ellipsoid.
+constexpr double kInlierSigmas = 2.5;
+
+// |K (u - b)| - H for every sample.
+Eigen::VectorXd FieldNormErrors(const Samples3& mag,
+                                const SensorCalibration& calibration,
+                                double field_norm) {
+  return (calibration.Apply(mag).colwise().norm().array() - field_norm)
+      .matrix()
+      .transpose();
+}
+
+struct Sphere {
+  Eigen::Vector3d centre;
+  double radius;
+};
+
+// Algebraic sphere through samples: |u|² + p.u + c = 0, least squares.
+std::optional<Sphere> FitSphere(const Samples3& x, const std::vector<int>& index) {
+  Eigen::MatrixXd A(index.size(), 4);
+  Eigen::VectorXd rhs(index.size());
+  for (size_t k = 0; k < index.size(); ++k) {
+    const Eigen::Vector3d u = x.col(index[k]);
+    A.row(k) << u.transpose(), 1.0;
+    rhs[k] = -u.squaredNorm();
+  }
+  const Eigen::Vector4d p = A.colPivHouseholderQr().solve(rhs);
+  const Eigen::Vector3d centre = -0.5 * p.head<3>();
+  const double radius_squared = centre.squaredNorm() - p[3];
+  if (!p.allFinite() || !(radius_squared > 0)) return std::nullopt;
+  return Sphere{centre, std::sqrt(radius_squared)};
+}
+
+Eigen::VectorXd SphereErrors(const Samples3& x, const Sphere& sphere) {
+  return ((x.colwise() - sphere.centre).colwise().norm().array() -
+          sphere.radius)
+      .matrix()
+      .transpose();
+}
+
+double Median(Eigen::VectorXd v) {
+  std::nth_element(v.data(), v.data() + v.size() / 2, v.data() + v.size());
+  return v[v.size() / 2];
+}
+
+Samples3 Select(const Samples3& x, const std::vector<bool>& keep) {
+  Samples3 out(3, std::count(keep.begin(), keep.end(), true));
+  for (int i = 0, k = 0; i < x.cols(); ++i) {
+    if (keep[i]) out.col(k++) = x.col(i);
+  }
+  return out;
+}
+
+// Inliers of an ellipsoid: within kInlierSigmas robust sigmas.
+std::vector<bool> Inliers(const Eigen::VectorXd& errors) {
+  const double sigma = MadSigma(errors);
+  std::vector<bool> inlier(errors.size());
+  for (int i = 0; i < errors.size(); ++i) {
+    inlier[i] = std::abs(errors[i]) <= kInlierSigmas * sigma;
+  }
+  return inlier;
+}
+
+}  // namespace
+
+StatusOr<RobustTwoStep> CalibrateTwoStepRobust(
+    const Samples3& mag, const Samples3& acc,
+    const std::vector<bool>& acc_used, const TwoStepOptions& options,
+    const RobustTwoStepOptions& robust) {
+  if (Status s = CheckSamples(mag, acc); !s.ok()) return s;
+  const int n = static_cast<int>(mag.cols());
+  CHECK(acc_used.empty() || acc_used.size() == size_t(n));
+  RobustTwoStep out;
+  out.mag_inlier.assign(n, true);
+  // The projection step: on the samples with both readings usable.
+  const auto project = [&](const SensorCalibration& mag_calibration)
+      -> StatusOr<Calibration> {
+    std::vector<bool> both = out.mag_inlier;
+    for (size_t i = 0; i < acc_used.size(); ++i) both[i] = both[i] && acc_used[i];
+    const int count = std::count(both.begin(), both.end(), true);
+    if (count < kMinSamples) {
+      return InvalidInput("too few samples for the accelerometer: " +
+                          std::to_string(count) + " (at least " +
+                          std::to_string(kMinSamples) + " needed)");
+    }
+    StatusOr<Calibration> c = FitProjection(Select(mag, both), Select(acc, both),
+                                            mag_calibration, options);
+    if (!c.ok()) return c.status();
+    return ToGauge(*c, options.gauge);
+  };
+  StatusOr<SensorCalibration> plain = FitEllipsoid(mag, options.field_norm);
+  // Only a quadric that is not an ellipsoid is worth a consensus search.
+  if (!plain.ok() && plain.status().code() != StatusCode::kFitFailed) {
+    return plain.status();
+  }
+  const auto keep_plain = [&](const std::string& reason) -> StatusOr<RobustTwoStep> {
+    if (!plain.ok()) return plain.status();
+    out.mag_inlier.assign(n, true);
+    StatusOr<Calibration> c = project(*plain);
+    if (!c.ok()) return c.status();
+    out.calibration = *c;
+    out.reason = reason;
+    return out;
+  };
+  if (robust.mode == RobustInit::kNever) return keep_plain("plain ellipsoid fit");
+  out.reason = !plain.ok() ? "the plain fit failed: " + plain.status().message()
+               : robust.mode == RobustInit::kAlways
+                   ? "robust initialisation requested"
+                   : "a consensus of the readings fits much better than all "
+                     "of them";
+  // Least median of squares over random small sphere fits: a sphere (4
+  // parameters) from a few samples is stable where a 9-parameter ellipsoid
+  // from ten is not, and a hard-iron change moves its centre.
+  std::mt19937_64 rng(robust.seed);
+  std::uniform_int_distribution<int> pick(0, n - 1);
+  Samples3 score_set = mag;  // scored against; bounded for speed
+  if (n > kScoredSamples) {
+    score_set.resize(3, kScoredSamples);
+    for (int i = 0; i < kScoredSamples; ++i) score_set.col(i) = mag.col(pick(rng));
+  }
+  double best_median = std::numeric_limits<double>::infinity();
+  std::optional<Sphere> best;
+  std::vector<int> subset(kSubsetSize);
+  for (int trial = 0; trial < robust.trials; ++trial) {
+    for (int& i : subset) i = pick(rng);
+    const std::optional<Sphere> sphere = FitSphere(mag, subset);
+    if (!sphere) continue;
+    const double median = Median(SphereErrors(score_set, *sphere).cwiseAbs());
+    if (median < best_median) {
+      best_median = median;
+      best = sphere;
+    }
+  }
+  if (!best) {
+    if (plain.ok()) return keep_plain("plain ellipsoid fit");
+    return FitFailed("no ellipsoid fits the magnetometer readings: " +
+                     out.reason);
+  }
+  out.mag_inlier = Inliers(SphereErrors(mag, *best));
+  StatusOr<SensorCalibration> first =
+      FitEllipsoid(Select(mag, out.mag_inlier), options.field_norm);
+  if (!first.ok()) return first.status();
+  SensorCalibration consensus = *first;
+  // Refit on the consensus set, twice, as the inliers settle.
+  for (int round = 0; round < 2; ++round) {
+    out.mag_inlier = Inliers(FieldNormErrors(mag, consensus, options.field_norm));
+    const int count = std::count(out.mag_inlier.begin(), out.mag_inlier.end(), true);
+    if (2 * count < n) {
+      std::vector<bool> outside(n);
+      for (int i = 0; i < n; ++i) outside[i] = !out.mag_inlier[i];
+      return FitFailed(
+          "no consistent ellipsoid: the largest set of magnetometer readings "
+          "that agree is " + std::to_string(count) + " of " +
+          std::to_string(n) + "; the field changed during the recording; "
+          "readings that disagree with it: " +
+          DescribeRanges(FlaggedRanges(outside, robust.origin), 5));
+    }
+    StatusOr<SensorCalibration> refit =
+        FitEllipsoid(Select(mag, out.mag_inlier), options.field_norm);
+    if (!refit.ok()) return refit.status();
+    consensus = *refit;
+  }
+  out.mag_inlier = Inliers(FieldNormErrors(mag, consensus, options.field_norm));
+  if (robust.mode == RobustInit::kAuto && plain.ok()) {
+    const double plain_median = Median(
+        FieldNormErrors(mag, *plain, options.field_norm).cwiseAbs());
+    const double consensus_median = Median(
+        FieldNormErrors(mag, consensus, options.field_norm).cwiseAbs());
+    if (!(consensus_median < kConsensusGain * plain_median)) {
+      return keep_plain("plain ellipsoid fit (no consensus fits better)");
+    }
+  }
+  StatusOr<Calibration> c = project(consensus);
+  if (!c.ok()) return c.status();
+  out.calibration = *c;
+  out.robust = true;
+  return out;
+}
+
+StatusOr<Calibration> CalibrateTwoStep(const Samples3& mag,
+                                       const Samples3& acc,
+                                       const TwoStepOptions& options) {
+  if (Status s = CheckSamples(mag, acc); !s.ok()) return s;
+  StatusOr<SensorCalibration> mag_calibration =
+      FitEllipsoid(mag, options.field_norm);
+  if (!mag_calibration.ok()) return mag_calibration.status();
+  StatusOr<Calibration> calibration =
+      FitProjection(mag, acc, *mag_calibration, options);
+  if (!calibration.ok()) return calibration.status();
+  return ToGauge(*calibration, options.gauge);
+}
+
+}  // namespace fieldcal

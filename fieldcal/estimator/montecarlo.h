@@ -1,0 +1,173 @@
+// Monte Carlo accuracy of the estimators against the Cramer-Rao bound
+// (DESIGN.md §5): M seeded simulations of a scenario; for each, every method
+// is run, its error is taken against the truth in one gauge, and the bound is
+// computed for that run's true attitudes. The summary per method is
+//
+//   total RMSE / RMSE at the bound = sqrt(mean_runs |e|^2) /
+//                                     sqrt(mean_runs trace(C_bound))
+//
+// (the 22 parameters summed, so mixed units weigh as they are: use it on
+// data in the seed paper's units), the same per parameter, the bias, the
+// NEES per degree of freedom of the method's own covariance, the TRIAD
+// attitude error with the estimate on noise-free readings, and the time.
+//
+// Runs execute in parallel, each with its own seed (seed + run index) and a
+// single-threaded solver, and are summed in run order: the results do not
+// depend on the number of threads.
+#pragma once
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "fieldcal/estimator/calibration.h"
+#include "fieldcal/estimator/joint.h"
+#include "fieldcal/estimator/simulate.h"
+#include "fieldcal/estimator/status.h"
+
+namespace fieldcal {
+
+/// A named simulation setting.
+struct Scenario {
+  std::string name;         ///< e.g. "seed_paper"
+  std::string description;  ///< one line
+  SimulationOptions simulation;
+};
+
+/// The presets: seed_paper, tilt45, tilt20, noise05, noise10, outliers,
+/// equator, raw_units, static_poses.
+const std::vector<Scenario>& Scenarios();
+/// The preset called `name`; InvalidInput listing the names otherwise.
+StatusOr<Scenario> FindScenario(const std::string& name);
+
+enum class Method {
+  kNone,      ///< no calibration (K = I, b = 0): a baseline for attitudes
+  kSeparate,  ///< an ellipsoid fit per sensor, each in its own frame
+  kTwoStep,   ///< CalibrateTwoStep
+  kJoint,     ///< CalibrateJoint from the two-step
+  kMl,        ///< CalibrateMl from the joint
+};
+const char* MethodName(Method method);
+/// "none", "separate", "two_step", "joint", "ml"; false if unknown.
+bool ParseMethod(const std::string& name, Method* method);
+
+struct MethodOptions {
+  Gauge gauge = Gauge::kMagUpper;    ///< estimates and errors in this gauge
+  LossType loss = LossType::kHuber;  ///< joint and ml
+  double loss_scale = 3.0;           ///< in sigmas
+  /// true: joint and ml are given the simulated noise levels; false: they
+  /// estimate them, as a user would.
+  bool known_noise = false;
+  /// Whether joint and ml compute their covariance (needed for the NEES).
+  bool compute_covariance = true;
+  int num_threads = 1;  ///< the joint's solver threads within one estimate
+};
+
+/// One method's result on one data set.
+struct Estimate {
+  Status status;            ///< not ok: the method failed, the rest unset
+  Calibration calibration;  ///< in MethodOptions::gauge
+  Uncertainty uncertainty;  ///< empty names without a covariance
+  /// Wall time including the methods it starts from (joint: two-step +
+  /// joint; ml: two-step + joint + ml).
+  double seconds = 0.0;
+  /// The same as CPU time of the calling thread: robust to a loaded
+  /// machine, but without the solver's own threads when num_threads > 1.
+  double cpu_seconds = 0.0;
+};
+
+/// Runs `methods` on the simulation's readings, each initialised from the
+/// one before it in the chain two_step -> joint -> ml (computed once and
+/// shared). Results in the order of `methods`.
+std::vector<Estimate> RunMethods(const Simulation& simulation,
+                                 const std::vector<Method>& methods,
+                                 const MethodOptions& options);
+
+/// RMS over the simulation's true attitudes of the angle (degrees) between
+/// the TRIAD attitude from `calibration` applied to noise-free readings and
+/// the true attitude, both in the frame of the truth's gauge.
+double TriadAttitudeErrorDeg(const Calibration& calibration,
+                             const Simulation& simulation);
+
+struct MonteCarloOptions {
+  SimulationOptions simulation;  ///< the seed is replaced per run
+  int runs = 100;
+  uint64_t seed = 1;  ///< run r simulates with seed + r
+  std::vector<Method> methods = {Method::kTwoStep, Method::kJoint};
+  MethodOptions method;
+  bool compute_bound = true;
+  int num_threads = 1;  ///< runs in parallel
+  /// Called, serialised, after each run with the number of runs done.
+  std::function<void(int done, int total)> progress;
+};
+
+struct MethodRun {
+  Estimate estimate;
+  Eigen::VectorXd error;  ///< ParameterError, in the options' gauge
+  double nees = 0.0;      ///< error^T C^-1 error; NaN without a covariance
+  double attitude_error_deg = 0.0;  ///< TriadAttitudeErrorDeg
+};
+
+struct RunRecord {
+  uint64_t seed = 0;
+  Calibration truth;  ///< in the options' gauge
+  Status bound_status;
+  /// The bound's variances (diagonal) and trace; empty when not computed
+  /// or failed.
+  Eigen::VectorXd bound_variance;
+  double bound_seconds = 0.0;
+  std::vector<MethodRun> methods;  ///< in the order of options.methods
+};
+
+struct ParameterSummary {
+  std::string name;
+  double rmse = 0.0;
+  double bound = 0.0;  ///< sqrt(mean bound variance); NaN without the bound
+  double bias = 0.0;   ///< mean error
+};
+
+struct MethodSummary {
+  Method method = Method::kJoint;
+  int runs_ok = 0;   ///< runs the method (and the bound, if asked) succeeded
+  int failures = 0;  ///< runs the method failed
+  /// A few distinct failure messages, for the report.
+  std::vector<std::string> failure_messages;
+  double total_rmse = 0.0;
+  double total_bound = 0.0;  ///< sqrt(mean trace); NaN without the bound
+  double total_ratio = 0.0;  ///< total_rmse / total_bound
+  /// Mean and largest over the parameters of rmse / bound.
+  double mean_parameter_ratio = 0.0;
+  double max_parameter_ratio = 0.0;
+  /// Mean NEES / 22 over runs; NaN when the method has no covariance.
+  double nees_per_dof = 0.0;
+  /// Median NEES / 22 (0.970 for a consistent covariance: the median of
+  /// chi-square(22) / 22); far below the mean when a few runs, where the
+  /// first-order covariance fails, dominate it.
+  double nees_median_per_dof = 0.0;
+  double attitude_error_deg = 0.0;   ///< mean over runs of the per-run RMS
+  double seconds_per_run = 0.0;      ///< wall
+  double cpu_seconds_per_run = 0.0;  ///< CPU of the run's thread
+  std::vector<ParameterSummary> parameters;
+};
+
+struct MonteCarloResult {
+  std::vector<std::string> names;  ///< the free parameters, in the gauge
+  std::vector<RunRecord> runs;
+  std::vector<MethodSummary> methods;  ///< in the order of options.methods
+  int bound_failures = 0;
+  std::string bound_failure_message;  ///< the first run's, if any failed
+  double bound_seconds_per_run = 0.0;
+  double wall_seconds = 0.0;
+};
+
+/// InvalidInput for a bad option (no runs, no methods, too few samples);
+/// failures of single runs are counted, not returned.
+StatusOr<MonteCarloResult> RunMonteCarlo(const MonteCarloOptions& options);
+
+/// The summary of one method (index into options.methods) over `runs`.
+MethodSummary Summarize(const std::vector<RunRecord>& runs, int method_index,
+                        Method method, const std::vector<std::string>& names);
+
+}  // namespace fieldcal

@@ -1,0 +1,45 @@
+#include "fieldcal/estimator/parallel.h"
+
+#include <algorithm>
+#include <atomic>
+#include <mutex>
+#include <thread>
+#include <vector>
+
+namespace fieldcal {
+
+void ParallelFor(int count, int num_threads,
+                 const std::function<void(int)>& body,
+                 const std::function<void(int)>& after) {
+  std::atomic<int> next{0};
+  std::mutex mutex;
+  int done = 0;
+  const auto work = [&]() {
+    for (int i = next++; i < count; i = next++) {
+      body(i);
+      if (after) {
+        std::lock_guard<std::mutex> lock(mutex);
+        after(++done);
+      }
+    }
+  };
+  const int threads = std::clamp(num_threads, 1, std::max(1, count));
+  std::vector<std::thread> pool;
+  for (int t = 1; t < threads; ++t) pool.emplace_back(work);
+  work();
+  for (std::thread& thread : pool) thread.join();
+}
+
+int NumChunks(int count) {
+  return (count + kIndicesPerChunk - 1) / kIndicesPerChunk;
+}
+
+void ParallelForChunks(
+    int count, int num_threads,
+    const std::function<void(int chunk, int begin, int end)>& body) {
+  ParallelFor(NumChunks(count), num_threads, [&](int c) {
+    body(c, c * kIndicesPerChunk, std::min(count, (c + 1) * kIndicesPerChunk));
+  });
+}
+
+}  // namespace fieldcal

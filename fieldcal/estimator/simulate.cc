@@ -1,0 +1,133 @@
+#include "fieldcal/estimator/simulate.h"
+
+#include <cmath>
+#include <random>
+
+namespace fieldcal {
+
+Calibration DefaultTruth(double field_norm, double gravity_norm,
+                         double angle_rad) {
+  Calibration truth;
+  // Magnetometer: soft iron and scale as an upper-triangular K, hard iron of
+  // a third of the field.
+  truth.mag.K << 1.10, 0.06, -0.04,  //
+      0.0, 0.93, 0.05,               //
+      0.0, 0.0, 1.04;
+  truth.mag.b = field_norm * Eigen::Vector3d(0.30, -0.20, 0.15);
+  // Accelerometer: scale, non-orthogonality and a misalignment of a degree or
+  // two with respect to the magnetometer.
+  truth.acc.K << 0.98, 0.03, -0.02,  //
+      -0.02, 1.02, 0.03,             //
+      0.015, -0.025, 0.97;
+  truth.acc.b = gravity_norm * Eigen::Vector3d(0.05, -0.03, 0.04);
+  truth.field_norm = field_norm;
+  truth.gravity_norm = gravity_norm;
+  truth.angle_rad = angle_rad;
+  truth.gauge = Gauge::kMagUpper;
+  return truth;
+}
+
+Eigen::Vector3d WorldField(const Calibration& c) {
+  return c.field_norm *
+         Eigen::Vector3d(std::sin(c.angle_rad), 0.0, std::cos(c.angle_rad));
+}
+
+Eigen::Vector3d WorldGravity(const Calibration& c) {
+  return Eigen::Vector3d(0.0, 0.0, c.gravity_norm);
+}
+
+namespace {
+
+Eigen::Vector3d RandomUnit(std::mt19937_64* rng) {
+  std::normal_distribution<double> normal;
+  Eigen::Vector3d v;
+  do {
+    v = Eigen::Vector3d(normal(*rng), normal(*rng), normal(*rng));
+  } while (v.norm() < 1e-9);
+  return v.normalized();
+}
+
+// Uniform over attitudes whose z axis is within tilt_limit of vertical.
+Eigen::Quaterniond RandomAttitude(double tilt_limit_rad, std::mt19937_64* rng) {
+  std::uniform_real_distribution<double> uniform(0.0, 1.0);
+  const double cos_tilt =
+      1.0 - uniform(*rng) * (1.0 - std::cos(std::min(tilt_limit_rad, M_PI)));
+  const double azimuth = 2.0 * M_PI * uniform(*rng);
+  const double yaw = 2.0 * M_PI * uniform(*rng);
+  const Eigen::Vector3d tilt_axis(std::cos(azimuth), std::sin(azimuth), 0.0);
+  return Eigen::Quaterniond(
+      Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()) *
+      Eigen::AngleAxisd(std::acos(cos_tilt), tilt_axis));
+}
+
+void RandomizeTruth(Calibration* truth, std::mt19937_64* rng) {
+  std::normal_distribution<double> normal;
+  for (SensorCalibration* s : {&truth->mag, &truth->acc}) {
+    const double norm = s == &truth->mag ? truth->field_norm : truth->gravity_norm;
+    for (int r = 0; r < 3; ++r) {
+      for (int c = 0; c < 3; ++c) {
+        s->K(r, c) = (r == c ? 1.0 : 0.0) + 0.05 * normal(*rng);
+      }
+      s->b[r] = norm * 0.2 * normal(*rng);
+    }
+  }
+  *truth = ToGauge(*truth, Gauge::kMagUpper);
+}
+
+}  // namespace
+
+Simulation Simulate(const SimulationOptions& options) {
+  std::mt19937_64 rng(options.seed);
+  std::normal_distribution<double> normal;
+  std::uniform_real_distribution<double> uniform(0.0, 1.0);
+
+  Simulation sim;
+  sim.truth = DefaultTruth(options.field_norm, options.gravity_norm,
+                           options.angle_deg * M_PI / 180.0);
+  if (options.mag_bias_norm > 0.0) {
+    sim.truth.mag.b *= options.mag_bias_norm / sim.truth.mag.b.norm();
+  }
+  if (options.random_truth) RandomizeTruth(&sim.truth, &rng);
+  sim.mag_noise = options.mag_noise;
+  sim.acc_noise = options.acc_noise;
+  const Eigen::Vector3d h_w = WorldField(sim.truth);
+  const Eigen::Vector3d g_w = WorldGravity(sim.truth);
+  const double tilt_limit = options.tilt_limit_deg * M_PI / 180.0;
+
+  std::vector<Eigen::Quaterniond> poses;
+  for (int p = 0; p < options.static_poses; ++p) {
+    poses.push_back(RandomAttitude(tilt_limit, &rng));
+  }
+  const int n = options.samples;
+  sim.mag.resize(3, n);
+  sim.acc.resize(3, n);
+  sim.outlier.assign(n, false);
+  for (int i = 0; i < n; ++i) {
+    Eigen::Quaterniond q;
+    if (poses.empty()) {
+      q = RandomAttitude(tilt_limit, &rng);
+    } else {
+      const int p = static_cast<int>((int64_t(i) * options.static_poses) / n);
+      sim.pose.push_back(p);
+      q = poses[p];
+    }
+    sim.attitude.push_back(q);
+    Eigen::Vector3d v_m = q.conjugate() * h_w;
+    Eigen::Vector3d v_a = q.conjugate() * g_w;
+    if (uniform(rng) < options.disturbance_fraction) {
+      v_m += options.outlier_magnitude * options.field_norm * RandomUnit(&rng);
+      sim.outlier[i] = true;
+    }
+    if (uniform(rng) < options.motion_fraction) {
+      v_a += options.outlier_magnitude * options.gravity_norm * RandomUnit(&rng);
+      sim.outlier[i] = true;
+    }
+    const Eigen::Vector3d noise_m(normal(rng), normal(rng), normal(rng));
+    const Eigen::Vector3d noise_a(normal(rng), normal(rng), normal(rng));
+    sim.mag.col(i) = sim.truth.mag.Invert(v_m) + options.mag_noise * noise_m;
+    sim.acc.col(i) = sim.truth.acc.Invert(v_a) + options.acc_noise * noise_a;
+  }
+  return sim;
+}
+
+}  // namespace fieldcal

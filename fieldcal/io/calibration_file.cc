@@ -1,0 +1,235 @@
+#include "fieldcal/io/calibration_file.h"
+
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+#include <sstream>
+
+#include "fieldcal/estimator/parameters.h"
+
+namespace fieldcal::io {
+namespace {
+
+using nlohmann::json;
+
+json MatrixToJson(const Eigen::MatrixXd& m) {
+  json rows = json::array();
+  for (int r = 0; r < m.rows(); ++r) {
+    json row = json::array();
+    for (int c = 0; c < m.cols(); ++c) row.push_back(m(r, c));
+    rows.push_back(row);
+  }
+  return rows;
+}
+
+json SensorToJson(const SensorCalibration& s) {
+  return {{"K", MatrixToJson(s.K)},
+          {"b", json::array({s.b[0], s.b[1], s.b[2]})}};
+}
+
+// Reads a finite number at json[key], or says what is wrong with it.
+Status ReadNumber(const json& object, const std::string& key,
+                  const std::string& where, double* value) {
+  if (!object.is_object() || !object.contains(key)) {
+    return InvalidInput(where + ": missing key '" + key + "'");
+  }
+  const json& v = object.at(key);
+  if (!v.is_number() || !std::isfinite(v.get<double>())) {
+    return InvalidInput(where + ": '" + key + "' is not a finite number");
+  }
+  *value = v.get<double>();
+  return Status::Ok();
+}
+
+Status ReadSensor(const json& root, const std::string& key,
+                  const std::string& path, SensorCalibration* sensor) {
+  const std::string where = path + ": " + key;
+  if (!root.contains(key) || !root.at(key).is_object()) {
+    return InvalidInput(path + ": missing key '" + key + "'");
+  }
+  const json& s = root.at(key);
+  if (!s.contains("K") || !s.at("K").is_array() || s.at("K").size() != 3) {
+    return InvalidInput(where + ".K must be a 3x3 array of rows");
+  }
+  for (int r = 0; r < 3; ++r) {
+    const json& row = s.at("K").at(r);
+    if (!row.is_array() || row.size() != 3) {
+      return InvalidInput(where + ".K must be a 3x3 array of rows");
+    }
+    for (int c = 0; c < 3; ++c) {
+      if (!row.at(c).is_number() || !std::isfinite(row.at(c).get<double>())) {
+        return InvalidInput(where + ".K has a non-finite or non-numeric entry");
+      }
+      sensor->K(r, c) = row.at(c).get<double>();
+    }
+  }
+  if (!s.contains("b") || !s.at("b").is_array() || s.at("b").size() != 3) {
+    return InvalidInput(where + ".b must be an array of 3 numbers");
+  }
+  for (int i = 0; i < 3; ++i) {
+    const json& v = s.at("b").at(i);
+    if (!v.is_number() || !std::isfinite(v.get<double>())) {
+      return InvalidInput(where + ".b has a non-finite or non-numeric entry");
+    }
+    sensor->b[i] = v.get<double>();
+  }
+  // Relative to its own size, a determinant this small means K is singular.
+  const double det = sensor->K.determinant();
+  const double size = sensor->K.norm();
+  if (!(std::abs(det) > 1e-12 * size * size * size)) {
+    return InvalidInput(where + ".K is singular");
+  }
+  return Status::Ok();
+}
+
+}  // namespace
+
+json CalibrationToJson(const Calibration& c) {
+  return {{"gauge", GaugeName(c.gauge)},
+          {"mag_model", SensorModelName(c.mag_model)},
+          {"acc_model", SensorModelName(c.acc_model)},
+          {"magnetometer", SensorToJson(c.mag)},
+          {"accelerometer", SensorToJson(c.acc)},
+          {"field_norm", c.field_norm},
+          {"gravity_norm", c.gravity_norm},
+          {"angle_deg", c.angle_rad * 180.0 / M_PI}};
+}
+
+json UncertaintyToJson(const Uncertainty& u) {
+  const Eigen::VectorXd stddev = u.Stddev();
+  return {{"names", u.names},
+          {"covariance", MatrixToJson(u.covariance)},
+          {"stddev", std::vector<double>(stddev.data(),
+                                         stddev.data() + stddev.size())}};
+}
+
+StatusOr<json> ReadJsonFile(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return IoError(path + ": cannot open");
+  std::stringstream text;
+  text << in.rdbuf();
+  json parsed = json::parse(text.str(), nullptr, /*allow_exceptions=*/false);
+  if (parsed.is_discarded()) {
+    return InvalidInput(path + ": not valid JSON");
+  }
+  if (!parsed.is_object()) {
+    return InvalidInput(path + ": expected a JSON object");
+  }
+  return parsed;
+}
+
+StatusOr<Calibration> CalibrationFromJson(const json& root,
+                                          const std::string& path) {
+  Calibration c;
+  if (Status s = ReadSensor(root, "magnetometer", path, &c.mag); !s.ok()) return s;
+  if (Status s = ReadSensor(root, "accelerometer", path, &c.acc); !s.ok()) {
+    return s;
+  }
+  double angle_deg = 0.0;
+  if (Status s = ReadNumber(root, "field_norm", path, &c.field_norm); !s.ok()) {
+    return s;
+  }
+  if (Status s = ReadNumber(root, "gravity_norm", path, &c.gravity_norm);
+      !s.ok()) {
+    return s;
+  }
+  if (Status s = ReadNumber(root, "angle_deg", path, &angle_deg); !s.ok()) {
+    return s;
+  }
+  if (!(c.field_norm > 0) || !(c.gravity_norm > 0)) {
+    return InvalidInput(path + ": field_norm and gravity_norm must be positive");
+  }
+  c.angle_rad = angle_deg * M_PI / 180.0;
+  c.gauge = Gauge::kMagUpper;
+  if (root.contains("gauge")) {
+    if (!root.at("gauge").is_string() ||
+        !ParseGauge(root.at("gauge").get<std::string>(), &c.gauge)) {
+      return InvalidInput(path + ": unknown gauge (mag_upper, acc_upper, "
+                                 "mag_symmetric, mag_frame, acc_frame)");
+    }
+  }
+  for (const auto& [key, model] :
+       {std::pair<const char*, SensorModel*>{"mag_model", &c.mag_model},
+        {"acc_model", &c.acc_model}}) {
+    if (!root.contains(key)) continue;
+    if (!root.at(key).is_string() ||
+        !ParseSensorModel(root.at(key).get<std::string>(), model)) {
+      return InvalidInput(path + ": unknown " + key + " (full, symmetric, "
+                                 "diagonal, sphere, bias, fixed)");
+    }
+  }
+  const bool frame_gauge =
+      c.gauge == Gauge::kMagFrame || c.gauge == Gauge::kAccFrame;
+  const bool restricted = c.mag_model != SensorModel::kFull ||
+                          c.acc_model != SensorModel::kFull;
+  if (frame_gauge != restricted) {
+    return InvalidInput(path + ": the gauge '" + GaugeName(c.gauge) +
+                        "' does not go with the sensor models");
+  }
+  return c;
+}
+
+StatusOr<ParameterPrior> ReadPriorFile(const std::string& path,
+                                       const Calibration& like) {
+  StatusOr<json> root = ReadJsonFile(path);
+  if (!root.ok()) return root.status();
+  StatusOr<Calibration> c = CalibrationFromJson(*root, path);
+  if (!c.ok()) return c.status();
+  if (c->gauge != like.gauge || c->mag_model != like.mag_model ||
+      c->acc_model != like.acc_model) {
+    return InvalidInput(path + ": the prior is in gauge " +
+                        GaugeName(c->gauge) + " (" +
+                        SensorModelName(c->mag_model) + "/" +
+                        SensorModelName(c->acc_model) +
+                        " models); this calibration is in " +
+                        GaugeName(like.gauge) + " (" +
+                        SensorModelName(like.mag_model) + "/" +
+                        SensorModelName(like.acc_model) + ")");
+  }
+  const json& u = root->value("uncertainty", json());
+  if (!u.is_object() || !u.contains("names") || !u.contains("covariance") ||
+      !u.at("names").is_array() || !u.at("covariance").is_array()) {
+    return InvalidInput(path + ": a prior needs 'uncertainty' with 'names' "
+                               "and 'covariance'");
+  }
+  ParameterPrior prior;
+  const CalibrationBlocks blocks = CalibrationBlocks::FromCalibration(*c);
+  const std::vector<std::string> names = blocks.Names();
+  const Eigen::VectorXd values = blocks.Pack();
+  const int k = static_cast<int>(u.at("names").size());
+  prior.mean.resize(k);
+  prior.covariance.resize(k, k);
+  for (int i = 0; i < k; ++i) {
+    if (!u.at("names").at(i).is_string()) {
+      return InvalidInput(path + ": uncertainty.names must be strings");
+    }
+    prior.names.push_back(u.at("names").at(i).get<std::string>());
+    const auto it = std::find(names.begin(), names.end(), prior.names[i]);
+    if (it == names.end()) {
+      return InvalidInput(path + ": uncertainty names '" + prior.names[i] +
+                          "', not a parameter of its gauge");
+    }
+    prior.mean[i] = values[it - names.begin()];
+    const json& row = u.at("covariance").at(i);
+    if (!row.is_array() || int(row.size()) != k) {
+      return InvalidInput(path + ": uncertainty.covariance must be " +
+                          std::to_string(k) + " x " + std::to_string(k));
+    }
+    for (int j = 0; j < k; ++j) {
+      if (!row.at(j).is_number()) {
+        return InvalidInput(path + ": uncertainty.covariance has a "
+                                   "non-numeric entry");
+      }
+      prior.covariance(i, j) = row.at(j).get<double>();
+    }
+  }
+  return prior;
+}
+
+StatusOr<Calibration> ReadCalibrationFile(const std::string& path) {
+  StatusOr<json> root = ReadJsonFile(path);
+  if (!root.ok()) return root.status();
+  return CalibrationFromJson(*root, path);
+}
+
+}  // namespace fieldcal::io

@@ -1,0 +1,38 @@
+// The calibration file: a JSON contract other tools read (README). Keys may
+// be added; the documented ones are never renamed.
+#pragma once
+
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "fieldcal/estimator/calibration.h"
+#include "fieldcal/estimator/covariance.h"
+#include "fieldcal/estimator/joint.h"
+#include "fieldcal/estimator/status.h"
+
+namespace fieldcal::io {
+
+/// The calibration's own keys: method-independent part of the file.
+nlohmann::json CalibrationToJson(const Calibration& calibration);
+/// {"names": [...], "covariance": [[...]], "stddev": [...]}.
+nlohmann::json UncertaintyToJson(const Uncertainty& uncertainty);
+
+/// Reads and validates a calibration file (or a simulator truth file, same
+/// schema): every required key present and finite, both matrices
+/// invertible. Errors name the file and the key.
+StatusOr<Calibration> ReadCalibrationFile(const std::string& path);
+/// The same from parsed JSON; `path` only names the source in messages.
+StatusOr<Calibration> CalibrationFromJson(const nlohmann::json& json,
+                                          const std::string& path);
+
+/// A Gaussian prior from a calibration file with `uncertainty`: the means
+/// are the file's parameter values, the covariance its covariance. The file
+/// must be in the same gauge and models as `like`.
+StatusOr<ParameterPrior> ReadPriorFile(const std::string& path,
+                                       const Calibration& like);
+
+/// Parses a JSON file, with one-line errors.
+StatusOr<nlohmann::json> ReadJsonFile(const std::string& path);
+
+}  // namespace fieldcal::io

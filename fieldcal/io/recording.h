@@ -1,0 +1,51 @@
+// A recording: simultaneous magnetometer and accelerometer readings, read from
+// one table or aligned in time from two.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "fieldcal/estimator/calibration.h"
+#include "fieldcal/estimator/status.h"
+
+namespace fieldcal::io {
+
+/// Where the readings are. Column specs are header names or 0-based indices
+/// (see ResolveColumns).
+struct InputOptions {
+  /// Table holding the magnetometer readings.
+  std::string mag_path;
+  /// Table holding the accelerometer readings; empty: the same as mag_path.
+  std::string acc_path;
+  /// The three magnetometer columns.
+  std::string mag_columns = "mx,my,mz";
+  /// The three accelerometer columns.
+  std::string acc_columns = "ax,ay,az";
+  /// Time column, in seconds, in each file; empty: none. Required when the
+  /// sensors are in two files.
+  std::string time_column;
+};
+
+/// Column i of mag and acc is one simultaneous pair of raw readings.
+struct Recording {
+  Samples3 mag;
+  Samples3 acc;
+  /// Time of each sample in seconds; empty if there is no time column.
+  Eigen::VectorXd time;
+  /// 1-based line of each sample in the magnetometer file.
+  std::vector<int> mag_lines;
+  /// Magnetometer samples dropped for lying outside the accelerometer's span.
+  int dropped_outside_overlap = 0;
+};
+
+/// Reads the recording. From one file, both sensors come from the same rows
+/// (and the time column, if given, must be strictly increasing: a repeated
+/// time is a duplicated row).
+/// From two, each needs a strictly increasing time column; the accelerometer
+/// is interpolated linearly to each magnetometer time, and magnetometer
+/// samples outside the accelerometer's time span are dropped.
+StatusOr<Recording> LoadRecording(const InputOptions& options);
+
+}  // namespace fieldcal::io

@@ -1,0 +1,38 @@
+// Delimited numeric tables: the text files the sensors are read from.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "fieldcal/estimator/status.h"
+
+namespace fieldcal::io {
+
+/// A numeric table read from a delimited text file.
+struct Table {
+  std::string path;                       ///< the file it was read from
+  std::vector<std::string> header;        ///< column names; empty if none
+  std::vector<std::vector<double>> rows;  ///< data rows, all the same width
+  std::vector<int> line_numbers;          ///< 1-based source line of each row
+};
+
+/// Reads a table of finite numbers. The delimiter (comma, else semicolon,
+/// else tab, else runs of whitespace) is taken from the first line that is
+/// neither blank nor a '#' comment; that line is a header if any of its fields
+/// is not a number. Errors name the file, the line and the 1-based field.
+StatusOr<Table> ReadTable(const std::string& path);
+
+/// The same from the text of a file; `path` only names it, in the table and
+/// in the messages.
+StatusOr<Table> ParseTable(const std::string& contents,
+                           const std::string& path);
+
+/// Column indices of `table` given by `spec`: `count` comma-separated entries,
+/// each a header name or a 0-based index ("mx,my,mz" or "1,2,3"). `flag`, the
+/// command-line flag that gave `spec` (e.g. "--mag_columns"), is named in the
+/// error messages if non-empty.
+StatusOr<std::vector<int>> ResolveColumns(const Table& table,
+                                          const std::string& spec, int count,
+                                          const std::string& flag = "");
+
+}  // namespace fieldcal::io
