@@ -1,13 +1,13 @@
 add_executable(fieldcal
   main.cc
+  commands.cc
+  flags.cc
   calibrate.cc
   compare.cc
   diagnosis_output.cc
   report.cc
   report/page.cc
-  sample_selection.cc
   summary.cc
-  model_flags.cc
   apply.cc
   simulate.cc
   crlb.cc

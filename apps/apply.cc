@@ -7,13 +7,9 @@
 #include <gflags/gflags.h>
 
 #include "apps/commands.h"
+#include "apps/flags.h"
 #include "fieldcal/io/atomic_file.h"
 #include "fieldcal/io/calibration_file.h"
-
-DEFINE_string(calibration, "", "Calibration file (JSON) written by "
-              "'fieldcal calibrate'");
-DECLARE_string(output);
-DECLARE_string(input);
 
 namespace fieldcal::apps {
 

@@ -5,7 +5,6 @@
 #include <string>
 
 #include "fieldcal/io/recording.h"
-#include "apps/summary.h"
 #include "fieldcal/estimator/status.h"
 
 namespace fieldcal::apps {
@@ -19,10 +18,6 @@ constexpr int kExitIoError = 5;     ///< a file that cannot be read or written
 
 /// Prints "fieldcal: <message>" on stderr; returns the status's exit code.
 int Fail(const Status& status);
-
-/// The recording named by --input, --acc_input, --mag_columns,
-/// --acc_columns and --time_column.
-io::InputOptions InputOptionsFromFlags();
 
 /// Bad input naming the first --input line whose raw or calibrated (by `c`)
 /// reading has no finite norm (a raw value too large), else ok.

@@ -18,26 +18,8 @@
 #include "fieldcal/io/atomic_file.h"
 #include "fieldcal/io/calibration_file.h"
 #include "fieldcal/io/table.h"
-#include "apps/sample_selection.h"
+#include "apps/flags.h"
 #include "fieldcal/estimator/attitude.h"
-
-DEFINE_string(calibrations, "", "compare: comma-separated calibration files");
-DEFINE_string(peer_input, "",
-              "compare: another calibrated magnetometer "
-              "stream of the same recording (same times as --input), e.g. "
-              "the phone's own");
-DEFINE_string(peer_columns, "1,2,3", "compare: its magnetometer columns");
-DEFINE_string(peer_bias_columns, "",
-              "compare: columns of --input holding "
-              "the peer's running hard-iron estimate (e.g. 4,5,6)");
-DEFINE_string(reference_attitude, "",
-              "compare: reference attitude table "
-              "(time, then a row-major rotation sensor -> world)");
-DEFINE_string(reference_columns,
-              "t_phone_s,r00,r01,r02,r10,r11,r12,r20,r21,r22",
-              "compare: the reference's time and nine rotation columns");
-DECLARE_string(output);
-DECLARE_string(input);
 
 namespace fieldcal::apps {
 namespace {
@@ -224,7 +206,7 @@ int RunCompare() {
   const io::InputOptions input = InputOptionsFromFlags();
   StatusOr<io::Recording> recording = io::LoadRecording(input);
   if (!recording.ok()) return Fail(recording.status());
-  StatusOr<SampleSelection> selection = SelectFromFlags(input, *recording);
+  StatusOr<SampleSelection> selection = SelectFromFlags(*recording);
   if (!selection.ok()) return Fail(selection.status());
 
   std::vector<Method> methods;

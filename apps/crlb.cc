@@ -12,20 +12,11 @@
 #include <vector>
 
 #include "apps/commands.h"
+#include "apps/flags.h"
 #include "fieldcal/io/atomic_file.h"
 #include "fieldcal/io/calibration_file.h"
 #include "fieldcal/io/table.h"
 #include "fieldcal/estimator/bound.h"
-
-DEFINE_string(truth, "",
-              "crlb: the true calibration (a calibration file, "
-              "e.g. simulate's --truth_output; its 'noise' key gives the "
-              "noise levels unless --mag_noise / --acc_noise do)");
-DECLARE_string(input);
-DECLARE_string(output);
-DECLARE_string(gauge);
-DECLARE_double(mag_noise);
-DECLARE_double(acc_noise);
 
 namespace fieldcal::apps {
 namespace {

@@ -1,15 +1,13 @@
-// The diagnosis (estimator/diagnosis.h) as the calibration file's
-// "diagnosis" object and as lines of the printed summary.
+// The diagnosis (fieldcal/estimator/diagnosis.h) as lines of the printed
+// summary (the calibration file's "diagnosis" object: fieldcal/io/result_file.h).
 #pragma once
 
-#include <nlohmann/json.hpp>
 #include <ostream>
 
 #include "fieldcal/estimator/diagnosis.h"
 
 namespace fieldcal::apps {
 
-nlohmann::json DiagnosisToJson(const Diagnosis& diagnosis);
 void PrintDiagnosis(const Diagnosis& diagnosis, std::ostream& out);
 
 }  // namespace fieldcal::apps

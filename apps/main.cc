@@ -12,63 +12,9 @@
 
 #include "apps/commands.h"
 #include "apps/memory.h"
-#include "apps/sample_selection.h"
-
-DEFINE_string(input, "", "Delimited text file with the magnetometer (and, "
-              "without --acc_input, the accelerometer) readings");
-DEFINE_string(acc_input, "", "Separate accelerometer file, aligned to the "
-              "magnetometer by --time_column (linear interpolation)");
-DEFINE_string(mag_columns, "mx,my,mz", "Magnetometer columns: header names "
-              "or 0-based indices");
-DEFINE_string(acc_columns, "ax,ay,az", "Accelerometer columns: header names "
-              "or 0-based indices");
-DEFINE_string(time_column, "", "Time column (seconds), by name or 0-based "
-              "index; required with --acc_input");
+#include "apps/flags.h"
 
 namespace fieldcal::apps {
-
-int Fail(const Status& status) {
-  std::cerr << "fieldcal: " << status.message() << "\n";
-  switch (status.code()) {
-    case StatusCode::kOk:
-      return 0;
-    case StatusCode::kInvalidInput:
-      return kExitBadInput;
-    case StatusCode::kDegenerate:
-      return kExitDegenerate;
-    case StatusCode::kFitFailed:
-      return kExitFitFailed;
-    case StatusCode::kIoError:
-      return kExitIoError;
-  }
-  return kExitUsage;
-}
-
-io::InputOptions InputOptionsFromFlags() {
-  io::InputOptions options;
-  options.mag_path = FLAGS_input;
-  options.acc_path = FLAGS_acc_input;
-  options.mag_columns = FLAGS_mag_columns;
-  options.acc_columns = FLAGS_acc_columns;
-  options.time_column = FLAGS_time_column;
-  return options;
-}
-
-Status CheckFiniteReadings(const Calibration& c,
-                           const io::Recording& recording) {
-  const Samples3 v_m = c.mag.Apply(recording.mag);
-  const Samples3 v_a = c.acc.Apply(recording.acc);
-  for (int i = 0; i < v_m.cols(); ++i) {
-    if (!std::isfinite(recording.mag.col(i).norm()) ||
-        !std::isfinite(recording.acc.col(i).norm()) ||
-        !std::isfinite(v_m.col(i).norm()) || !std::isfinite(v_a.col(i).norm())) {
-      return InvalidInput(
-          FLAGS_input + ":" + std::to_string(recording.mag_lines[i]) +
-          ": the calibrated reading overflows (raw values too large)");
-    }
-  }
-  return Status::Ok();
-}
 
 namespace {
 

@@ -14,33 +14,8 @@
 #include <vector>
 
 #include "apps/commands.h"
+#include "apps/flags.h"
 #include "fieldcal/io/atomic_file.h"
-
-DEFINE_string(scenario, "seed_paper",
-              "montecarlo: seed_paper, tilt45, "
-              "tilt20, noise05, noise10, outliers, equator, raw_units, "
-              "static_poses");
-DEFINE_int32(runs, 100,
-             "montecarlo: seeded simulations (run r uses "
-             "--seed + r)");
-DEFINE_string(methods, "two_step,joint,ml",
-              "montecarlo: comma-separated "
-              "methods: none, separate (an ellipsoid fit per sensor), "
-              "two_step, joint, ml");
-DEFINE_string(markdown, "", "montecarlo: Markdown table output file");
-DEFINE_bool(known_noise, false,
-            "montecarlo: give joint and ml the "
-            "simulated noise levels instead of estimating them");
-DEFINE_bool(bound, true,
-            "montecarlo: compute the Cramer-Rao bound of each "
-            "run (false: RMSE only)");
-DECLARE_string(output);
-DECLARE_string(gauge);
-DECLARE_string(loss);
-DECLARE_double(loss_scale);
-DECLARE_int32(num_threads);
-DECLARE_int32(samples);
-DECLARE_uint64(seed);
 
 namespace fieldcal::apps {
 namespace {

@@ -8,7 +8,7 @@
 #include "fieldcal/io/atomic_file.h"
 #include "fieldcal/io/calibration_file.h"
 #include "apps/report/page.h"
-#include "apps/sample_selection.h"
+#include "apps/flags.h"
 #include "fieldcal/estimator/joint_cost.h"
 
 DECLARE_string(calibration);
@@ -108,7 +108,7 @@ int RunReport() {
   if (Status s = CheckFiniteReadings(*calibration, *recording); !s.ok()) {
     return Fail(s);
   }
-  StatusOr<SampleSelection> selection = SelectFromFlags(input, *recording);
+  StatusOr<SampleSelection> selection = SelectFromFlags(*recording);
   if (!selection.ok()) return Fail(selection.status());
   const SelectedSamples& fit = selection->fit;
   if (fit.mag.cols() == 0)
@@ -133,8 +133,8 @@ int RunReport() {
     rejected = in.file["samples"].value("rejected", 0);
   }
   in.diagnosis =
-      DiagnoseSelection(*selection, in.calibration,
-                        in.uncertainty ? &*in.uncertainty : nullptr, rejected);
+      DiagnoseFit(*selection, in.calibration,
+                  in.uncertainty ? &*in.uncertainty : nullptr, rejected);
   if (Status s =
           io::WriteFileAtomically(FLAGS_output, report::RenderReport(in));
       !s.ok()) {

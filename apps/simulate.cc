@@ -5,31 +5,10 @@
 #include <gflags/gflags.h>
 
 #include "apps/commands.h"
+#include "apps/flags.h"
 #include "fieldcal/io/atomic_file.h"
 #include "fieldcal/io/calibration_file.h"
 #include "fieldcal/estimator/simulate.h"
-
-DEFINE_string(truth_output, "", "simulate: the truth, as a calibration file "
-              "with the noise levels");
-DEFINE_int32(samples, 300, "simulate: sample pairs");
-DEFINE_uint64(seed, 1, "simulate: random seed");
-DEFINE_double(angle_deg, 53.130102, "simulate: angle between field and "
-              "gravity (53.13: the seed paper's h = (0.8, 0, 0.6))");
-DEFINE_double(tilt_limit_deg, 180.0, "simulate: largest tilt of the board's "
-              "z axis from vertical (180: uniformly random attitudes)");
-DEFINE_int32(static_poses, 0, "simulate: number of static poses the samples "
-             "are spread over (0: every sample its own attitude)");
-DEFINE_double(disturbance_fraction, 0.0, "simulate: fraction of "
-              "magnetometer samples magnetically disturbed");
-DEFINE_double(motion_fraction, 0.0, "simulate: fraction of accelerometer "
-              "samples taken in motion");
-DEFINE_bool(random_truth, false, "simulate: random matrices and biases "
-            "(from --seed) instead of the default truth");
-DECLARE_string(output);
-DECLARE_double(mag_noise);
-DECLARE_double(acc_noise);
-DECLARE_double(field_norm);
-DECLARE_double(gravity_norm);
 
 namespace fieldcal::apps {
 namespace {

@@ -1,7 +1,10 @@
 // Speed of each stage over the number of samples (Google Benchmark):
 // loading a CSV recording, the ellipsoid fit, the projection fit, the joint
 // solve (known noise, 1 and 2 threads), its covariance, the Cramer-Rao bound
-// and the latent ML. Timings are reported, never asserted.
+// and the latent ML; and the whole calibration (Calibrate(), the tool's
+// default: selection, robust start, joint with estimated noise and
+// covariance, diagnosis) on an in-memory recording. Timings are reported,
+// never asserted.
 //
 //   speed_benchmark --benchmark_filter=Joint --benchmark_min_time=0.2
 #include <benchmark/benchmark.h>
@@ -23,6 +26,7 @@
 #include "fieldcal/estimator/joint_cost.h"
 #include "fieldcal/estimator/linear.h"
 #include "fieldcal/estimator/ml.h"
+#include "fieldcal/estimator/pipeline.h"
 #include "fieldcal/estimator/simulate.h"
 
 namespace fieldcal {
@@ -224,6 +228,25 @@ void BM_Ml(benchmark::State& state) {
   SetItems(state);
 }
 
+// The whole pipeline with the tool's defaults, as `fieldcal calibrate
+// --select_static=false` runs it after loading (simulated random attitudes
+// are never still).
+void BM_Calibrate(benchmark::State& state) {
+  const Simulation& sim = SimulationOf(state.range(0));
+  Recording recording;
+  recording.mag = sim.mag;
+  recording.acc = sim.acc;
+  CalibrationOptions options;
+  options.selection.select_static = false;
+  options.refinement.num_threads = state.range(1);
+  for (auto _ : state) {
+    StatusOr<CalibrationResult> result = Calibrate(recording, options);
+    CHECK(result.ok()) << result.status().message();
+    benchmark::DoNotOptimize(result->calibration.angle_rad);
+  }
+  SetItems(state);
+}
+
 void SampleCounts(benchmark::internal::Benchmark* b, int max_samples,
                   bool threads) {
   for (int n = kSmallestCount; n <= max_samples; n *= 10) {
@@ -262,6 +285,9 @@ BENCHMARK(BM_Bound)->Apply([](auto* b) {
 });
 BENCHMARK(BM_Ml)->Apply([](auto* b) {
   SampleCounts(b, kLargestMlCount, true);
+});
+BENCHMARK(BM_Calibrate)->Apply([](auto* b) {
+  SampleCounts(b, kLargestCount, true);
 });
 
 }  // namespace

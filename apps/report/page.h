@@ -8,7 +8,7 @@
 #include <string>
 
 #include "fieldcal/io/recording.h"
-#include "apps/sample_selection.h"
+#include "fieldcal/estimator/sample_selection.h"
 #include "fieldcal/estimator/calibration.h"
 #include "fieldcal/estimator/covariance.h"
 #include "fieldcal/estimator/diagnosis.h"

@@ -14,8 +14,11 @@ add_library(fieldcal_estimator
   montecarlo.cc
   parallel.cc
   parameters.cc
+  pipeline.cc
+  refinement.cc
   robust.cc
   sample_ranges.cc
+  sample_selection.cc
   selection.cc
   simulate.cc)
 add_library(fieldcal::estimator ALIAS fieldcal_estimator)

@@ -346,4 +346,18 @@ Diagnosis Diagnose(const Samples3& mag, const Samples3& acc,
   return d;
 }
 
+Diagnosis DiagnoseFit(const SampleSelection& selection,
+                      const Calibration& calibration,
+                      const Uncertainty* uncertainty, int num_rejected) {
+  const SelectedSamples& fit = selection.fit;
+  Diagnosis diagnosis = Diagnose(fit.mag, fit.acc, fit.acc_used, calibration,
+                                 uncertainty, num_rejected, DiagnosisOptions());
+  if (selection.fell_back) {
+    diagnosis.AddConcern(Verdict::kUsable, selection.note,
+                         "hold the board still for a second in a dozen or "
+                         "more attitudes");
+  }
+  return diagnosis;
+}
+
 }  // namespace fieldcal

@@ -23,6 +23,7 @@
 
 #include "fieldcal/estimator/calibration.h"
 #include "fieldcal/estimator/covariance.h"
+#include "fieldcal/estimator/sample_selection.h"
 
 namespace fieldcal {
 
@@ -127,5 +128,11 @@ Diagnosis Diagnose(const Samples3& mag, const Samples3& acc,
                    const Calibration& calibration,
                    const Uncertainty* uncertainty, int num_rejected,
                    const DiagnosisOptions& options);
+
+/// Diagnose() on a selection's fit columns, with a concern added when the
+/// selection fell back to every sample. `uncertainty` may be null.
+Diagnosis DiagnoseFit(const SampleSelection& selection,
+                      const Calibration& calibration,
+                      const Uncertainty* uncertainty, int num_rejected);
 
 }  // namespace fieldcal

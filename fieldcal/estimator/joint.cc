@@ -207,10 +207,7 @@ StatusOr<JointResult> CalibrateJoint(const Samples3& mag, const Samples3& acc,
                                      const Calibration& initial,
                                      const JointOptions& options) {
   if (Status s = CheckSamples(mag, acc); !s.ok()) return s;
-  for (const std::vector<bool>* used : {&options.acc_used, &options.mag_used}) {
-    CHECK(used->empty() || used->size() == size_t(mag.cols()))
-        << "a sample-use vector must flag every sample";
-  }
+  if (Status s = options.Check(static_cast<int>(mag.cols())); !s.ok()) return s;
   const auto start = std::chrono::steady_clock::now();
   JointProblem joint(mag, acc, initial, options);
   if (Status s = joint.PreparePrior(); !s.ok()) return s;

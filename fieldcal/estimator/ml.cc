@@ -436,14 +436,7 @@ Status CheckInputs(const Samples3& mag, const Samples3& acc,
                         GaugeName(initial.gauge) +
                         " but has no restricted sensor model to fix it");
   }
-  if (!(options.loss_scale > 0.0)) {
-    return InvalidInput("the loss scale must be positive");
-  }
-  for (const std::vector<bool>* used : {&options.mag_used, &options.acc_used}) {
-    if (!used->empty() && used->size() != size_t(mag.cols())) {
-      return InvalidInput("a sample-use vector must flag every sample");
-    }
-  }
+  if (Status s = options.Check(static_cast<int>(mag.cols())); !s.ok()) return s;
   if (options.pose != nullptr) {
     if (static_cast<int>(options.pose->size()) != mag.cols()) {
       return InvalidInput(

@@ -21,43 +21,31 @@
 
 namespace fieldcal {
 
-struct MlOptions {
-  /// Robust loss on each sensor's residual 3-vector of each sample. With a
-  /// loss, gross outliers are also left out of the fit: readings whose
-  /// Sampson-normalised field-norm or gravity-norm residual
-  /// (estimator/joint_cost.h) exceeds twice loss_scale, and both readings
-  /// of a sample whose dot-product residual alone does (which of the two is
-  /// bad cannot be told). They are judged at the initial calibration and
-  /// again after each solve, re-solving until the choice settles.
-  LossType loss = LossType::kHuber;
-  /// Where the loss starts to down-weight a reading: the RMS of the sensor's
-  /// three normalised residuals, in sigma (3: three sigma per axis); for
-  /// the outliers above and in `rejected`, in sigma of the one residual.
-  double loss_scale = 3.0;
-  /// Per sample: whether its magnetometer / accelerometer reading may be
-  /// used (as in JointOptions). Empty: all. A sample with one reading left
-  /// keeps the other: its attitude is then determined up to the rotation
-  /// about that reading's vector, which no residual depends on, and the
-  /// reading still carries its sensor's ellipsoid (norm) information.
-  std::vector<bool> mag_used;
-  std::vector<bool> acc_used;
-  /// Raw-noise stddev per axis in raw units; 0 (default): estimated by
-  /// variance components, sigma^2 = sum |r|^2 / redundancy, re-solving
-  /// until stable.
-  double mag_noise = 0.0;
-  double acc_noise = 0.0;
-  /// Solves, for the noise estimate and the outlier choice to settle,
-  /// before stopping with the last.
-  int max_noise_iterations = 8;
+/// RefinementOptions as they apply here:
+/// - loss: on each sensor's residual 3-vector of each sample. With a loss,
+///   gross outliers are also left out of the fit: readings whose
+///   Sampson-normalised field-norm or gravity-norm residual
+///   (estimator/joint_cost.h) exceeds twice loss_scale, and both readings of
+///   a sample whose dot-product residual alone does (which of the two is bad
+///   cannot be told). They are judged at the initial calibration and again
+///   after each solve, re-solving until the choice settles.
+/// - loss_scale: where the loss starts to down-weight a reading: the RMS of
+///   the sensor's three normalised residuals, in sigma (3: three sigma per
+///   axis); for the outliers above and in `rejected`, in sigma of the one
+///   residual.
+/// - mag_used, acc_used: a sample with one reading left keeps the other: its
+///   attitude is then determined up to the rotation about that reading's
+///   vector, which no residual depends on, and the reading still carries its
+///   sensor's ellipsoid (norm) information.
+/// - mag_noise, acc_noise: 0 is estimated by variance components,
+///   sigma^2 = sum |r|^2 / redundancy, re-solving until stable.
+/// - num_threads: for the work on every pose outside the solve (the
+///   attitudes' start, the noise estimates, the covariance and bias); the
+///   solve itself runs on one (its result would otherwise change in the last
+///   digits from run to run).
+struct MlOptions : RefinementOptions {
   /// Relative change of the noise estimate counted as settled.
   double noise_tolerance = 1e-3;
-  int max_iterations = 100;  ///< Levenberg-Marquardt iterations per solve
-  bool compute_covariance = true;
-  /// Threads for the work on every pose outside the solve (the attitudes'
-  /// start, the noise estimates, the covariance and bias); the solve itself
-  /// runs on one (its result would otherwise change in the last digits from
-  /// run to run). The result is the same on any number.
-  int num_threads = 1;
   /// Subtract the estimate's first-order incidental-parameter bias
   /// (LatentInformation::attitude_bias), evaluated at the estimate. The
   /// attitudes and the first-order covariance stay those of the uncorrected
@@ -69,26 +57,15 @@ struct MlOptions {
   const std::vector<int>* pose = nullptr;
 };
 
-struct MlResult {
-  Calibration calibration;
+/// RefinementResult, where the covariance is that of the free calibration
+/// parameters with the attitudes eliminated, from the samples the loss kept,
+/// and `rejected` lists the samples with a normalised residual of an allowed
+/// reading beyond loss_scale at the estimate (as the joint estimator reports
+/// them); those beyond twice it were left out.
+struct MlResult : RefinementResult {
   /// R (sensor -> world) per pose, or per sample without poses, in the
   /// frame of `calibration`. Entries of unused pose indices are identity.
   std::vector<Eigen::Quaterniond> attitudes;
-  double mag_noise = 0.0;  ///< used (given or estimated), raw units
-  double acc_noise = 0.0;
-  bool noise_estimated = false;
-  /// Covariance of the free calibration parameters with the attitudes
-  /// eliminated, from the samples the loss kept, to second order
-  /// (SecondOrderUncertainty); empty names when not computed.
-  Uncertainty uncertainty;
-  /// Samples the loss treats as outliers: a normalised residual of a
-  /// reading the use vectors allow beyond loss_scale at the estimate (as the
-  /// joint estimator reports them); those beyond twice it were left out.
-  std::vector<int> rejected;
-  int iterations = 0;         ///< LM iterations over all solves
-  int solves = 0;  ///< solves (one per noise re-estimate or outlier choice)
-  double solve_seconds = 0.0;
-  double covariance_seconds = 0.0;
 };
 
 /// Refines `initial` (in practice the joint solution) with attitudes

@@ -85,6 +85,11 @@ Status Restrict(SensorModel model, const std::optional<SensorCalibration>& given
 
 }  // namespace
 
+std::string ModelPairName(SensorModel mag_model, SensorModel acc_model) {
+  return std::string(SensorModelName(mag_model)) + "/" +
+         SensorModelName(acc_model);
+}
+
 StatusOr<Calibration> InitializeModels(const Calibration& two_step,
                                        const Samples3& mag, const Samples3& acc,
                                        const std::vector<bool>& mag_used,
@@ -124,8 +129,8 @@ namespace {
 ModelCandidate FitCandidate(const Samples3& mag, const Samples3& acc,
                             const Calibration& two_step, ModelOptions models,
                             const ModelChoiceOptions& choice,
-                            const JointOptions& joint, double* mag_noise,
-                            double* acc_noise) {
+                            const JointOptions& joint,
+                            std::optional<JointResult>* fitted) {
   ModelCandidate c;
   c.mag_model = models.mag_model;
   c.acc_model = models.acc_model;
@@ -164,8 +169,7 @@ ModelCandidate FitCandidate(const Samples3& mag, const Samples3& acc,
       << " % only (bound " << 100 * choice.max_relative_stddev << " %)";
     c.note = m.str();
   }
-  *mag_noise = fit->mag_noise;
-  *acc_noise = fit->acc_noise;
+  *fitted = std::move(*fit);
   return c;
 }
 
@@ -186,20 +190,25 @@ StatusOr<ModelChoice> ChooseModels(const Samples3& mag, const Samples3& acc,
   out.models = models;
   JointOptions weighed = joint;
   weighed.compute_covariance = true;
-  bool have_noise = joint.mag_noise > 0 && joint.acc_noise > 0;
+  const bool have_noise_given = joint.mag_noise > 0 && joint.acc_noise > 0;
+  bool have_noise = have_noise_given;
+  std::vector<std::optional<JointResult>> fits;  // per candidate
   for (SensorModel m : ladder(choice.choose_mag, models.mag_model)) {
     for (SensorModel a : ladder(choice.choose_acc, models.acc_model)) {
       if (m == SensorModel::kFixed && a == SensorModel::kFixed) continue;
       ModelOptions pair = models;
       pair.mag_model = m;
       pair.acc_model = a;
-      double mag_noise = 0.0, acc_noise = 0.0;
-      out.candidates.push_back(FitCandidate(mag, acc, two_step, pair, choice,
-                                            weighed, &mag_noise, &acc_noise));
+      std::optional<JointResult> fit;
+      out.candidates.push_back(
+          FitCandidate(mag, acc, two_step, pair, choice, weighed, &fit));
+      // A fit at the options' own noise is the joint's fit of that pair.
+      fits.push_back(have_noise_given || !have_noise ? std::move(fit)
+                                                     : std::nullopt);
       if (!have_noise && out.candidates.back().fitted) {
         // The richest fit sets the yardstick for all the others.
-        weighed.mag_noise = mag_noise;
-        weighed.acc_noise = acc_noise;
+        weighed.mag_noise = fits.back()->mag_noise;
+        weighed.acc_noise = fits.back()->acc_noise;
         have_noise = true;
       }
     }
@@ -224,6 +233,7 @@ StatusOr<ModelChoice> ChooseModels(const Samples3& mag, const Samples3& acc,
   }
   out.models.mag_model = out.candidates[out.chosen].mag_model;
   out.models.acc_model = out.candidates[out.chosen].acc_model;
+  out.chosen_fit = std::move(fits[out.chosen]);
   return out;
 }
 

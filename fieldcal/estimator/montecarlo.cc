@@ -7,7 +7,7 @@
 #include <chrono>
 #include <cmath>
 #include <numeric>
-#include <optional>
+#include <map>
 
 #include "fieldcal/estimator/bound.h"
 #include "fieldcal/estimator/linear.h"
@@ -36,181 +36,80 @@ double Seconds(std::chrono::steady_clock::time_point since) {
       .count();
 }
 
-// CPU seconds used by the calling thread so far.
-double ThreadCpuSeconds() {
-  timespec t;
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
-  return t.tv_sec + 1e-9 * t.tv_nsec;
+bool InChain(Method method) {
+  return method == Method::kTwoStep || method == Method::kJoint ||
+         method == Method::kMl;
 }
 
-// Wall and thread CPU time since construction, added to an estimate.
-class Stopwatch {
- public:
-  Stopwatch()
-      : wall_(std::chrono::steady_clock::now()), cpu_(ThreadCpuSeconds()) {}
-  void AddTo(Estimate* estimate) const {
-    estimate->seconds += Seconds(wall_);
-    estimate->cpu_seconds += ThreadCpuSeconds() - cpu_;
+// What Calibrate() is asked for one simulated recording, as a user would:
+// every sample used, the plain two-step start, full models.
+CalibrationOptions PipelineOptions(const Simulation& simulation,
+                                   const MethodOptions& options,
+                                   const std::vector<Method>& methods) {
+  CalibrationOptions o;
+  o.two_step.field_norm = simulation.truth.field_norm;
+  o.two_step.gravity_norm = simulation.truth.gravity_norm;
+  o.two_step.gauge = options.gauge;
+  o.selection.select_static = false;
+  o.selection.saturation_repeats = 0;
+  o.robust.mode = RobustInit::kNever;
+  o.refinement.loss = options.loss;
+  o.refinement.loss_scale = options.loss_scale;
+  if (options.known_noise) {
+    o.refinement.mag_noise = simulation.mag_noise;
+    o.refinement.acc_noise = simulation.acc_noise;
   }
-
- private:
-  const std::chrono::steady_clock::time_point wall_;
-  const double cpu_;
-};
-
-// Mean over the samples of the angle between the two readings as they are
-// (the angle a calibration without one would report).
-double MeanAngle(const Samples3& v_m, const Samples3& v_a) {
-  double sum = 0.0;
-  for (int i = 0; i < v_m.cols(); ++i) {
-    sum += std::acos(std::clamp(
-        v_m.col(i).normalized().dot(v_a.col(i).normalized()), -1.0, 1.0));
-  }
-  return sum / static_cast<double>(v_m.cols());
+  o.refinement.num_threads = options.num_threads;
+  o.refinement.compute_covariance = options.compute_covariance;
+  o.covariance_of_every_stage =
+      std::find(methods.begin(), methods.end(), Method::kJoint) !=
+      methods.end();
+  o.summarize = false;
+  return o;
 }
 
-// The methods of one data set, each computed at most once, each starting
-// from the one before it in two_step -> joint -> ml.
-class MethodChain {
- public:
-  MethodChain(const Simulation& simulation, const MethodOptions& options,
-              bool joint_covariance)
-      : sim_(simulation),
-        options_(options),
-        joint_covariance_(joint_covariance) {}
-
-  Estimate Run(Method method) {
-    switch (method) {
-      case Method::kNone:
-        return Timed([this]() { return Uncalibrated(); });
-      case Method::kSeparate:
-        return Timed([this]() { return Separate(); });
-      case Method::kTwoStep:
-        return TwoStep();
-      case Method::kJoint:
-        return Joint();
-      case Method::kMl:
-        return Ml();
-    }
-    return Estimate();
+// One method's estimate from a pipeline result that reached it; its times
+// are those of every stage up to and including its own.
+Estimate EstimateOf(const CalibrationResult& result, Method method) {
+  Estimate estimate;
+  const char* last = method == Method::kTwoStep ? "two_step" : MethodName(method);
+  for (const StageTime& t : result.timings) {
+    estimate.seconds += t.seconds;
+    estimate.cpu_seconds += t.cpu_seconds;
+    if (t.stage == last) break;
   }
-
- private:
-  template <typename F>
-  static Estimate Timed(const F& f) {
-    const Stopwatch stopwatch;
-    StatusOr<Calibration> calibration = f();
-    Estimate estimate;
-    stopwatch.AddTo(&estimate);
-    if (!calibration.ok()) {
-      estimate.status = calibration.status();
-    } else {
-      estimate.calibration = *calibration;
-    }
-    return estimate;
+  estimate.calibration = result.start;
+  if (method == Method::kJoint) {
+    estimate.calibration = result.joint->calibration;
+    estimate.uncertainty = result.joint->uncertainty;
+  } else if (method == Method::kMl) {
+    estimate.calibration = result.ml->calibration;
+    estimate.uncertainty = result.ml->uncertainty;
+  } else if (!InChain(method)) {
+    estimate.calibration = result.calibration;
   }
+  return estimate;
+}
 
-  StatusOr<Calibration> Uncalibrated() const {
-    if (Status s = CheckSamples(sim_.mag, sim_.acc); !s.ok()) return s;
-    Calibration c;
-    c.field_norm = sim_.truth.field_norm;
-    c.gravity_norm = sim_.truth.gravity_norm;
-    c.angle_rad = MeanAngle(sim_.mag, sim_.acc);
-    c.gauge = options_.gauge;  // K = I is in every gauge's form
-    return c;
-  }
-
-  // Each sensor by its own ellipsoid fit, K upper triangular in its own
-  // frame: the misalignment between the two frames is left in.
-  StatusOr<Calibration> Separate() const {
-    if (Status s = CheckSamples(sim_.mag, sim_.acc); !s.ok()) return s;
-    StatusOr<SensorCalibration> mag =
-        FitEllipsoid(sim_.mag, sim_.truth.field_norm);
-    if (!mag.ok()) return mag.status();
-    StatusOr<SensorCalibration> acc =
-        FitEllipsoid(sim_.acc, sim_.truth.gravity_norm);
-    if (!acc.ok()) return acc.status();
-    Calibration c;
-    c.mag = *mag;
-    c.acc = *acc;
-    c.field_norm = sim_.truth.field_norm;
-    c.gravity_norm = sim_.truth.gravity_norm;
-    c.angle_rad = MeanAngle(c.mag.Apply(sim_.mag), c.acc.Apply(sim_.acc));
-    c.gauge = Gauge::kMagUpper;
-    return ToGauge(c, options_.gauge);
-  }
-
-  const Estimate& TwoStep() {
-    if (!two_step_) {
-      TwoStepOptions two_step;
-      two_step.field_norm = sim_.truth.field_norm;
-      two_step.gravity_norm = sim_.truth.gravity_norm;
-      two_step.gauge = options_.gauge;
-      two_step_ = Timed(
-          [&]() { return CalibrateTwoStep(sim_.mag, sim_.acc, two_step); });
+// The chain's estimates by method: run to `deepest`; where that fails, the
+// failure is that method's and the chain is run again one method shorter.
+std::map<Method, Estimate> RunChain(const Recording& recording,
+                                    CalibrationOptions options, Method deepest) {
+  std::map<Method, Estimate> out;
+  for (Method m = deepest;; m = static_cast<Method>(static_cast<int>(m) - 1)) {
+    options.method = m;
+    StatusOr<CalibrationResult> result = Calibrate(recording, options);
+    if (result.ok()) {
+      for (Method done = Method::kTwoStep; done <= m;
+           done = static_cast<Method>(static_cast<int>(done) + 1)) {
+        out[done] = EstimateOf(*result, done);
+      }
+      return out;
     }
-    return *two_step_;
+    out[m].status = result.status();
+    if (m == Method::kTwoStep) return out;
   }
-
-  const Estimate& Joint() {
-    if (joint_) return *joint_;
-    joint_ = TwoStep();
-    if (!joint_->status.ok()) return *joint_;
-    JointOptions options;
-    options.loss = options_.loss;
-    options.loss_scale = options_.loss_scale;
-    if (options_.known_noise) {
-      options.mag_noise = sim_.mag_noise;
-      options.acc_noise = sim_.acc_noise;
-    }
-    options.num_threads = options_.num_threads;
-    options.compute_covariance = joint_covariance_;
-    const Stopwatch stopwatch;
-    StatusOr<JointResult> result =
-        CalibrateJoint(sim_.mag, sim_.acc, joint_->calibration, options);
-    stopwatch.AddTo(&*joint_);
-    if (!result.ok()) {
-      joint_->status = result.status();
-    } else {
-      joint_->calibration = result->calibration;
-      joint_->uncertainty = result->uncertainty;
-    }
-    return *joint_;
-  }
-
-  const Estimate& Ml() {
-    if (ml_) return *ml_;
-    ml_ = Joint();
-    ml_->uncertainty = Uncertainty();
-    if (!ml_->status.ok()) return *ml_;
-    MlOptions options;
-    options.loss = options_.loss;
-    options.loss_scale = options_.loss_scale;
-    if (options_.known_noise) {
-      options.mag_noise = sim_.mag_noise;
-      options.acc_noise = sim_.acc_noise;
-    }
-    options.compute_covariance = options_.compute_covariance;
-    const Stopwatch stopwatch;
-    StatusOr<MlResult> result =
-        CalibrateMl(sim_.mag, sim_.acc, ml_->calibration, options);
-    stopwatch.AddTo(&*ml_);
-    if (!result.ok()) {
-      ml_->status = result.status();
-    } else {
-      ml_->calibration = result->calibration;
-      ml_->uncertainty = result->uncertainty;
-    }
-    return *ml_;
-  }
-
-  const Simulation& sim_;
-  const MethodOptions options_;
-  const bool joint_covariance_;
-  std::optional<Estimate> two_step_;
-  std::optional<Estimate> joint_;
-  std::optional<Estimate> ml_;
-};
+}
 
 RunRecord RunOne(const MonteCarloOptions& options, int run) {
   const Gauge gauge = options.method.gauge;
@@ -309,42 +208,30 @@ StatusOr<Scenario> FindScenario(const std::string& name) {
   return InvalidInput("unknown scenario '" + name + "' (" + names + ")");
 }
 
-const char* MethodName(Method method) {
-  switch (method) {
-    case Method::kNone:
-      return "none";
-    case Method::kSeparate:
-      return "separate";
-    case Method::kTwoStep:
-      return "two_step";
-    case Method::kJoint:
-      return "joint";
-    case Method::kMl:
-      return "ml";
-  }
-  return "unknown";
-}
-
-bool ParseMethod(const std::string& name, Method* method) {
-  for (Method m : {Method::kNone, Method::kSeparate, Method::kTwoStep,
-                   Method::kJoint, Method::kMl}) {
-    if (name == MethodName(m)) {
-      *method = m;
-      return true;
-    }
-  }
-  return false;
-}
-
 std::vector<Estimate> RunMethods(const Simulation& simulation,
                                  const std::vector<Method>& methods,
                                  const MethodOptions& options) {
-  const bool joint_covariance =
-      options.compute_covariance && std::find(methods.begin(), methods.end(),
-                                              Method::kJoint) != methods.end();
-  MethodChain chain(simulation, options, joint_covariance);
+  Recording recording;
+  recording.mag = simulation.mag;
+  recording.acc = simulation.acc;
+  CalibrationOptions pipeline = PipelineOptions(simulation, options, methods);
+  Method deepest = Method::kNone;
+  for (Method m : methods) {
+    if (InChain(m)) deepest = std::max(deepest, m);
+  }
+  std::map<Method, Estimate> chain;
+  if (deepest != Method::kNone) chain = RunChain(recording, pipeline, deepest);
   std::vector<Estimate> estimates;
-  for (Method method : methods) estimates.push_back(chain.Run(method));
+  for (Method method : methods) {
+    if (InChain(method)) {
+      estimates.push_back(chain[method]);
+      continue;
+    }
+    pipeline.method = method;
+    StatusOr<CalibrationResult> result = Calibrate(recording, pipeline);
+    estimates.push_back(result.ok() ? EstimateOf(*result, method) : Estimate());
+    if (!result.ok()) estimates.back().status = result.status();
+  }
   return estimates;
 }
 

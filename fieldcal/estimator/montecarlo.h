@@ -24,6 +24,7 @@
 
 #include "fieldcal/estimator/calibration.h"
 #include "fieldcal/estimator/joint.h"
+#include "fieldcal/estimator/pipeline.h"
 #include "fieldcal/estimator/simulate.h"
 #include "fieldcal/estimator/status.h"
 
@@ -42,16 +43,6 @@ const std::vector<Scenario>& Scenarios();
 /// The preset called `name`; InvalidInput listing the names otherwise.
 StatusOr<Scenario> FindScenario(const std::string& name);
 
-enum class Method {
-  kNone,      ///< no calibration (K = I, b = 0): a baseline for attitudes
-  kSeparate,  ///< an ellipsoid fit per sensor, each in its own frame
-  kTwoStep,   ///< CalibrateTwoStep
-  kJoint,     ///< CalibrateJoint from the two-step
-  kMl,        ///< CalibrateMl from the joint
-};
-const char* MethodName(Method method);
-/// "none", "separate", "two_step", "joint", "ml"; false if unknown.
-bool ParseMethod(const std::string& name, Method* method);
 
 struct MethodOptions {
   Gauge gauge = Gauge::kMagUpper;    ///< estimates and errors in this gauge
@@ -78,9 +69,10 @@ struct Estimate {
   double cpu_seconds = 0.0;
 };
 
-/// Runs `methods` on the simulation's readings, each initialised from the
-/// one before it in the chain two_step -> joint -> ml (computed once and
-/// shared). Results in the order of `methods`.
+/// Runs `methods` on the simulation's readings through Calibrate(): the
+/// chain two_step -> joint -> ml once, to the deepest method asked (a failed
+/// method is re-run one short of it, so those before it still count), and
+/// each baseline on its own. Results in the order of `methods`.
 std::vector<Estimate> RunMethods(const Simulation& simulation,
                                  const std::vector<Method>& methods,
                                  const MethodOptions& options);

@@ -103,6 +103,29 @@ StatusOr<Recording> Align(const Stream& mag, const Stream& acc) {
   return recording;
 }
 
+Eigen::VectorXd TimeVector(const Stream& stream) {
+  return Eigen::Map<const Eigen::VectorXd>(stream.time.data(),
+                                           stream.time.size());
+}
+
+// The gyroscope of the accelerometer's table, at the table's rate, into
+// `inertial` (whose accelerometer is the table's, already set for a table of
+// its own).
+Status AddGyroscope(const Table& table, const InputOptions& options,
+                    Recording* recording) {
+  if (options.gyro_columns.empty()) return Status::Ok();
+  StatusOr<Stream> gyro =
+      ExtractStream(table, options.gyro_columns, "--gyro_columns", "");
+  if (!gyro.ok()) return gyro.status();
+  InertialStream& inertial = recording->inertial;
+  if (inertial.acc.size() == 0) {
+    inertial.acc = recording->acc;
+    inertial.time = recording->time;
+  }
+  inertial.gyro = std::move(gyro->xyz);
+  return Status::Ok();
+}
+
 }  // namespace
 
 StatusOr<Recording> LoadRecording(const InputOptions& options) {
@@ -120,9 +143,11 @@ StatusOr<Recording> LoadRecording(const InputOptions& options) {
     Recording recording;
     recording.mag = mag->xyz;
     recording.acc = acc->xyz;
-    recording.time =
-        Eigen::Map<const Eigen::VectorXd>(mag->time.data(), mag->time.size());
+    recording.time = TimeVector(*mag);
     recording.mag_lines = mag_table->line_numbers;
+    if (Status s = AddGyroscope(*mag_table, options, &recording); !s.ok()) {
+      return s;
+    }
     return recording;
   }
 
@@ -140,7 +165,14 @@ StatusOr<Recording> LoadRecording(const InputOptions& options) {
     const Status increasing = CheckIncreasing(*stream);
     if (!increasing.ok()) return increasing;
   }
-  return Align(*mag, *acc);
+  StatusOr<Recording> recording = Align(*mag, *acc);
+  if (!recording.ok()) return recording;
+  recording->inertial.acc = acc->xyz;
+  recording->inertial.time = TimeVector(*acc);
+  if (Status s = AddGyroscope(*acc_table, options, &*recording); !s.ok()) {
+    return s;
+  }
+  return recording;
 }
 
 }  // namespace fieldcal::io

@@ -7,7 +7,7 @@
 
 #include <Eigen/Core>
 
-#include "fieldcal/estimator/calibration.h"
+#include "fieldcal/estimator/recording.h"
 #include "fieldcal/estimator/status.h"
 
 namespace fieldcal::io {
@@ -26,14 +26,12 @@ struct InputOptions {
   /// Time column, in seconds, in each file; empty: none. Required when the
   /// sensors are in two files.
   std::string time_column;
+  /// Gyroscope columns in the accelerometer's table; empty: none.
+  std::string gyro_columns;
 };
 
-/// Column i of mag and acc is one simultaneous pair of raw readings.
-struct Recording {
-  Samples3 mag;
-  Samples3 acc;
-  /// Time of each sample in seconds; empty if there is no time column.
-  Eigen::VectorXd time;
+/// The readings (fieldcal/estimator/recording.h) and where they came from.
+struct Recording : fieldcal::Recording {
   /// 1-based line of each sample in the magnetometer file.
   std::vector<int> mag_lines;
   /// Magnetometer samples dropped for lying outside the accelerometer's span.
@@ -45,7 +43,9 @@ struct Recording {
 /// time is a duplicated row).
 /// From two, each needs a strictly increasing time column; the accelerometer
 /// is interpolated linearly to each magnetometer time, and magnetometer
-/// samples outside the accelerometer's time span are dropped.
+/// samples outside the accelerometer's time span are dropped. The
+/// accelerometer's own stream is kept in `inertial` when it comes from a file
+/// of its own or with gyroscope columns.
 StatusOr<Recording> LoadRecording(const InputOptions& options);
 
 }  // namespace fieldcal::io

@@ -1,0 +1,344 @@
+#include "fieldcal/estimator/pipeline.h"
+
+#include <time.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <utility>
+
+#include "fieldcal/estimator/parameters.h"
+
+namespace fieldcal {
+namespace {
+
+// CPU seconds used by the calling thread so far.
+double ThreadCpuSeconds() {
+  timespec t;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return t.tv_sec + 1e-9 * t.tv_nsec;
+}
+
+// Wall and thread-CPU time of one stage, appended to `timings` when the
+// stage ends (the object goes out of scope).
+class StageTimer {
+ public:
+  StageTimer(std::string stage, std::vector<StageTime>* timings)
+      : stage_(std::move(stage)),
+        timings_(timings),
+        wall_(std::chrono::steady_clock::now()),
+        cpu_(ThreadCpuSeconds()) {}
+  ~StageTimer() {
+    const double wall = std::chrono::duration<double>(
+                            std::chrono::steady_clock::now() - wall_)
+                            .count();
+    timings_->push_back({stage_, wall, ThreadCpuSeconds() - cpu_});
+  }
+
+ private:
+  const std::string stage_;
+  std::vector<StageTime>* timings_;
+  const std::chrono::steady_clock::time_point wall_;
+  const double cpu_;
+};
+
+// Mean over the samples of the angle between the two readings as they are
+// (the angle a calibration without one would report).
+double MeanAngle(const Samples3& v_m, const Samples3& v_a) {
+  double sum = 0.0;
+  for (int i = 0; i < v_m.cols(); ++i) {
+    sum += std::acos(std::clamp(
+        v_m.col(i).normalized().dot(v_a.col(i).normalized()), -1.0, 1.0));
+  }
+  return sum / static_cast<double>(v_m.cols());
+}
+
+// K = I, b = 0, and the readings' mean angle: a baseline for attitudes.
+StatusOr<Calibration> Uncalibrated(const SelectedSamples& fit,
+                                   const TwoStepOptions& options) {
+  if (Status s = CheckSamples(fit.mag, fit.acc); !s.ok()) return s;
+  Calibration c;
+  c.field_norm = options.field_norm;
+  c.gravity_norm = options.gravity_norm;
+  c.angle_rad = MeanAngle(fit.mag, fit.acc);
+  c.gauge = options.gauge;  // K = I is in every gauge's form
+  return c;
+}
+
+// Each sensor by its own ellipsoid fit, K upper triangular in its own
+// frame: the misalignment between the two frames is left in.
+StatusOr<Calibration> Separate(const SelectedSamples& fit,
+                               const TwoStepOptions& options) {
+  if (Status s = CheckSamples(fit.mag, fit.acc); !s.ok()) return s;
+  StatusOr<SensorCalibration> mag = FitEllipsoid(fit.mag, options.field_norm);
+  if (!mag.ok()) return mag.status();
+  StatusOr<SensorCalibration> acc =
+      FitEllipsoid(fit.acc, options.gravity_norm);
+  if (!acc.ok()) return acc.status();
+  Calibration c;
+  c.mag = *mag;
+  c.acc = *acc;
+  c.field_norm = options.field_norm;
+  c.gravity_norm = options.gravity_norm;
+  c.angle_rad = MeanAngle(c.mag.Apply(fit.mag), c.acc.Apply(fit.acc));
+  c.gauge = Gauge::kMagUpper;
+  return ToGauge(c, options.gauge);
+}
+
+SampleOrigin OriginOf(const SelectedSamples& fit, const Recording& recording) {
+  SampleOrigin origin;
+  origin.index = fit.source;
+  if (recording.time.size()) {
+    origin.time.resize(fit.source.size());
+    for (size_t i = 0; i < fit.source.size(); ++i) {
+      origin.time[i] = recording.time[fit.source[i]];
+    }
+  }
+  return origin;
+}
+
+Status CheckRecording(const Recording& recording) {
+  const Eigen::Index n = recording.mag.cols();
+  if (recording.acc.cols() != n ||
+      (recording.time.size() != 0 && recording.time.size() != n)) {
+    return InvalidInput("the recording's readings and times differ in count");
+  }
+  const InertialStream& inertial = recording.inertial;
+  if (inertial.acc.size() != 0 &&
+      ((inertial.time.size() != 0 && inertial.time.size() != inertial.acc.cols()) ||
+       (inertial.gyro.size() != 0 && inertial.gyro.cols() != inertial.acc.cols()))) {
+    return InvalidInput("the accelerometer's stream and its times or "
+                        "gyroscope differ in count");
+  }
+  return Status::Ok();
+}
+
+// The refinement options of one estimator: the shared ones, the readings the
+// selection and the robust start allow, and whether a covariance is wanted.
+template <typename Options>
+Options RefinementFor(const CalibrationOptions& options,
+                      const CalibrationResult& result, bool final_stage) {
+  Options out;
+  static_cast<RefinementOptions&>(out) = options.refinement;
+  out.acc_used = result.selection.fit.acc_used;
+  if (result.initialisation.robust) {
+    out.mag_used = result.initialisation.mag_inlier;
+  }
+  out.compute_covariance =
+      options.refinement.compute_covariance &&
+      (final_stage || options.covariance_of_every_stage);
+  return out;
+}
+
+// The two-step, robustly started, and the start of the refinements: the
+// models chosen (when asked) and the two-step moved into their frame.
+Status StartRefinement(const Recording& recording,
+                       const CalibrationOptions& options,
+                       CalibrationResult* result) {
+  const SelectedSamples& fit = result->selection.fit;
+  RobustTwoStepOptions robust = options.robust;
+  robust.origin = OriginOf(fit, recording);
+  {
+    StageTimer timer("two_step", &result->timings);
+    StatusOr<RobustTwoStep> two_step = CalibrateTwoStepRobust(
+        fit.mag, fit.acc, fit.acc_used, options.two_step, robust);
+    if (!two_step.ok()) return two_step.status();
+    result->initialisation = std::move(*two_step);
+  }
+  ModelOptions models = options.models;
+  models.gauge = options.two_step.gauge;
+  const Calibration& two_step = result->initialisation.calibration;
+  if (options.choosing()) {
+    StageTimer timer("model_choice", &result->timings);
+    JointOptions joint = RefinementFor<JointOptions>(options, *result, true);
+    StatusOr<ModelChoice> choice = ChooseModels(
+        fit.mag, fit.acc, two_step, models, options.choice, joint);
+    if (!choice.ok()) return choice.status();
+    models = choice->models;
+    result->model_choice = std::move(*choice);
+  }
+  StatusOr<Calibration> start =
+      InitializeModels(two_step, fit.mag, fit.acc,
+                       result->initialisation.mag_inlier, fit.acc_used, models);
+  if (!start.ok()) return start.status();
+  result->start = *start;
+  return Status::Ok();
+}
+
+// The joint from the start, and the ML from the joint when asked.
+Status Refine(const CalibrationOptions& options, CalibrationResult* result) {
+  const SelectedSamples& fit = result->selection.fit;
+  const bool ml = options.method == Method::kMl;
+  if (result->model_choice && result->model_choice->chosen_fit) {
+    result->joint = std::move(result->model_choice->chosen_fit);
+    result->model_choice->chosen_fit.reset();
+  } else {
+    StageTimer timer("joint", &result->timings);
+    JointOptions joint = RefinementFor<JointOptions>(options, *result, !ml);
+    joint.prior = options.prior;
+    StatusOr<JointResult> fitted =
+        CalibrateJoint(fit.mag, fit.acc, result->start, joint);
+    if (!fitted.ok()) return fitted.status();
+    result->joint = std::move(*fitted);
+  }
+  result->calibration = result->joint->calibration;
+  if (!ml) return Status::Ok();
+  StageTimer timer("ml", &result->timings);
+  StatusOr<MlResult> fitted =
+      CalibrateMl(fit.mag, fit.acc, result->joint->calibration,
+                  RefinementFor<MlOptions>(options, *result, true));
+  if (!fitted.ok()) return fitted.status();
+  result->ml = std::move(*fitted);
+  result->calibration = result->ml->calibration;
+  return Status::Ok();
+}
+
+// Rejected samples in the recording's numbering, and where they lie.
+void LocateRejections(const Recording& recording, CalibrationResult* result) {
+  const SelectedSamples& fit = result->selection.fit;
+  const SampleOrigin origin = OriginOf(fit, recording);
+  const std::vector<bool>& inlier = result->initialisation.mag_inlier;
+  std::vector<bool> init_rejected(inlier.size());
+  for (size_t i = 0; i < inlier.size(); ++i) init_rejected[i] = !inlier[i];
+  result->num_init_rejected = static_cast<int>(
+      std::count(init_rejected.begin(), init_rejected.end(), true));
+  result->init_rejected_ranges = FlaggedRanges(init_rejected, origin);
+  const RefinementResult* refinement = result->refinement();
+  if (refinement == nullptr) return;
+  std::vector<bool> rejected(fit.mag.cols(), false);
+  for (int i : refinement->rejected) {
+    rejected[i] = true;
+    result->rejected.push_back(fit.source[i]);
+  }
+  result->rejected_ranges = FlaggedRanges(rejected, origin);
+}
+
+void Summarize(CalibrationResult* result) {
+  StageTimer timer("summary", &result->timings);
+  const SelectedSamples& fit = result->selection.fit;
+  result->before = ComputeResidualRms(fit, result->initialisation.calibration);
+  result->after = result->refinement() == nullptr
+                      ? result->before
+                      : ComputeResidualRms(fit, result->calibration);
+  result->diagnosis =
+      DiagnoseFit(result->selection, result->calibration, result->uncertainty(),
+                  static_cast<int>(result->rejected.size()));
+  result->derived =
+      DeriveQuantities(result->calibration, result->uncertainty());
+}
+
+}  // namespace
+
+const char* MethodName(Method method) {
+  switch (method) {
+    case Method::kNone:
+      return "none";
+    case Method::kSeparate:
+      return "separate";
+    case Method::kTwoStep:
+      return "two_step";
+    case Method::kJoint:
+      return "joint";
+    case Method::kMl:
+      return "ml";
+  }
+  return "unknown";
+}
+
+bool ParseMethod(const std::string& name, Method* method) {
+  for (Method m : {Method::kNone, Method::kSeparate, Method::kTwoStep,
+                   Method::kJoint, Method::kMl}) {
+    if (name == MethodName(m)) {
+      *method = m;
+      return true;
+    }
+  }
+  return false;
+}
+
+bool CalibrationOptions::restricted() const {
+  return models.mag_model != SensorModel::kFull ||
+         models.acc_model != SensorModel::kFull || choosing();
+}
+
+Status CalibrationOptions::Check() const {
+  const TwoStepOptions& t = two_step;
+  if (!(t.field_norm > 0) || !(t.gravity_norm > 0) ||
+      !std::isfinite(t.field_norm) || !std::isfinite(t.gravity_norm)) {
+    return InvalidInput("--field_norm and --gravity_norm must be positive");
+  }
+  if (t.gauge == Gauge::kMagFrame || t.gauge == Gauge::kAccFrame) {
+    return InvalidInput("the frame gauges follow from restricted models; "
+                        "choose mag_upper, acc_upper or mag_symmetric");
+  }
+  const bool refined = method == Method::kJoint || method == Method::kMl;
+  if (!refined && (restricted() || prior)) {
+    return InvalidInput("restricted or auto models and priors need "
+                        "--method joint or ml");
+  }
+  if (method == Method::kMl && prior) {
+    return InvalidInput("--method ml does not take a --prior yet "
+                        "(--method joint does)");
+  }
+  if (choosing() && prior) {
+    return InvalidInput("--prior decides the weak parameters itself: give "
+                        "the models with it, not auto");
+  }
+  if (models.mag_model == SensorModel::kFixed &&
+      models.acc_model == SensorModel::kFixed) {
+    return InvalidInput("both sensors fixed: nothing left to calibrate");
+  }
+  if (Status s = selection.Check(); !s.ok()) return s;
+  return refinement.Check(0);
+}
+
+const RefinementResult* CalibrationResult::refinement() const {
+  if (ml) return &*ml;
+  if (joint) return &*joint;
+  return nullptr;
+}
+
+const Uncertainty* CalibrationResult::uncertainty() const {
+  const RefinementResult* r = refinement();
+  return r != nullptr && !r->uncertainty.names.empty() ? &r->uncertainty
+                                                       : nullptr;
+}
+
+StatusOr<CalibrationResult> Calibrate(const Recording& recording,
+                                      const CalibrationOptions& options) {
+  if (Status s = options.Check(); !s.ok()) return s;
+  if (Status s = CheckRecording(recording); !s.ok()) return s;
+  CalibrationResult result;
+  result.method = options.method;
+  {
+    StageTimer timer("selection", &result.timings);
+    StatusOr<SampleSelection> selection =
+        SelectFromRecording(recording, options.selection);
+    if (!selection.ok()) return selection.status();
+    result.selection = std::move(*selection);
+  }
+  const SelectedSamples& fit = result.selection.fit;
+  if (options.method == Method::kNone || options.method == Method::kSeparate) {
+    StageTimer timer(MethodName(options.method), &result.timings);
+    StatusOr<Calibration> baseline = options.method == Method::kNone
+                                         ? Uncalibrated(fit, options.two_step)
+                                         : Separate(fit, options.two_step);
+    if (!baseline.ok()) return baseline.status();
+    result.calibration = result.start = result.initialisation.calibration =
+        *baseline;
+    result.initialisation.mag_inlier.assign(fit.mag.cols(), true);
+  } else {
+    if (Status s = StartRefinement(recording, options, &result); !s.ok()) {
+      return s;
+    }
+    result.calibration = result.start;
+    if (options.method != Method::kTwoStep) {
+      if (Status s = Refine(options, &result); !s.ok()) return s;
+    }
+  }
+  LocateRejections(recording, &result);
+  if (options.summarize) Summarize(&result);
+  return result;
+}
+
+}  // namespace fieldcal

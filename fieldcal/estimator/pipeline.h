@@ -1,0 +1,118 @@
+// The whole calibration of a recording, in one call: the entry point of the
+// tool's `calibrate`, the Monte Carlo harness and the benchmarks.
+//
+//   recording -> sample selection (still samples, clipped readings)
+//             -> two-step, robustly started (linear.h)
+//             -> model choice (models.h, when asked)
+//             -> the two-step moved into the models' frame
+//             -> joint refinement (joint.h) -> latent-attitude ML (ml.h)
+//             -> residual RMS, diagnosis, derived quantities
+//
+// Each stage runs once and hands its result on; the method decides where the
+// chain stops. docs/DESIGN.md §7 describes the flow.
+#pragma once
+
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "fieldcal/estimator/calibration.h"
+#include "fieldcal/estimator/derived.h"
+#include "fieldcal/estimator/diagnosis.h"
+#include "fieldcal/estimator/joint.h"
+#include "fieldcal/estimator/linear.h"
+#include "fieldcal/estimator/ml.h"
+#include "fieldcal/estimator/models.h"
+#include "fieldcal/estimator/recording.h"
+#include "fieldcal/estimator/sample_ranges.h"
+#include "fieldcal/estimator/sample_selection.h"
+#include "fieldcal/estimator/status.h"
+
+namespace fieldcal {
+
+enum class Method {
+  kNone,      ///< no calibration (K = I, b = 0): a baseline for attitudes
+  kSeparate,  ///< an ellipsoid fit per sensor, each in its own frame
+  kTwoStep,   ///< the robust two-step (linear.h)
+  kJoint,     ///< the joint refinement from the two-step
+  kMl,        ///< the latent-attitude ML from the joint
+};
+const char* MethodName(Method method);
+/// "none", "separate", "two_step", "joint", "ml"; false if unknown.
+bool ParseMethod(const std::string& name, Method* method);
+
+struct CalibrationOptions {
+  Method method = Method::kJoint;
+  /// The output norms and the gauge (also the gauge of two full models).
+  TwoStepOptions two_step;
+  SelectionOptions selection;
+  RobustTwoStepOptions robust;  ///< its `origin` is set from the recording
+  /// The sensors' models; a sensor left to `choice` is chosen. The gauge is
+  /// two_step.gauge.
+  ModelOptions models;
+  ModelChoiceOptions choice;
+  /// The joint's and the ML's shared options; their use vectors are set by
+  /// the selection and the robust start.
+  RefinementOptions refinement;
+  /// A Gaussian prior for the joint (in the gauge and models of the start).
+  std::optional<ParameterPrior> prior;
+  /// false: only the method's own covariance is computed (the joint's is not
+  /// when the method is ml); true: every refinement's (Monte Carlo NEES).
+  bool covariance_of_every_stage = false;
+  /// false: no residual RMS, diagnosis or derived quantities (Monte Carlo).
+  bool summarize = true;
+
+  bool choosing() const { return choice.choose_mag || choice.choose_acc; }
+  /// Whether a sensor's model is restricted or chosen.
+  bool restricted() const;
+  /// InvalidInput naming the first option out of range or combination that
+  /// the method cannot take.
+  Status Check() const;
+};
+
+/// Wall and thread-CPU time of one stage.
+struct StageTime {
+  std::string stage;  ///< "selection", "two_step", "model_choice", ...
+  double seconds = 0.0;
+  double cpu_seconds = 0.0;
+};
+
+struct CalibrationResult {
+  Method method = Method::kJoint;
+  Calibration calibration;  ///< the method's estimate
+  SampleSelection selection;
+  /// The robust two-step: its calibration (options' gauge), the readings it
+  /// kept and why.
+  RobustTwoStep initialisation;
+  std::optional<ModelChoice> model_choice;  ///< when models were chosen
+  /// The two-step in the models' frame: the joint's start (and the result of
+  /// two_step).
+  Calibration start;
+  std::optional<JointResult> joint;  ///< joint and ml
+  std::optional<MlResult> ml;        ///< ml
+  /// Recording samples the loss treated as outliers, and where they lie;
+  /// the robust start's left-out readings likewise.
+  std::vector<int> rejected;
+  std::vector<SampleRange> rejected_ranges;
+  std::vector<SampleRange> init_rejected_ranges;
+  int num_init_rejected = 0;
+  /// With CalibrationOptions::summarize.
+  ResidualRms before;  ///< of the two-step
+  ResidualRms after;   ///< of the estimate
+  Diagnosis diagnosis;
+  std::vector<DerivedQuantity> derived;
+  std::vector<StageTime> timings;  ///< in the order run
+
+  /// The estimate's refinement (the ML's or the joint's); null for two_step
+  /// and the baselines.
+  const RefinementResult* refinement() const;
+  /// Its covariance; null when there is none.
+  const Uncertainty* uncertainty() const;
+};
+
+/// Calibrates the recording. Errors: InvalidInput (options, sizes, too few
+/// samples), Degenerate (data that cannot determine the models), FitFailed.
+StatusOr<CalibrationResult> Calibrate(const Recording& recording,
+                                      const CalibrationOptions& options);
+
+}  // namespace fieldcal

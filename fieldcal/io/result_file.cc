@@ -1,0 +1,154 @@
+#include "fieldcal/io/result_file.h"
+
+#include <cmath>
+#include <string>
+
+#include "fieldcal/io/calibration_file.h"
+
+namespace fieldcal::io {
+namespace {
+
+nlohmann::json CoverageToJson(const Coverage& c) {
+  const Eigen::Vector3d& d = c.largest_gap_direction;
+  return {{"fraction", c.fraction},
+          {"samples", c.samples},
+          {"largest_gap_deg", c.largest_gap_deg},
+          {"largest_gap_direction", {d.x(), d.y(), d.z()}}};
+}
+
+nlohmann::json RangesToJson(const std::vector<SampleRange>& ranges) {
+  nlohmann::json out = nlohmann::json::array();
+  for (const SampleRange& r : ranges) {
+    nlohmann::json range = {
+        {"first", r.first}, {"last", r.last}, {"count", r.count}};
+    if (!std::isnan(r.first_time)) {
+      range["t_first"] = r.first_time;
+      range["t_last"] = r.last_time;
+    }
+    out.push_back(range);
+  }
+  return out;
+}
+
+nlohmann::json ChoiceToJson(const ModelChoice& choice) {
+  nlohmann::json candidates = nlohmann::json::array();
+  for (const ModelCandidate& c : choice.candidates) {
+    nlohmann::json entry = {{"mag", SensorModelName(c.mag_model)},
+                            {"acc", SensorModelName(c.acc_model)},
+                            {"fitted", c.fitted},
+                            {"determined", c.determined}};
+    if (c.fitted) {
+      entry["parameters"] = c.parameters;
+      entry["residuals"] = c.residuals;
+      entry["cost"] = c.cost;
+      entry["bic"] = c.bic;
+      entry["weakest"] = c.weakest;
+      entry["weakest_relative_stddev"] = c.weakest_relative_stddev;
+    }
+    if (!c.note.empty()) entry["note"] = c.note;
+    candidates.push_back(entry);
+  }
+  const ModelCandidate& chosen = choice.candidates[choice.chosen];
+  return {{"mag", SensorModelName(chosen.mag_model)},
+          {"acc", SensorModelName(chosen.acc_model)},
+          {"rule", "least BIC among the fits whose parameters are all "
+                   "determined to the bound (one sigma relative to scale)"},
+          {"bound_relative_stddev", choice.max_relative_stddev},
+          {"reference_noise",
+           {{"mag", choice.mag_noise}, {"acc", choice.acc_noise}}},
+          {"candidates", candidates}};
+}
+
+nlohmann::json RmsToJson(const ResidualRms& rms) {
+  return {{"field_norm", rms.field_norm},
+          {"gravity_norm", rms.gravity_norm},
+          {"angle_deg", rms.angle_deg}};
+}
+
+// Iterations and solves: the estimate's (top level) and each refinement's.
+nlohmann::json SolverToJson(const CalibrationResult& result) {
+  const RefinementResult& final_stage = *result.refinement();
+  nlohmann::json out = {{"iterations", final_stage.iterations},
+                        {"solves", final_stage.solves}};
+  const auto stage = [](const RefinementResult& r) -> nlohmann::json {
+    return {{"iterations", r.iterations}, {"solves", r.solves}};
+  };
+  if (result.joint) out["joint"] = stage(*result.joint);
+  if (result.ml) out["ml"] = stage(*result.ml);
+  return out;
+}
+
+}  // namespace
+
+nlohmann::json DiagnosisToJson(const Diagnosis& d) {
+  nlohmann::json weakest = nlohmann::json::array();
+  for (const ParameterDetermination& p : d.weakest) {
+    weakest.push_back({{"name", p.name},
+                       {"value", p.value},
+                       {"stddev", p.stddev},
+                       {"relative_stddev", p.relative_stddev},
+                       {"advice", p.advice}});
+  }
+  const Consistency& c = d.consistency;
+  return {{"verdict", VerdictName(d.verdict)},
+          {"reasons", d.reasons},
+          {"advice", d.advice},
+          {"coverage",
+           {{"mag", CoverageToJson(d.mag_coverage)},
+            {"acc", CoverageToJson(d.acc_coverage)},
+            {"grid", {d.mag_coverage.bands, d.mag_coverage.sectors}}}},
+          {"weakest", weakest},
+          {"consistency",
+           {{"field_norm_spread", c.field_norm_spread},
+            {"gravity_norm_spread", c.gravity_norm_spread},
+            {"angle_mean_deg", c.angle_mean_deg},
+            {"angle_spread_deg", c.angle_spread_deg}}},
+          {"outlier_fraction", d.outlier_fraction},
+          {"samples", d.samples},
+          {"acc_samples", d.acc_samples}};
+}
+
+nlohmann::json ResultToJson(const CalibrationResult& result,
+                            const CalibrationOptions& options) {
+  nlohmann::json out = CalibrationToJson(result.calibration);
+  out["method"] = MethodName(result.method);
+  const SampleSelection& selection = result.selection;
+  out["samples"] = {
+      {"used", selection.num_used()},
+      {"rejected", result.rejected.size()},
+      {"still", selection.num_still},
+      {"saturated", selection.num_saturated},
+      {"static_intervals", selection.intervals.size()},
+      {"init_rejected", result.num_init_rejected},
+      {"rejected_ranges", RangesToJson(result.rejected_ranges)},
+      {"init_rejected_ranges", RangesToJson(result.init_rejected_ranges)}};
+  if (result.model_choice) {
+    out["model_choice"] = ChoiceToJson(*result.model_choice);
+  }
+  out["initialisation"] = result.initialisation.reason;
+  if (options.summarize) {
+    out["diagnosis"] = DiagnosisToJson(result.diagnosis);
+    out["residual_rms"] = {{"two_step", RmsToJson(result.before)},
+                           {"final", RmsToJson(result.after)}};
+  }
+  if (const Uncertainty* uncertainty = result.uncertainty()) {
+    out["uncertainty"] = UncertaintyToJson(*uncertainty);
+  }
+  if (const RefinementResult* r = result.refinement()) {
+    out["noise"] = {{"mag", r->mag_noise},
+                    {"acc", r->acc_noise},
+                    {"estimated", r->noise_estimated}};
+    out["loss"] = {{"type", LossName(options.refinement.loss)},
+                   {"scale", options.refinement.loss_scale}};
+    out["solver"] = SolverToJson(result);
+  }
+  nlohmann::json derived = nlohmann::json::object();
+  for (const DerivedQuantity& q : result.derived) {
+    derived[q.name] = {{"value", q.value}};
+    if (!std::isnan(q.stddev)) derived[q.name]["stddev"] = q.stddev;
+  }
+  out["derived"] = derived;
+  return out;
+}
+
+}  // namespace fieldcal::io
