@@ -1,16 +1,19 @@
-// The Cramer-Rao bound of the latent-attitude model (DESIGN.md §5), and the
+// The Cramer-Rao bound of the latent-attitude model (docs/DESIGN.md §5), and the
 // TRIAD attitudes that stand in for recorded ones.
 //
 // Per sample (or static pose) the residuals r = (u - u_predicted) / sigma of
-// residuals/latent_attitude.h are differentiated, with ceres::Jet, with
-// respect to the attitude's tangent (R = Exp(delta) R_i at delta = 0) and
-// the free parameters: J = [J_q J_c]. The Fisher information is J^T J;
-// the attitude of pose p (n_p samples, all with the same J) is eliminated by
+// residuals/latent_attitude.h are differentiated analytically
+// (LatentReadingCost; the quaternion derivative along dq/ddelta =
+// (delta / 2, 0) R_i) with respect to the attitude's tangent
+// (R = Exp(delta) R_i at delta = 0) and the free parameters: J = [J_q J_c].
+// The Fisher information is J^T J; the attitude of pose p is eliminated by
 // its Schur complement,
 //
-//   I = sum_p n_p (J_c^T J_c - J_c^T J_q (J_q^T J_q)^-1 J_q^T J_c)
-//     = sum_p n_p E_p^T E_p,        E_p = (1 - P_q) J_c,
+//   I = sum_p (J_c^T J_c - J_c^T J_q (J_q^T J_q)^-1 J_q^T J_c)
+//     = sum_p E_p^T E_p,        E_p = (1 - P_q) J_c,
 //
+// with J's magnetometer rows scaled by sqrt(n_m,p) and its accelerometer
+// rows by sqrt(n_a,p), the pose's readings of each sensor,
 // with P_q the projector onto J_q's columns (a 6 x 3 QR per pose, no
 // subtraction of large terms). The raw readings do not enter: the bound
 // depends on the calibration, the attitudes and the noise only.
@@ -127,9 +130,9 @@ StatusOr<LatentInformation> ComputeLatentInformation(
     double mag_noise, double acc_noise, int num_threads);
 
 /// The inverse of a reduced information of `calibration`'s free parameters,
-/// named. Goes through ComputeCovariance (a linear cost whose Jacobian is a
-/// square root of the information), so singular information is judged and
-/// reported exactly as for the joint estimator.
+/// named. Calls CovarianceFromInformation (the eigen-decomposition of the
+/// unit-diagonal information that ComputeCovariance also uses), so singular
+/// information is judged and reported exactly as for the joint estimator.
 StatusOr<Uncertainty> InvertInformation(const Eigen::MatrixXd& information,
                                         const Calibration& calibration);
 

@@ -32,7 +32,7 @@ struct SensorCalibration {
 };
 
 // How the rotation common to both sensors (not observable from norms and dot
-// products) is fixed. See DESIGN.md section 1.
+// products) is fixed. See docs/DESIGN.md §1.
 enum class Gauge {
   kMagUpper,      ///< K_m upper triangular, positive diagonal (default)
   kAccUpper,      ///< K_a upper triangular, positive diagonal

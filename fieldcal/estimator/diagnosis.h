@@ -1,5 +1,5 @@
 // Is a calibration good, and if not, what motion would make it so?
-// (DESIGN.md §6.) From the data and the covariance:
+// (docs/DESIGN.md §6.) From the data and the covariance:
 //
 // - coverage: the fraction of the sphere of directions each sensor saw,
 //   its calibrated unit vectors binned on an equal-area grid (bands of equal

@@ -1,6 +1,7 @@
-// The joint estimator (DESIGN.md §3): all 22 parameters refined together on
-// the Sampson-normalised field-norm, gravity-norm and dot-product residuals,
-// with a robust loss, estimated noise levels and the covariance.
+// The joint estimator (docs/DESIGN.md §3): all free parameters (22 with full
+// models) refined together on the Sampson-normalised field-norm,
+// gravity-norm and dot-product residuals, with a robust loss, estimated noise
+// levels and the covariance.
 #pragma once
 
 #include <optional>

@@ -97,7 +97,7 @@ Status CheckSamples(const Samples3& mag, const Samples3& acc) {
 StatusOr<SensorCalibration> FitEllipsoid(const Samples3& mag,
                                          double field_norm) {
   const int n = static_cast<int>(mag.cols());
-  // Centre and scale (DESIGN.md §2): x = (u - mean) / rms_radius.
+  // Centre and scale (docs/DESIGN.md §2): x = (u - mean) / rms_radius.
   const Eigen::Vector3d mean = mag.rowwise().mean();
   const Samples3 centred = mag.colwise() - mean;
   const double scale = std::sqrt(centred.squaredNorm() / n);

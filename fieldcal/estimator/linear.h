@@ -1,4 +1,4 @@
-// The linear two-step calibration (the seed paper's method, DESIGN.md §2):
+// The linear two-step calibration (the seed paper's method, docs/DESIGN.md §2):
 // an algebraic ellipsoid fit of the magnetometer, then the accelerometer from
 // the constant projection of gravity on the calibrated field direction.
 #pragma once
@@ -51,7 +51,7 @@ enum class RobustInit {
 
 struct RobustTwoStepOptions {
   RobustInit mode = RobustInit::kAuto;
-  int trials = 500;   ///< random minimal ellipsoid fits
+  int trials = 500;   ///< random 6-sample sphere fits
   uint64_t seed = 1;  ///< random subsets; same seed, same result
   /// Where the samples lie in the recording, to name the stretches that
   /// disagree when no consistent ellipsoid exists (empty: sample indices).
@@ -70,10 +70,11 @@ struct RobustTwoStep {
 /// The two-step started from a robust ellipsoid when the plain fit fails
 /// (not an ellipsoid) or a consensus of the readings fits far better (a
 /// magnet attached for part of the recording, a disturbed stretch): least
-/// median of squares over random 10-sample ellipsoid fits (its median
-/// field-norm residual under half the plain fit's), inliers within 2.5
-/// robust sigmas, refitted on the inliers; the projection step uses the
-/// inliers only. Fails when no ellipsoid fits at least half the samples,
+/// median of squares over random 6-sample sphere fits; the best sphere's
+/// inliers (within 2.5 robust sigmas) get an ellipsoid fit, refitted twice on
+/// the inliers of its field-norm error; under kAuto it replaces the plain fit
+/// only when its median field-norm residual is under half the plain fit's.
+/// The projection step uses the inliers only. Fails when no ellipsoid fits at least half the samples,
 /// naming the stretches of readings outside the largest consensus.
 /// acc_used (empty: all) flags the samples whose accelerometer reading the
 /// projection step may use (still ones).

@@ -1,4 +1,4 @@
-// The latent-attitude maximum-likelihood estimator (DESIGN.md §4): one
+// The latent-attitude maximum-likelihood estimator (docs/DESIGN.md §4): one
 // attitude per sample (or per static pose) and the free calibration
 // parameters (22 with full sensor models) fitted to the raw readings
 // (residuals/latent_attitude.h),

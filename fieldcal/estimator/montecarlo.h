@@ -1,5 +1,5 @@
 // Monte Carlo accuracy of the estimators against the Cramer-Rao bound
-// (DESIGN.md §5): M seeded simulations of a scenario; for each, every method
+// (docs/DESIGN.md §5): M seeded simulations of a scenario; for each, every method
 // is run, its error is taken against the truth in one gauge, and the bound is
 // computed for that run's true attitudes. The summary per method is
 //

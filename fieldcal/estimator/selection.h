@@ -1,4 +1,4 @@
-// Which samples a fit should trust (DESIGN.md §6): static intervals found
+// Which samples a fit should trust (docs/DESIGN.md §6): static intervals found
 // from the accelerometer (and a gyroscope when there is one), and clipped
 // (saturated) readings.
 //

@@ -1,4 +1,4 @@
-// Latent-attitude residuals (DESIGN.md §4): the attitude of each sample is a
+// Latent-attitude residuals (docs/DESIGN.md §4): the attitude of each sample is a
 // parameter, and the raw readings are fitted directly.
 //
 //   u_m = K_m^-1 R^T h_w + b_m,   h_w = H (sin theta, 0, cos theta)

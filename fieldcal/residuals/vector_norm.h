@@ -6,7 +6,7 @@
 //
 // d|v|/du = n^T K, so with raw noise sigma I the residual's noise is
 // sigma |K^T n| to first order. s depends on K and stays inside the
-// differentiated cost (DESIGN.md §3): holding it fixed biases K.
+// differentiated cost (docs/DESIGN.md §3): holding it fixed biases K.
 // The functor takes the calibrated vector v and the metric M, through which
 // the joint cost chains the derivatives to K and b.
 // Units: u, b, sigma in raw units; v, norm in output units; r dimensionless.
