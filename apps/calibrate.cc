@@ -25,6 +25,15 @@ std::string RejectedCsv(const io::Recording& recording,
   return out.str();
 }
 
+// What the reader left out, beside the selection's counts.
+void AddReadingNotes(const io::Recording& recording, nlohmann::json* samples) {
+  (*samples)["dropped_outside_overlap"] = recording.dropped_outside_overlap;
+  (*samples)["dropped_time_order"] = recording.dropped_time_order;
+  if (!recording.time_order_note.empty()) {
+    (*samples)["time_order_note"] = recording.time_order_note;
+  }
+}
+
 }  // namespace
 
 int RunCalibrate() {
@@ -38,14 +47,18 @@ int RunCalibrate() {
 
   std::vector<io::OutputFile> outputs;  // written together at the end
   if (!FLAGS_output.empty()) {
-    outputs.push_back(
-        {FLAGS_output, io::ResultToJson(*result, *options).dump(2) + "\n"});
+    nlohmann::json file = io::ResultToJson(*result, *options);
+    AddReadingNotes(*recording, &file["samples"]);
+    outputs.push_back({FLAGS_output, file.dump(2) + "\n"});
   }
   if (!FLAGS_rejected_output.empty() && result->refinement()) {
     outputs.push_back(
         {FLAGS_rejected_output, RejectedCsv(*recording, result->rejected)});
   }
   if (Status s = io::WriteFilesAtomically(outputs); !s.ok()) return Fail(s);
+  if (!recording->time_order_note.empty()) {
+    std::cout << "input: " << recording->time_order_note << "\n";
+  }
   PrintSummary(*result, *options, std::cout);
   return 0;
 }

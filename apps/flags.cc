@@ -17,6 +17,9 @@ DEFINE_string(acc_columns, "ax,ay,az", "Accelerometer columns: header names "
               "or 0-based indices");
 DEFINE_string(time_column, "", "Time column (seconds), by name or 0-based "
               "index; required with --acc_input");
+DEFINE_bool(strict_time, false, "Refuse a file whose times do not increase "
+            "(default: drop the fewest rows that leave them increasing, "
+            "counted in the summary and the file)");
 
 // calibrate (some shared by crlb, simulate and montecarlo).
 DEFINE_string(output, "", "Output file (calibrate: the calibration JSON; "
@@ -307,6 +310,7 @@ io::InputOptions InputOptionsFromFlags() {
   options.acc_columns = FLAGS_acc_columns;
   options.time_column = FLAGS_time_column;
   options.gyro_columns = FLAGS_gyro_columns;
+  options.strict_time = FLAGS_strict_time;
   return options;
 }
 

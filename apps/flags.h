@@ -17,6 +17,7 @@ DECLARE_string(acc_input);
 DECLARE_string(mag_columns);
 DECLARE_string(acc_columns);
 DECLARE_string(time_column);
+DECLARE_bool(strict_time);
 DECLARE_string(output);
 DECLARE_string(method);
 DECLARE_string(gauge);
@@ -72,7 +73,7 @@ namespace fieldcal::apps {
 const std::vector<std::string>& SelectionFlagNames();
 
 /// The recording named by --input, --acc_input, --mag_columns,
-/// --acc_columns, --time_column and --gyro_columns.
+/// --acc_columns, --time_column, --strict_time and --gyro_columns.
 io::InputOptions InputOptionsFromFlags();
 
 /// --select_static, --static_window, --static_threshold,

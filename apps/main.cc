@@ -26,7 +26,8 @@ struct Subcommand {
 };
 
 const std::vector<std::string> kInputFlags = {
-    "input", "acc_input", "mag_columns", "acc_columns", "time_column"};
+    "input", "acc_input", "mag_columns", "acc_columns", "time_column",
+    "strict_time"};
 
 std::vector<std::string> Concat(std::vector<std::string> a,
                                 const std::vector<std::string>& b) {

@@ -455,7 +455,7 @@ std::vector<CliCase> Cases() {
        kBadInput,
        {"magnetometer", "too large"}},
       {"CalibrateDuplicatedRows",
-       Calibrate("duplicated.csv", {"--time_column", "t"}),
+       Calibrate("duplicated.csv", {"--time_column", "t", "--strict_time"}),
        kBadInput,
        {"duplicated.csv:3", "strictly increasing"}},
       {"CalibrateRepeatedSample",
@@ -634,7 +634,7 @@ std::vector<CliCase> Cases() {
        kBadInput,
        {"huge.csv:102", "overflows"}},
       {"ReportDuplicatedRows",
-       Report("cal.json", "duplicated.csv", {"--time_column", "t"}),
+       Report("cal.json", "duplicated.csv", {"--time_column", "t", "--strict_time"}),
        kBadInput,
        {"duplicated.csv:3", "strictly increasing"}},
       {"ReportWrongColumns",
@@ -712,7 +712,7 @@ std::vector<CliCase> Cases() {
        kBadInput,
        {"huge.csv:102", "overflows"}},
       {"CompareDuplicatedRows",
-       Compare("cal.json", "duplicated.csv", {"--time_column", "t"}),
+       Compare("cal.json", "duplicated.csv", {"--time_column", "t", "--strict_time"}),
        kBadInput,
        {"duplicated.csv:3", "strictly increasing"}},
       {"CompareWrongColumns",
@@ -840,7 +840,7 @@ std::vector<CliCase> Cases() {
        kBadInput,
        {"no time overlap"}},
       {"ApplyDuplicatedRows",
-       Apply("cal.json", "duplicated.csv", {"--time_column", "t"}),
+       Apply("cal.json", "duplicated.csv", {"--time_column", "t", "--strict_time"}),
        kBadInput,
        {"duplicated.csv:3", "strictly increasing"}},
       // apply works sample by sample: few or repeated samples are fine.
@@ -1011,7 +1011,7 @@ std::vector<CliCase> Cases() {
        kBadInput,
        {"inf.csv:12", "NaN or infinite"}},
       {"CrlbDuplicatedRows",
-       Crlb("truth.json", "duplicated.csv", {"--time_column", "t"}),
+       Crlb("truth.json", "duplicated.csv", {"--time_column", "t", "--strict_time"}),
        kBadInput,
        {"duplicated.csv:3", "strictly increasing"}},
       {"CrlbWrongColumns",
@@ -1232,6 +1232,44 @@ TEST_F(CliPipeline, SimulateCalibrateApply) {
   ASSERT_EQ(applied.size(), 401u);
   EXPECT_EQ(applied[0],
             "t,mx,my,mz,ax,ay,az,field_norm,gravity_norm,angle_deg");
+}
+
+// A row whose time goes back is dropped (not the file refused), counted in
+// the summary and the file; the calibration is that of the file without it.
+TEST_F(CliPipeline, RowOutOfTimeOrderIsDroppedAndCounted) {
+  Succeed({"simulate", "--output", "sim.csv", "--samples", "300"});
+  std::vector<std::string> lines = Split(ReadFile(dir_ / "sim.csv"), '\n');
+  std::string ordered, glitch;
+  for (size_t i = 0; i < lines.size(); ++i) {
+    if (lines[i].empty()) continue;
+    ordered += lines[i] + "\n";
+    glitch += lines[i] + "\n";
+    if (i == 150) glitch += "0.5" + lines[i].substr(lines[i].find(',')) + "\n";
+  }
+  WriteFile(dir_ / "ordered.csv", ordered);
+  WriteFile(dir_ / "glitch.csv", glitch);
+  for (const std::string name : {"ordered", "glitch"}) {
+    const ProcessResult run = Succeed(
+        {"calibrate", "--input", name + ".csv", "--time_column", "t",
+         "--num_threads", "1", "--output", name + ".json"});
+    EXPECT_EQ(run.out.find("1 rows dropped to keep the times increasing") !=
+                  std::string::npos,
+              name == "glitch")
+        << run.out;
+  }
+  json a = json::parse(ReadFile(dir_ / "ordered.json"));
+  json b = json::parse(ReadFile(dir_ / "glitch.json"));
+  EXPECT_EQ(a["samples"]["dropped_time_order"], 0);
+  EXPECT_EQ(b["samples"]["dropped_time_order"], 1);
+  EXPECT_EQ(a["mag"], b["mag"]);
+  EXPECT_EQ(a["acc"], b["acc"]);
+  EXPECT_EQ(a["uncertainty"], b["uncertainty"]);
+  const ProcessResult strict = RunFieldcal(
+      dir_, {"calibrate", "--input", "glitch.csv", "--time_column", "t",
+             "--strict_time"});
+  EXPECT_EQ(strict.exit_code, kBadInput);
+  EXPECT_NE(strict.err.find("glitch.csv:152: time 0.5 s"), std::string::npos)
+      << strict.err;
 }
 
 // Walks two parsed JSON documents together: numbers within a relative

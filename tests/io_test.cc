@@ -272,7 +272,8 @@ TEST_F(TwoFileTest, NoOverlap) {
                " (0..5 s) and " + options_.acc_path + " (6..7.5 s)"});
 }
 
-TEST_F(TwoFileTest, RejectsNonIncreasingTime) {
+TEST_F(TwoFileTest, RejectsNonIncreasingTimeWhenStrict) {
+  options_.strict_time = true;
   options_.acc_path =
       Write("repeat.txt", "t ax ay az\n1 0 0 1\n2 0 0 1\n\n2 0 0 1\n");
   ExpectError(LoadRecording(options_).status(), StatusCode::kInvalidInput,
@@ -281,6 +282,35 @@ TEST_F(TwoFileTest, RejectsNonIncreasingTime) {
   options_.mag_path = Write("back.txt", "t mx my mz\n1 0 0 1\n0.5 0 0 1\n");
   ExpectError(LoadRecording(options_).status(), StatusCode::kInvalidInput,
               {options_.mag_path + ":3: time 0.5 s"});
+}
+
+// By default the fewest rows go that leave the times increasing: a row
+// whose time went back costs itself, a row that jumped ahead likewise, a
+// repeated row one of the two; each file's count is in the note.
+TEST_F(TwoFileTest, DropsTheFewestRowsOutOfTimeOrder) {
+  options_.mag_path = Write("back.txt",
+                            "t mx my mz\n0 10 0 0\n1 11 0 0\n0.5 99 0 0\n"
+                            "2 12 0 0\n9 98 0 0\n3 13 0 0\n3 13 0 0\n"
+                            "4 14 0 0\n");
+  const StatusOr<Recording> recording = LoadRecording(options_);
+  ASSERT_TRUE(recording.ok()) << recording.status().message();
+  EXPECT_EQ(recording->dropped_time_order, 3);
+  // Kept 0 1 2 3 4; 0 lies outside the accelerometer's span (1..4 s).
+  EXPECT_EQ(recording->mag_lines, (std::vector<int>{3, 5, 7, 9}));
+  EXPECT_EQ(recording->mag.row(0), Eigen::RowVector4d(11, 12, 13, 14));
+  EXPECT_NE(recording->time_order_note.find(
+                "3 rows dropped to keep the times increasing (first: " +
+                options_.mag_path + ":4: time 0.5 s is not after 1 s"),
+            std::string::npos)
+      << recording->time_order_note;
+
+  options_.mag_path = Write("fine.txt", "t mx my mz\n1 10 0 0\n2 11 0 0\n");
+  options_.acc_path = Write("repeat.txt",
+                            "t ax ay az\n1 0 0 1\n2 0 0 1\n2 0 0 1\n");
+  const StatusOr<Recording> acc_repeat = LoadRecording(options_);
+  ASSERT_TRUE(acc_repeat.ok()) << acc_repeat.status().message();
+  EXPECT_EQ(acc_repeat->dropped_time_order, 1);
+  EXPECT_EQ(acc_repeat->inertial.acc.cols(), 2);
 }
 
 TEST_F(TwoFileTest, ColumnErrorsNameTheirFile) {

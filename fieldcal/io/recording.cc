@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <charconv>
+#include <functional>
 
 #include "fieldcal/io/table.h"
 
@@ -14,6 +15,19 @@ struct Stream {
   Samples3 xyz;
   std::vector<double> time;  ///< seconds; empty if no time column
 };
+
+// The table's time column, in seconds.
+StatusOr<std::vector<double>> TimeColumn(const Table& table,
+                                         const std::string& spec) {
+  StatusOr<std::vector<int>> column =
+      ResolveColumns(table, spec, 1, "--time_column");
+  if (!column.ok()) return column.status();
+  std::vector<double> time;
+  for (const std::vector<double>& row : table.rows) {
+    time.push_back(row[(*column)[0]]);
+  }
+  return time;
+}
 
 StatusOr<Stream> ExtractStream(const Table& table, const std::string& xyz_spec,
                                const std::string& xyz_flag,
@@ -30,13 +44,15 @@ StatusOr<Stream> ExtractStream(const Table& table, const std::string& xyz_spec,
     }
   }
   if (time_spec.empty()) return stream;
-  StatusOr<std::vector<int>> time_column =
-      ResolveColumns(table, time_spec, 1, "--time_column");
-  if (!time_column.ok()) return time_column.status();
-  for (const std::vector<double>& row : table.rows) {
-    stream.time.push_back(row[(*time_column)[0]]);
-  }
+  StatusOr<std::vector<double>> time = TimeColumn(table, time_spec);
+  if (!time.ok()) return time.status();
+  stream.time = std::move(*time);
   return stream;
+}
+
+Eigen::VectorXd TimeVector(const Stream& stream) {
+  return Eigen::Map<const Eigen::VectorXd>(stream.time.data(),
+                                           stream.time.size());
 }
 
 // Shortest text that reads back as `seconds`.
@@ -51,18 +67,76 @@ std::string Span(const Stream& stream) {
          FormatSeconds(stream.time.back()) + " s)";
 }
 
-Status CheckIncreasing(const Stream& stream) {
-  const std::vector<double>& time = stream.time;
-  const std::vector<int>& lines = stream.table->line_numbers;
+// InvalidInput naming the first row whose time is not after the one before.
+Status CheckIncreasing(const Table& table, const std::vector<double>& time) {
+  const std::vector<int>& lines = table.line_numbers;
   for (size_t i = 1; i < time.size(); ++i) {
     if (!(time[i] > time[i - 1])) {
-      return InvalidInput(stream.table->path + ":" + std::to_string(lines[i]) +
+      return InvalidInput(table.path + ":" + std::to_string(lines[i]) +
                           ": time " + FormatSeconds(time[i]) +
                           " s is not after " + FormatSeconds(time[i - 1]) +
                           " s on line " + std::to_string(lines[i - 1]) +
                           "; times must be strictly increasing");
     }
   }
+  return Status::Ok();
+}
+
+// The earliest of the longest strictly increasing subsequences of `time`:
+// the most rows an increasing clock can keep, preferring earlier rows, so that
+// a row whose time went back, or jumped ahead, costs only itself. O(n log n).
+std::vector<size_t> IncreasingRows(const std::vector<double>& time) {
+  const size_t n = time.size();
+  // run[i]: the length of the longest increasing run that starts at row i;
+  // heads[k]: the latest start time of a run of length k + 1 seen so far
+  // (decreasing in k).
+  std::vector<size_t> run(n);
+  std::vector<double> heads;
+  for (size_t i = n; i-- > 0;) {
+    const auto at = std::lower_bound(heads.begin(), heads.end(), time[i],
+                                     std::greater<double>());
+    run[i] = static_cast<size_t>(at - heads.begin()) + 1;
+    if (at == heads.end()) {
+      heads.push_back(time[i]);
+    } else {
+      *at = time[i];
+    }
+  }
+  std::vector<size_t> rows;
+  for (size_t i = 0, need = heads.size(); i < n && need > 0; ++i) {
+    if (run[i] == need && (rows.empty() || time[i] > time[rows.back()])) {
+      rows.push_back(i);
+      --need;
+    }
+  }
+  return rows;
+}
+
+// Makes the table's times increase (see LoadRecording), counting in
+// `recording` what was dropped.
+Status OrderInTime(const InputOptions& options, Table* table,
+                   Recording* recording) {
+  if (options.time_column.empty()) return Status::Ok();
+  StatusOr<std::vector<double>> time = TimeColumn(*table, options.time_column);
+  if (!time.ok()) return time.status();
+  const Status increasing = CheckIncreasing(*table, *time);
+  if (increasing.ok() || options.strict_time) return increasing;
+  const std::vector<size_t> kept = IncreasingRows(*time);
+  Table ordered;
+  ordered.path = table->path;
+  ordered.header = table->header;
+  for (size_t row : kept) {
+    ordered.rows.push_back(std::move(table->rows[row]));
+    ordered.line_numbers.push_back(table->line_numbers[row]);
+  }
+  const int dropped = static_cast<int>(table->rows.size() - kept.size());
+  *table = std::move(ordered);
+  recording->dropped_time_order += dropped;
+  const std::string& first = increasing.message();
+  std::string& note = recording->time_order_note;
+  note += (note.empty() ? "" : "; ") + std::to_string(dropped) +
+          " rows dropped to keep the times increasing (first: " +
+          first.substr(0, first.find(';')) + ")";
   return Status::Ok();
 }
 
@@ -76,6 +150,17 @@ Eigen::Vector3d Interpolate(const Stream& stream, double t) {
   return (1 - w) * stream.xyz.col(after - 1) + w * stream.xyz.col(after);
 }
 
+// Both sensors from the rows of one table.
+Recording Pair(const Stream& mag, const Stream& acc) {
+  Recording recording;
+  recording.mag = mag.xyz;
+  recording.acc = acc.xyz;
+  recording.time = TimeVector(mag);
+  recording.mag_lines = mag.table->line_numbers;
+  return recording;
+}
+
+// The accelerometer interpolated to each magnetometer time within its span.
 StatusOr<Recording> Align(const Stream& mag, const Stream& acc) {
   Recording recording;
   std::vector<int> kept;
@@ -100,12 +185,9 @@ StatusOr<Recording> Align(const Stream& mag, const Stream& acc) {
     recording.time(k) = t;
     recording.mag_lines.push_back(mag.table->line_numbers[kept[k]]);
   }
+  recording.inertial.acc = acc.xyz;
+  recording.inertial.time = TimeVector(acc);
   return recording;
-}
-
-Eigen::VectorXd TimeVector(const Stream& stream) {
-  return Eigen::Map<const Eigen::VectorXd>(stream.time.data(),
-                                           stream.time.size());
 }
 
 // The gyroscope of the accelerometer's table, at the table's rate, into
@@ -129,49 +211,37 @@ Status AddGyroscope(const Table& table, const InputOptions& options,
 }  // namespace
 
 StatusOr<Recording> LoadRecording(const InputOptions& options) {
-  const StatusOr<Table> mag_table = ReadTable(options.mag_path);
+  Recording order;  // what ordering the tables in time dropped
+  StatusOr<Table> mag_table = ReadTable(options.mag_path);
   if (!mag_table.ok()) return mag_table.status();
+  if (Status s = OrderInTime(options, &*mag_table, &order); !s.ok()) return s;
   const StatusOr<Stream> mag = ExtractStream(
       *mag_table, options.mag_columns, "--mag_columns", options.time_column);
   if (!mag.ok()) return mag.status();
-
-  if (options.acc_path.empty() || options.acc_path == options.mag_path) {
-    const StatusOr<Stream> acc =
-        ExtractStream(*mag_table, options.acc_columns, "--acc_columns", "");
-    if (!acc.ok()) return acc.status();
-    if (Status s = CheckIncreasing(*mag); !s.ok()) return s;
-    Recording recording;
-    recording.mag = mag->xyz;
-    recording.acc = acc->xyz;
-    recording.time = TimeVector(*mag);
-    recording.mag_lines = mag_table->line_numbers;
-    if (Status s = AddGyroscope(*mag_table, options, &recording); !s.ok()) {
-      return s;
-    }
-    return recording;
-  }
-
-  if (options.time_column.empty()) {
+  const bool one_file =
+      options.acc_path.empty() || options.acc_path == options.mag_path;
+  if (!one_file && options.time_column.empty()) {
     return InvalidInput(options.mag_path + " and " + options.acc_path +
                         " are separate files; pass --time_column (a name or "
                         "0-based index) to align them in time");
   }
-  const StatusOr<Table> acc_table = ReadTable(options.acc_path);
-  if (!acc_table.ok()) return acc_table.status();
-  const StatusOr<Stream> acc = ExtractStream(
-      *acc_table, options.acc_columns, "--acc_columns", options.time_column);
-  if (!acc.ok()) return acc.status();
-  for (const Stream* stream : {&*mag, &*acc}) {
-    const Status increasing = CheckIncreasing(*stream);
-    if (!increasing.ok()) return increasing;
+  StatusOr<Table> acc_file = one_file ? Table() : ReadTable(options.acc_path);
+  if (!acc_file.ok()) return acc_file.status();
+  if (!one_file) {
+    if (Status s = OrderInTime(options, &*acc_file, &order); !s.ok()) return s;
   }
-  StatusOr<Recording> recording = Align(*mag, *acc);
+  const Table& acc_table = one_file ? *mag_table : *acc_file;
+  const StatusOr<Stream> acc =
+      ExtractStream(acc_table, options.acc_columns, "--acc_columns",
+                    one_file ? "" : options.time_column);
+  if (!acc.ok()) return acc.status();
+  StatusOr<Recording> recording = one_file ? Pair(*mag, *acc) : Align(*mag, *acc);
   if (!recording.ok()) return recording;
-  recording->inertial.acc = acc->xyz;
-  recording->inertial.time = TimeVector(*acc);
-  if (Status s = AddGyroscope(*acc_table, options, &*recording); !s.ok()) {
+  if (Status s = AddGyroscope(acc_table, options, &*recording); !s.ok()) {
     return s;
   }
+  recording->dropped_time_order = order.dropped_time_order;
+  recording->time_order_note = order.time_order_note;
   return recording;
 }
 

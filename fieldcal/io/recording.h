@@ -28,6 +28,9 @@ struct InputOptions {
   std::string time_column;
   /// Gyroscope columns in the accelerometer's table; empty: none.
   std::string gyro_columns;
+  /// true: a row whose time is not after the one before is an error; false:
+  /// the fewest rows are dropped that leave the times increasing.
+  bool strict_time = false;
 };
 
 /// The readings (fieldcal/estimator/recording.h) and where they came from.
@@ -36,16 +39,21 @@ struct Recording : fieldcal::Recording {
   std::vector<int> mag_lines;
   /// Magnetometer samples dropped for lying outside the accelerometer's span.
   int dropped_outside_overlap = 0;
+  /// Rows dropped, over both files, so that the times increase (out of order
+  /// or repeated), and what was dropped where ("" for none).
+  int dropped_time_order = 0;
+  std::string time_order_note;
 };
 
-/// Reads the recording. From one file, both sensors come from the same rows
-/// (and the time column, if given, must be strictly increasing: a repeated
-/// time is a duplicated row).
-/// From two, each needs a strictly increasing time column; the accelerometer
+/// Reads the recording. From one file, both sensors come from the same rows.
+/// From two, each needs a time column; the accelerometer
 /// is interpolated linearly to each magnetometer time, and magnetometer
 /// samples outside the accelerometer's time span are dropped. The
 /// accelerometer's own stream is kept in `inertial` when it comes from a file
-/// of its own or with gyroscope columns.
+/// of its own or with gyroscope columns. A time column must increase: rows
+/// out of order or repeated (a duplicated row, a clock that jumped) are
+/// dropped, the fewest that leave it increasing, and counted; with
+/// `strict_time` they are an error naming the line.
 StatusOr<Recording> LoadRecording(const InputOptions& options);
 
 }  // namespace fieldcal::io
