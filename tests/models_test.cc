@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <random>
 #include <sstream>
 
 #include "fieldcal/estimator/diagnosis.h"
@@ -111,6 +112,48 @@ TEST(Models, HeldAccelerometerMatrixUnderLimitedTilt) {
   EXPECT_EQ(result->uncertainty.names.size(), 16u);
   EXPECT_EQ(result->calibration.acc.K, sim.truth.acc.K);  // held
   EXPECT_LT(NeesWithHeldAccMatrix(*result, sim), kChi2_16_999);
+}
+
+// An ideal accelerometer apart from its bias, tilts within 20 degrees, where
+// the two-step's own bias is poorly determined: the bias model is accepted
+// (its units check passes) and the magnetometer comes out consistent with
+// the truth, on 20 seeds.
+TEST(Models, BiasModelUnderLimitedTilt) {
+  for (uint64_t seed = 1; seed <= 20; ++seed) {
+    SCOPED_TRACE("seed " + std::to_string(seed));
+    Simulation sim = TiltLimited(seed);
+    Calibration truth = sim.truth;  // mag_upper: K_a = I aligns the frames
+    truth.acc.K.setIdentity();
+    std::mt19937_64 rng(seed);
+    std::normal_distribution<double> noise(0.0, sim.acc_noise);
+    const Eigen::Vector3d g_w = WorldGravity(truth);
+    for (int i = 0; i < sim.acc.cols(); ++i) {
+      const Eigen::Vector3d n(noise(rng), noise(rng), noise(rng));
+      sim.acc.col(i) = truth.acc.Invert(sim.attitude[i].conjugate() * g_w) + n;
+    }
+    StatusOr<Calibration> two_step =
+        CalibrateTwoStep(sim.mag, sim.acc, TwoStepFor(sim));
+    ASSERT_TRUE(two_step.ok()) << two_step.status().message();
+    ModelOptions models;
+    models.acc_model = SensorModel::kBias;
+    StatusOr<Calibration> start =
+        InitializeModels(*two_step, sim.mag, sim.acc, {}, {}, models);
+    ASSERT_TRUE(start.ok()) << start.status().message();
+    StatusOr<JointResult> result =
+        CalibrateJoint(sim.mag, sim.acc, *start, JointOptions());
+    ASSERT_TRUE(result.ok()) << result.status().message();
+    truth.acc_model = SensorModel::kBias;
+    truth.gauge = Gauge::kAccFrame;
+    const Eigen::VectorXd error =
+        CalibrationBlocks::FromCalibration(result->calibration).Pack() -
+        CalibrationBlocks::FromCalibration(truth).Pack();
+    const Eigen::VectorXd sigma = result->uncertainty.Stddev();
+    for (int k = 0; k < error.size(); ++k) {
+      if (result->uncertainty.names[k].rfind("mag.", 0) != 0) continue;
+      EXPECT_LT(std::abs(error[k]), 4.0 * sigma[k])
+          << result->uncertainty.names[k];
+    }
+  }
 }
 
 TEST(Models, HeldIdentityInWrongUnitsIsRefused) {
