@@ -6,11 +6,12 @@
 #include <map>
 #include <set>
 #include <sstream>
-#include <thread>
 #include <utility>
 #include <vector>
 
 #include <Eigen/Eigenvalues>
+
+#include "estimator/parallel.h"
 
 namespace fieldcal {
 namespace {
@@ -24,10 +25,15 @@ constexpr double kNamedLoading = 0.3;
 using RowMajorMatrix =
     Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
+// Residual blocks per chunk of the information sum: a joint problem of up to
+// 64 x 128 = 8192 samples is one chunk, summed in the order of its blocks.
+constexpr int kResidualBlocksPerChunk = 64;
+
 // J^T J of the problem over the free blocks, in the blocks' parameter order:
 // each residual block's Jacobian evaluated and accumulated on its own, so
-// the full Jacobian is never stored. Residual blocks are split among the
-// threads, each summing its own information.
+// the full Jacobian is never stored. The residual blocks are summed in fixed
+// chunks (ParallelForChunks), the chunks' sums then added in chunk order: the
+// result is the same on any number of threads.
 Eigen::MatrixXd Information(ceres::Problem* problem, CalibrationBlocks* blocks,
                             int num_threads) {
   const std::vector<double*> free = blocks->FreePointers();
@@ -39,16 +45,17 @@ Eigen::MatrixXd Information(ceres::Problem* problem, CalibrationBlocks* blocks,
   }
   std::vector<ceres::ResidualBlockId> residual_blocks;
   problem->GetResidualBlocks(&residual_blocks);
-  const int threads = std::max(1, num_threads);
+  const int count = static_cast<int>(residual_blocks.size());
   std::vector<Eigen::MatrixXd> partial(
-      threads, Eigen::MatrixXd::Zero(columns, columns));
-  const auto accumulate = [&](int thread) {
+      NumChunks(count, kResidualBlocksPerChunk),
+      Eigen::MatrixXd::Zero(columns, columns));
+  const auto accumulate = [&](int chunk, int begin, int end) {
     std::vector<double*> parameters;
     RowMajorMatrix jacobian;
     std::vector<RowMajorMatrix> block_jacobians;
     std::vector<double*> jacobian_blocks;
     Eigen::VectorXd residuals;
-    for (size_t r = thread; r < residual_blocks.size(); r += threads) {
+    for (int r = begin; r < end; ++r) {
       const ceres::ResidualBlockId id = residual_blocks[r];
       CHECK(problem->GetLossFunctionForResidualBlock(id) == nullptr)
           << "the covariance expects the loss inside the cost (joint_cost.h)";
@@ -67,7 +74,7 @@ Eigen::MatrixXd Information(ceres::Problem* problem, CalibrationBlocks* blocks,
       }
       if (!cost->Evaluate(parameters.data(), residuals.data(),
                           jacobian_blocks.data())) {
-        partial[thread].setConstant(NAN);  // reported as not finite
+        partial[chunk].setConstant(NAN);  // reported as not finite
         return;
       }
       for (size_t b = 0; b < parameters.size(); ++b) {
@@ -75,14 +82,11 @@ Eigen::MatrixXd Information(ceres::Problem* problem, CalibrationBlocks* blocks,
         jacobian.middleCols(column.at(parameters[b]),
                             block_jacobians[b].cols()) += block_jacobians[b];
       }
-      partial[thread].selfadjointView<Eigen::Lower>().rankUpdate(
+      partial[chunk].selfadjointView<Eigen::Lower>().rankUpdate(
           jacobian.transpose());
     }
   };
-  std::vector<std::thread> workers;
-  for (int t = 1; t < threads; ++t) workers.emplace_back(accumulate, t);
-  accumulate(0);
-  for (std::thread& worker : workers) worker.join();
+  ParallelForChunks(count, num_threads, accumulate, kResidualBlocksPerChunk);
   Eigen::MatrixXd information = Eigen::MatrixXd::Zero(columns, columns);
   for (const Eigen::MatrixXd& p : partial) information += p;
   return information.selfadjointView<Eigen::Lower>();

@@ -30,15 +30,17 @@ void ParallelFor(int count, int num_threads,
   for (std::thread& thread : pool) thread.join();
 }
 
-int NumChunks(int count) {
-  return (count + kIndicesPerChunk - 1) / kIndicesPerChunk;
+int NumChunks(int count, int indices_per_chunk) {
+  return (count + indices_per_chunk - 1) / indices_per_chunk;
 }
 
 void ParallelForChunks(
     int count, int num_threads,
-    const std::function<void(int chunk, int begin, int end)>& body) {
-  ParallelFor(NumChunks(count), num_threads, [&](int c) {
-    body(c, c * kIndicesPerChunk, std::min(count, (c + 1) * kIndicesPerChunk));
+    const std::function<void(int chunk, int begin, int end)>& body,
+    int indices_per_chunk) {
+  ParallelFor(NumChunks(count, indices_per_chunk), num_threads, [&](int c) {
+    body(c, c * indices_per_chunk,
+         std::min(count, (c + 1) * indices_per_chunk));
   });
 }
 

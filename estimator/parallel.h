@@ -17,14 +17,15 @@ void ParallelFor(int count, int num_threads,
 constexpr int kIndicesPerChunk = 16384;
 
 /// Number of chunks ParallelForChunks splits [0, count) into.
-int NumChunks(int count);
+int NumChunks(int count, int indices_per_chunk = kIndicesPerChunk);
 
 /// ParallelFor over fixed chunks of [0, count): body(chunk, begin, end) for
-/// chunk c = [c kIndicesPerChunk, min(count, (c + 1) kIndicesPerChunk)).
+/// chunk c = [c k, min(count, (c + 1) k)), k = indices_per_chunk.
 /// The chunks do not depend on num_threads, so neither do per-chunk results
 /// combined in chunk order.
 void ParallelForChunks(
     int count, int num_threads,
-    const std::function<void(int chunk, int begin, int end)>& body);
+    const std::function<void(int chunk, int begin, int end)>& body,
+    int indices_per_chunk = kIndicesPerChunk);
 
 }  // namespace fieldcal

@@ -46,7 +46,8 @@ constexpr int kIoError = 5;
 
 // Generous, for sanitizer builds; a run this long has hung.
 constexpr auto kTimeout = std::chrono::seconds(120);
-// Thread counts may change the rounding of sums, nothing more.
+// Thread counts may change the rounding of sums Ceres makes over threads,
+// nothing more.
 constexpr double kThreadRelativeTolerance = 1e-9;
 
 constexpr char kUnwritable[] = "/nonexistent/x";
@@ -1312,16 +1313,34 @@ TEST_F(CliPipeline, SameInputSameBytes) {
   }
 }
 
+// The thread count changes no byte of a calibration file where the sums are
+// the library's: over fixed chunks combined in order (estimator/parallel.h).
+// The joint's Levenberg-Marquardt solve hands its threads to Ceres, whose
+// cost sum follows the threads: on the real recording that moves the joint
+// estimate, and the ML started from it, in their last digits, so those two
+// are compared there within a relative tolerance.
 TEST_F(CliPipeline, ThreadCountChangesNoEstimate) {
-  for (const std::string threads : {"1", "2"}) {
-    Succeed(CalibrateForDeterminism(threads, "threads" + threads + ".json"));
-    Succeed({"calibrate", "--method", "ml", "--input", "good.csv",
-             "--num_threads", threads, "--output", "ml" + threads + ".json"});
+  for (const std::string method : {"two_step", "joint", "ml"}) {
+    for (const std::string threads : {"1", "2"}) {
+      Succeed({"calibrate", "--method", method, "--input", "good.csv",
+               "--num_threads", threads, "--output",
+               method + threads + ".json"});
+      Succeed(CalibrateForDeterminism(threads,
+                                      "real_" + method + threads + ".json",
+                                      {"--method", method}));
+    }
+    EXPECT_EQ(ReadFile(dir_ / (method + "1.json")),
+              ReadFile(dir_ / (method + "2.json")))
+        << "--method " << method;
+    if (method == std::string("two_step")) {
+      EXPECT_EQ(ReadFile(dir_ / "real_two_step1.json"),
+                ReadFile(dir_ / "real_two_step2.json"));
+    } else {
+      ExpectClose(json::parse(ReadFile(dir_ / ("real_" + method + "1.json"))),
+                  json::parse(ReadFile(dir_ / ("real_" + method + "2.json"))),
+                  method + " calibration");
+    }
   }
-  ExpectClose(json::parse(ReadFile(dir_ / "threads1.json")),
-              json::parse(ReadFile(dir_ / "threads2.json")), "calibration");
-  ExpectClose(json::parse(ReadFile(dir_ / "ml1.json")),
-              json::parse(ReadFile(dir_ / "ml2.json")), "ml calibration");
 }
 
 // montecarlo spreads its runs over the threads; its JSON also holds run
