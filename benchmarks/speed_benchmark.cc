@@ -146,7 +146,7 @@ void BM_JointJacobian(benchmark::State& state) {
     for (int begin = 0; begin < n; begin += batch) {
       const SampleBatchCost cost(sim.mag, sim.acc, begin,
                                  std::min(n, begin + batch), blocks.mag_form,
-                                 blocks.acc_form, noise, nullptr, SampleUse());
+                                 blocks.acc_form, noise, nullptr, nullptr);
       CHECK(cost.Evaluate(parameters.data(), residuals.data(),
                           jacobian_pointers.data()));
     }

@@ -8,6 +8,7 @@ add_library(fieldcal_estimator
   diagnosis.cc
   joint.cc
   joint_cost.cc
+  latent_information.cc
   linear.cc
   models.cc
   ml.cc
@@ -16,6 +17,7 @@ add_library(fieldcal_estimator
   parameters.cc
   robust.cc
   sample_ranges.cc
+  samples.cc
   selection.cc
   simulate.cc)
 add_library(fieldcal::estimator ALIAS fieldcal_estimator)

@@ -8,7 +8,20 @@
 #include <algorithm>
 #include <cmath>
 
+#include "estimator/calibration.h"
+
 namespace fieldcal {
+
+Eigen::Matrix3d TriadFrame(const Eigen::Vector3d& primary,
+                           const Eigen::Vector3d& secondary) {
+  Eigen::Matrix3d frame;
+  frame.col(0) = primary.normalized();
+  const Eigen::Vector3d normal = primary.cross(secondary);
+  frame.col(1) = normal.norm() > 0 ? Eigen::Vector3d(normal.normalized())
+                                   : frame.col(0).unitOrthogonal();
+  frame.col(2) = frame.col(0).cross(frame.col(1));
+  return frame;
+}
 
 bool Triad(const Eigen::Vector3d& specific_force, const Eigen::Vector3d& field,
            Eigen::Matrix3d* attitude) {
@@ -16,10 +29,11 @@ bool Triad(const Eigen::Vector3d& specific_force, const Eigen::Vector3d& field,
   const Eigen::Vector3d z = specific_force.normalized();
   const Eigen::Vector3d horizontal = field - field.dot(z) * z;
   if (!(horizontal.norm() > 1e-9 * field.norm())) return false;
-  const Eigen::Vector3d x = horizontal.normalized();
-  attitude->row(0) = x.transpose();
-  attitude->row(1) = z.cross(x).transpose();
-  attitude->row(2) = z.transpose();
+  // The north-up world: specific force along +z, the field in the x-z plane
+  // towards +x.
+  static const Eigen::Matrix3d kNorthUp =
+      TriadFrame(Eigen::Vector3d::UnitZ(), Eigen::Vector3d::UnitX());
+  *attitude = kNorthUp * TriadFrame(specific_force, field).transpose();
   return true;
 }
 
@@ -34,7 +48,7 @@ Eigen::Matrix3d NearestProperRotation(const Eigen::Matrix3d& M) {
 
 double RotationAngleDeg(const Eigen::Matrix3d& R) {
   const double c = std::clamp(0.5 * (R.trace() - 1.0), -1.0, 1.0);
-  return std::acos(c) * 180.0 / M_PI;
+  return std::acos(c) * kRadToDeg;
 }
 
 FrameAlignment AlignFrames(const std::vector<Eigen::Matrix3d>& reference,

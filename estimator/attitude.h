@@ -18,8 +18,17 @@
 
 namespace fieldcal {
 
-/// TRIAD attitude (sensor -> north-up world); false when a or m is zero or
-/// they are parallel.
+/// The TRIAD frame of two vectors, its axes as columns: t1 along `primary`,
+/// t2 along primary x secondary (any unit vector orthogonal to t1 when they
+/// are parallel), t3 = t1 x t2. For any frame, R = F_world F_sensor^T (the
+/// frames of the same two vectors in the world and in the sensor) maps
+/// sensor vectors to that world.
+Eigen::Matrix3d TriadFrame(const Eigen::Vector3d& primary,
+                           const Eigen::Vector3d& secondary);
+
+/// TRIAD attitude (sensor -> north-up world: TriadFrame of the specific
+/// force and field in the world z up, x north against theirs in the sensor);
+/// false when a or m is zero or they are parallel.
 bool Triad(const Eigen::Vector3d& specific_force, const Eigen::Vector3d& field,
            Eigen::Matrix3d* attitude);
 

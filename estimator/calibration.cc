@@ -1,5 +1,6 @@
 #include "estimator/calibration.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include <Eigen/Cholesky>
@@ -8,6 +9,20 @@
 #include <glog/logging.h>
 
 namespace fieldcal {
+
+double AngleRad(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
+  return std::acos(
+      std::clamp(a.normalized().dot(b.normalized()), -1.0, 1.0));
+}
+
+Eigen::VectorXd ColumnAnglesRad(const Samples3& a, const Samples3& b) {
+  CHECK_EQ(a.cols(), b.cols());
+  Eigen::VectorXd angles(a.cols());
+  for (Eigen::Index i = 0; i < a.cols(); ++i) {
+    angles[i] = AngleRad(a.col(i), b.col(i));
+  }
+  return angles;
+}
 
 const char* GaugeName(Gauge gauge) {
   switch (gauge) {

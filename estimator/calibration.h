@@ -6,6 +6,7 @@
 //                      sensor's frame), b: bias / hard iron, in raw units.
 #pragma once
 
+#include <cmath>
 #include <string>
 
 #include <Eigen/Core>
@@ -15,6 +16,17 @@ namespace fieldcal {
 
 // Samples: column i of mag and acc is one simultaneous pair of raw readings.
 using Samples3 = Eigen::Matrix<double, 3, Eigen::Dynamic>;
+
+/// Degrees per radian.
+constexpr double kRadToDeg = 180.0 / M_PI;
+
+/// The angle between two vectors, radians in [0, pi] (pi / 2 when one is
+/// zero).
+double AngleRad(const Eigen::Vector3d& a, const Eigen::Vector3d& b);
+
+/// Per column i, AngleRad(a.col(i), b.col(i)): for calibrated readings, the
+/// field-gravity angle of each sample.
+Eigen::VectorXd ColumnAnglesRad(const Samples3& a, const Samples3& b);
 
 struct SensorCalibration {
   Eigen::Matrix3d K = Eigen::Matrix3d::Identity();

@@ -10,7 +10,6 @@
 namespace fieldcal {
 namespace {
 
-constexpr double kDeg = 180.0 / M_PI;
 
 void AppendSensor(const std::string& prefix, const Eigen::Matrix3d& K,
                   std::vector<std::string>* names, std::vector<double>* values) {
@@ -26,22 +25,22 @@ void AppendSensor(const std::string& prefix, const Eigen::Matrix3d& K,
         S.row(p[0]).normalized().dot(S.row(p[1]).normalized());
     names->push_back(prefix + ".non_orthogonality_" + axis[p[0]] + axis[p[1]] +
                      "_deg");
-    values->push_back(90.0 - std::acos(cosine) * kDeg);
+    values->push_back(90.0 - std::acos(cosine) * kRadToDeg);
   }
 }
 
 void Evaluate(const Calibration& c, std::vector<std::string>* names,
               std::vector<double>* values) {
   names->push_back("angle_deg");
-  values->push_back(c.angle_rad * kDeg);
+  values->push_back(c.angle_rad * kRadToDeg);
   names->push_back("dip_deg");
-  values->push_back(c.DipRad() * kDeg);
+  values->push_back(c.DipRad() * kRadToDeg);
   AppendSensor("mag", c.mag.K, names, values);
   AppendSensor("acc", c.acc.K, names, values);
   const Eigen::AngleAxisd misalignment(NearestRotation(c.mag.K).transpose() *
                                        NearestRotation(c.acc.K));
   const Eigen::Vector3d rotation =
-      misalignment.angle() * misalignment.axis() * kDeg;
+      misalignment.angle() * misalignment.axis() * kRadToDeg;
   const char* axis = "xyz";
   for (int i = 0; i < 3; ++i) {
     names->push_back(std::string("misalignment_") + axis[i] + "_deg");

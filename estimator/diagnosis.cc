@@ -11,7 +11,6 @@
 namespace fieldcal {
 namespace {
 
-constexpr double kDeg = 180.0 / M_PI;
 // Advice when parameters are weak, whatever the motion.
 constexpr char kFewerParameters[] =
     "or estimate fewer parameters: --model auto keeps what the data "
@@ -105,38 +104,6 @@ int CellOf(const Eigen::Vector3d& d, int bands, int sectors) {
   return band * sectors + sector;
 }
 
-// Mean and stddev of the finite values.
-void MeanStddev(const std::vector<double>& values, double* mean,
-                double* stddev) {
-  double sum = 0.0, sum_squares = 0.0;
-  for (double v : values) sum += v;
-  *mean = values.empty() ? 0.0 : sum / values.size();
-  for (double v : values) sum_squares += (v - *mean) * (v - *mean);
-  *stddev =
-      values.size() < 2 ? 0.0 : std::sqrt(sum_squares / (values.size() - 1));
-}
-
-Consistency ComputeConsistency(const Samples3& v_m, const Samples3& v_a,
-                               const std::vector<bool>& acc_used) {
-  std::vector<double> field, gravity, angle;
-  for (int i = 0; i < v_m.cols(); ++i) {
-    field.push_back(v_m.col(i).norm());
-    if (!acc_used.empty() && !acc_used[i]) continue;
-    gravity.push_back(v_a.col(i).norm());
-    const double cosine = std::clamp(
-        v_m.col(i).normalized().dot(v_a.col(i).normalized()), -1.0, 1.0);
-    angle.push_back(std::acos(cosine) * kDeg);
-  }
-  Consistency c;
-  double mean = 0.0, stddev = 0.0;
-  MeanStddev(field, &mean, &stddev);
-  c.field_norm_spread = mean > 0 ? stddev / mean : 0.0;
-  MeanStddev(gravity, &mean, &stddev);
-  c.gravity_norm_spread = mean > 0 ? stddev / mean : 0.0;
-  MeanStddev(angle, &c.angle_mean_deg, &c.angle_spread_deg);
-  return c;
-}
-
 // Level of a "smaller is better" criterion.
 Verdict LevelBelow(double value, double good, double usable) {
   if (value <= good) return Verdict::kGood;
@@ -194,7 +161,7 @@ Coverage ComputeCoverage(const Samples3& vectors,
   for (const Eigen::Vector3d& d : directions) {
     ++c.counts[CellOf(d, c.bands, c.sectors)];
   }
-  const double radius_cos = std::cos(options.coverage_radius_deg / kDeg);
+  const double radius_cos = std::cos(options.coverage_radius_deg / kRadToDeg);
   double worst_cos = 2.0;
   int num_seen = 0;
   for (int band = 0; band < c.bands; ++band) {
@@ -214,9 +181,10 @@ Coverage ComputeCoverage(const Samples3& vectors,
     }
   }
   c.fraction = double(num_seen) / cells;
-  c.largest_gap_deg = directions.empty()
-                          ? 180.0
-                          : std::acos(std::clamp(worst_cos, -1.0, 1.0)) * kDeg;
+  c.largest_gap_deg =
+      directions.empty()
+          ? 180.0
+          : std::acos(std::clamp(worst_cos, -1.0, 1.0)) * kRadToDeg;
   return c;
 }
 
@@ -264,6 +232,70 @@ void Diagnosis::AddConcern(Verdict level, const std::string& reason,
   }
 }
 
+MeanStddev ComputeMeanStddev(const std::vector<double>& values) {
+  MeanStddev out;
+  if (values.empty()) return out;
+  double sum = 0.0, sum_squares = 0.0;
+  for (double v : values) sum += v;
+  out.mean = sum / values.size();
+  if (values.size() < 2) return out;
+  for (double v : values) sum_squares += (v - out.mean) * (v - out.mean);
+  out.stddev = std::sqrt(sum_squares / (values.size() - 1));
+  return out;
+}
+
+Consistency ComputeConsistency(const Samples3& v_m, const Samples3& v_a,
+                               const std::vector<bool>& mag_used,
+                               const std::vector<bool>& acc_used) {
+  CHECK_EQ(v_m.cols(), v_a.cols());
+  CHECK(mag_used.empty() || mag_used.size() == size_t(v_m.cols()));
+  CHECK(acc_used.empty() || acc_used.size() == size_t(v_m.cols()));
+  std::vector<double> field, gravity, angle;
+  for (int i = 0; i < v_m.cols(); ++i) {
+    const bool mag = mag_used.empty() || mag_used[i];
+    const bool acc = acc_used.empty() || acc_used[i];
+    if (mag) field.push_back(v_m.col(i).norm());
+    if (acc) gravity.push_back(v_a.col(i).norm());
+    if (mag && acc) {
+      angle.push_back(AngleRad(v_m.col(i), v_a.col(i)) * kRadToDeg);
+    }
+  }
+  // stddev / mean; NaN without data or with a zero mean.
+  const auto spread = [](const MeanStddev& m) {
+    return m.mean > 0 ? m.stddev / m.mean : NAN;
+  };
+  Consistency c;
+  const MeanStddev field_norm = ComputeMeanStddev(field);
+  c.field_norm_mean = field_norm.mean;
+  c.field_norm_spread = spread(field_norm);
+  c.gravity_norm_spread = spread(ComputeMeanStddev(gravity));
+  const MeanStddev angle_deg = ComputeMeanStddev(angle);
+  c.angle_mean_deg = angle_deg.mean;
+  c.angle_spread_deg = angle_deg.stddev;
+  return c;
+}
+
+ResidualRms ComputeResidualRms(const Samples3& mag, const Samples3& acc,
+                               const Calibration& calibration) {
+  const Samples3 v_m = calibration.mag.Apply(mag);
+  const Samples3 v_a = calibration.acc.Apply(acc);
+  ResidualRms rms;
+  const int n = static_cast<int>(mag.cols());
+  for (int i = 0; i < n; ++i) {
+    const double field = v_m.col(i).norm() - calibration.field_norm;
+    const double gravity = v_a.col(i).norm() - calibration.gravity_norm;
+    const double angle =
+        (AngleRad(v_m.col(i), v_a.col(i)) - calibration.angle_rad) * kRadToDeg;
+    rms.field_norm += field * field;
+    rms.gravity_norm += gravity * gravity;
+    rms.angle_deg += angle * angle;
+  }
+  rms.field_norm = std::sqrt(rms.field_norm / n);
+  rms.gravity_norm = std::sqrt(rms.gravity_norm / n);
+  rms.angle_deg = std::sqrt(rms.angle_deg / n);
+  return rms;
+}
+
 Diagnosis Diagnose(const Samples3& mag, const Samples3& acc,
                    const std::vector<bool>& acc_used,
                    const Calibration& calibration,
@@ -283,7 +315,7 @@ Diagnosis Diagnose(const Samples3& mag, const Samples3& acc,
   still_acc.conservativeResize(3, d.acc_samples);
   d.mag_coverage = ComputeCoverage(v_m, options);
   d.acc_coverage = ComputeCoverage(still_acc, options);
-  d.consistency = ComputeConsistency(v_m, v_a, acc_used);
+  d.consistency = ComputeConsistency(v_m, v_a, {}, acc_used);
   d.outlier_fraction = d.samples > 0 ? double(num_rejected) / d.samples : 0.0;
 
   if (d.acc_samples < options.usable_acc_samples) {
@@ -313,9 +345,10 @@ Diagnosis Diagnose(const Samples3& mag, const Samples3& acc,
     }
   }
   const Consistency& c = d.consistency;
+  // A spread that could not be computed (NaN: too few samples) is no concern.
   if (Verdict level = LevelBelow(c.field_norm_spread, options.good_field_spread,
                                  options.usable_field_spread);
-      level != Verdict::kGood) {
+      level != Verdict::kGood && !std::isnan(c.field_norm_spread)) {
     d.AddConcern(level,
                  Printf("the calibrated field norm varies by %.2g %% "
                         "(stddev / mean)",
@@ -326,7 +359,7 @@ Diagnosis Diagnose(const Samples3& mag, const Samples3& acc,
   if (Verdict level =
           LevelBelow(c.angle_spread_deg, options.good_angle_spread_deg,
                      options.usable_angle_spread_deg);
-      level != Verdict::kGood && d.acc_samples > 1) {
+      level != Verdict::kGood && !std::isnan(c.angle_spread_deg)) {
     d.AddConcern(level,
                  Printf("the field-gravity angle varies by %.2g deg (stddev "
                         "over the samples with gravity residuals)",

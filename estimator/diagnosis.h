@@ -18,6 +18,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <cmath>
 #include <string>
 #include <vector>
 
@@ -89,12 +90,40 @@ struct ParameterDetermination {
   std::string advice;            ///< the motion that would determine it
 };
 
-struct Consistency {
-  double field_norm_spread = 0.0;    ///< stddev / mean of |v_m|
-  double gravity_norm_spread = 0.0;  ///< stddev / mean of |v_a|, still
-  double angle_mean_deg = 0.0;       ///< field-gravity angle, still
-  double angle_spread_deg = 0.0;     ///< its stddev
+/// Mean and sample standard deviation of some values; NaN for no data: the
+/// mean of no value, the stddev of fewer than two.
+struct MeanStddev {
+  double mean = NAN;
+  double stddev = NAN;
 };
+MeanStddev ComputeMeanStddev(const std::vector<double>& values);
+
+/// How consistent calibrated readings are; NaN where there is no data (too
+/// few samples, see MeanStddev; a spread also when the mean norm is zero).
+struct Consistency {
+  double field_norm_mean = NAN;      ///< mean of |v_m|
+  double field_norm_spread = NAN;    ///< stddev / mean of |v_m|
+  double gravity_norm_spread = NAN;  ///< stddev / mean of |v_a|, still
+  double angle_mean_deg = NAN;       ///< field-gravity angle, still
+  double angle_spread_deg = NAN;     ///< its stddev
+};
+
+/// Consistency of calibrated readings v_m, v_a (3 x N): the field norm over
+/// the samples mag_used flags, the gravity norm over those acc_used flags
+/// and the field-gravity angle over those both flag (empty: all).
+Consistency ComputeConsistency(const Samples3& v_m, const Samples3& v_a,
+                               const std::vector<bool>& mag_used,
+                               const std::vector<bool>& acc_used);
+
+/// Physical residuals of a calibration on a data set: RMS of |v_m| - H,
+/// |v_a| - G (output units) and of the field-gravity angle error (degrees).
+struct ResidualRms {
+  double field_norm = 0.0;
+  double gravity_norm = 0.0;
+  double angle_deg = 0.0;
+};
+ResidualRms ComputeResidualRms(const Samples3& mag, const Samples3& acc,
+                               const Calibration& calibration);
 
 struct Diagnosis {
   Coverage mag_coverage;

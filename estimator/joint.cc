@@ -11,41 +11,17 @@
 
 #include "estimator/compressed_cost.h"
 #include "estimator/joint_cost.h"
-#include "estimator/linear.h"
+#include "estimator/samples.h"
 #include "estimator/parameters.h"
+#include "estimator/timing.h"
 #include "residuals/prior.h"
 
 namespace fieldcal {
 
-ResidualRms ComputeResidualRms(const Samples3& mag, const Samples3& acc,
-                               const Calibration& calibration) {
-  const Samples3 v_m = calibration.mag.Apply(mag);
-  const Samples3 v_a = calibration.acc.Apply(acc);
-  ResidualRms rms;
-  const int n = static_cast<int>(mag.cols());
-  for (int i = 0; i < n; ++i) {
-    const double field = v_m.col(i).norm() - calibration.field_norm;
-    const double gravity = v_a.col(i).norm() - calibration.gravity_norm;
-    const double cosine = std::clamp(
-        v_m.col(i).normalized().dot(v_a.col(i).normalized()), -1.0, 1.0);
-    const double angle = (std::acos(cosine) - calibration.angle_rad) * 180 / M_PI;
-    rms.field_norm += field * field;
-    rms.gravity_norm += gravity * gravity;
-    rms.angle_deg += angle * angle;
-  }
-  rms.field_norm = std::sqrt(rms.field_norm / n);
-  rms.gravity_norm = std::sqrt(rms.gravity_norm / n);
-  rms.angle_deg = std::sqrt(rms.angle_deg / n);
-  return rms;
-}
-
 namespace {
 
-SampleUse UseOf(const JointOptions& options) {
-  SampleUse use;
-  if (!options.mag_used.empty()) use.mag = &options.mag_used;
-  if (!options.acc_used.empty()) use.acc = &options.acc_used;
-  return use;
+ReadingUse UseOf(const JointOptions& options) {
+  return ReadingUse{options.mag_used, options.acc_used};
 }
 
 // Scale of a residual family: RMS for least squares, the MAD for a robust
@@ -72,11 +48,12 @@ class JointProblem {
         like_(initial),
         blocks_(CalibrationBlocks::FromCalibration(initial)),
         options_(options),
+        use_(UseOf(options)),
         loss_(MakeLoss(options.loss, options.loss_scale)) {}
 
   Calibration calibration() const { return blocks_.ToCalibration(like_); }
   CalibrationBlocks* blocks() { return &blocks_; }
-  SampleUse use() const { return UseOf(options_); }
+  const ReadingUse& use() const { return use_; }
   ceres::Problem* problem() { return problem_.get(); }
 
   // The prior as a residual over the calibration blocks, or why not.
@@ -127,7 +104,7 @@ class JointProblem {
       problem_->AddResidualBlock(
           new CompressedCost(std::make_unique<SampleBatchCost>(
               mag_, acc_, begin, end, blocks_.mag_form, blocks_.acc_form,
-              noise, loss_.get(), use())),
+              noise, loss_.get(), &use_)),
           nullptr, pointers);
     }
     if (prior_) {
@@ -165,6 +142,7 @@ class JointProblem {
   const Calibration like_;
   CalibrationBlocks blocks_;
   const JointOptions options_;
+  const ReadingUse use_;
   std::unique_ptr<ceres::LossFunction> loss_;
   std::unique_ptr<GaussianPriorResidual> prior_;
   std::unique_ptr<ceres::Problem> problem_;
@@ -173,10 +151,9 @@ class JointProblem {
 // Normalised residuals with those of readings left out NaN.
 Eigen::Matrix<double, 3, Eigen::Dynamic> UsedResiduals(
     const Samples3& mag, const Samples3& acc, const Calibration& calibration,
-    const NoiseModel& noise, const JointOptions& options) {
+    const NoiseModel& noise, const ReadingUse& use) {
   Eigen::Matrix<double, 3, Eigen::Dynamic> r =
       NormalizedResiduals(mag, acc, calibration, noise);
-  const SampleUse use = UseOf(options);
   for (int i = 0; i < r.cols(); ++i) {
     for (int f = 0; f < 3; ++f) {
       if (!use.Uses(static_cast<ResidualFamily>(f), i)) r(f, i) = NAN;
@@ -185,36 +162,23 @@ Eigen::Matrix<double, 3, Eigen::Dynamic> UsedResiduals(
   return r;
 }
 
-double Seconds(std::chrono::steady_clock::time_point since) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - since)
-      .count();
-}
-
-// Noise levels to start from: given, or StartingNoise's.
-NoiseModel InitialNoise(const Samples3& mag, const Samples3& acc,
-                        const Calibration& calibration,
-                        const JointOptions& options) {
-  NoiseModel noise =
-      StartingNoise(mag, acc, calibration, options.mag_used, options.acc_used);
-  if (options.mag_noise > 0) noise.mag_sigma = options.mag_noise;
-  if (options.acc_noise > 0) noise.acc_sigma = options.acc_noise;
-  return noise;
-}
-
 }  // namespace
 
 StatusOr<JointResult> CalibrateJoint(const Samples3& mag, const Samples3& acc,
                                      const Calibration& initial,
                                      const JointOptions& options) {
   if (Status s = CheckSamples(mag, acc); !s.ok()) return s;
-  for (const std::vector<bool>* used : {&options.acc_used, &options.mag_used}) {
-    CHECK(used->empty() || used->size() == size_t(mag.cols()))
-        << "a sample-use vector must flag every sample";
+  if (Status s = CheckSampleFlags(static_cast<int>(mag.cols()),
+                                  options.mag_used, options.acc_used);
+      !s.ok()) {
+    return s;
   }
   const auto start = std::chrono::steady_clock::now();
   JointProblem joint(mag, acc, initial, options);
   if (Status s = joint.PreparePrior(); !s.ok()) return s;
-  NoiseModel noise = InitialNoise(mag, acc, initial, options);
+  NoiseModel noise =
+      InitialNoise(mag, acc, initial, options.mag_used, options.acc_used,
+                   options.mag_noise, options.acc_noise);
   const bool estimate_noise = !(options.mag_noise > 0 && options.acc_noise > 0);
   const bool robust = options.loss != LossType::kNone;
   // Free parameters of each sensor, for the degrees of freedom.
@@ -235,7 +199,7 @@ StatusOr<JointResult> CalibrateJoint(const Samples3& mag, const Samples3& acc,
     // Variance components: rescale each sensor's sigma by the spread of its
     // normalised norm residuals, then re-solve until the levels settle.
     const Eigen::Matrix<double, 3, Eigen::Dynamic> r = UsedResiduals(
-        mag, acc, joint.calibration(), noise, options);
+        mag, acc, joint.calibration(), noise, joint.use());
     NoiseModel next = noise;
     if (!(options.mag_noise > 0)) {
       next.mag_sigma *= ResidualScale(r.row(kFieldNorm), robust, mag_params);
@@ -256,7 +220,7 @@ StatusOr<JointResult> CalibrateJoint(const Samples3& mag, const Samples3& acc,
   result.solve_seconds = Seconds(start);
   joint.problem()->Evaluate(ceres::Problem::EvaluateOptions(), &result.cost,
                             nullptr, nullptr, nullptr);
-  const SampleUse use = UseOf(options);
+  const ReadingUse& use = joint.use();
   for (int i = 0; i < mag.cols(); ++i) {
     for (ResidualFamily f : {kFieldNorm, kGravityNorm, kDotProduct}) {
       result.residuals += use.Uses(f, i);
@@ -272,7 +236,7 @@ StatusOr<JointResult> CalibrateJoint(const Samples3& mag, const Samples3& acc,
 
   if (robust) {
     const Eigen::Matrix<double, 3, Eigen::Dynamic> r = UsedResiduals(
-        mag, acc, result.calibration, noise, options);
+        mag, acc, result.calibration, noise, joint.use());
     for (int i = 0; i < r.cols(); ++i) {
       // NaN (a reading left out) compares false: not counted as rejected.
       const bool outlier = (r.col(i).array().abs() > options.loss_scale).any();

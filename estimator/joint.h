@@ -49,16 +49,6 @@ struct JointOptions {
   std::optional<ParameterPrior> prior;
 };
 
-/// Physical residuals of a calibration on a data set: RMS of |v_m| - H,
-/// |v_a| - G (output units) and of the field-gravity angle error (degrees).
-struct ResidualRms {
-  double field_norm = 0.0;
-  double gravity_norm = 0.0;
-  double angle_deg = 0.0;
-};
-ResidualRms ComputeResidualRms(const Samples3& mag, const Samples3& acc,
-                               const Calibration& calibration);
-
 struct JointResult {
   Calibration calibration;
   double mag_noise = 0.0;  ///< used (given or estimated), raw units

@@ -136,7 +136,7 @@ SampleBatchCost::SampleBatchCost(const Samples3& mag, const Samples3& acc,
                                  int begin, int end, MatrixForm mag_form,
                                  MatrixForm acc_form, const NoiseModel& noise,
                                  const ceres::LossFunction* loss,
-                                 const SampleUse& use)
+                                 const ReadingUse* use)
     : mag_(mag),
       acc_(acc),
       begin_(begin),
@@ -166,7 +166,7 @@ bool SampleBatchCost::Evaluate(double const* const* parameters,
         NormalizedResiduals(mag, acc, calibration, noise_);
     for (int j = 0; j < r.cols(); ++j) {
       for (int f = 0; f < 3; ++f) {
-        const bool used = use_.Uses(static_cast<ResidualFamily>(f), begin_ + j);
+        const bool used = Uses(static_cast<ResidualFamily>(f), begin_ + j);
         double value = used ? r(f, j) : 0.0;
         ApplyLoss(loss_, &value);
         residuals[3 * j + f] = value;
@@ -217,21 +217,21 @@ bool SampleBatchCost::Evaluate(double const* const* parameters,
     mag_stage.CalibratedVector(mag_.col(i), v_m, &dv_m);
     acc_stage.CalibratedVector(acc_.col(i), v_a, &dv_a);
     SensorGradient d_mag, d_acc;
-    if (use_.Uses(kFieldNorm, i)) {
+    if (Uses(kFieldNorm, i)) {
       const double r =
           norm_row(field_norm, mag_stage, v_m, dv_m, metric[0], &d_mag);
       store(kFieldNorm, r, &d_mag, nullptr, 0.0);
     } else {
       store(kFieldNorm, 0.0, nullptr, nullptr, 0.0);
     }
-    if (use_.Uses(kGravityNorm, i)) {
+    if (Uses(kGravityNorm, i)) {
       const double r =
           norm_row(gravity_norm, acc_stage, v_a, dv_a, metric[1], &d_acc);
       store(kGravityNorm, r, nullptr, &d_acc, 0.0);
     } else {
       store(kGravityNorm, 0.0, nullptr, nullptr, 0.0);
     }
-    if (use_.Uses(kDotProduct, i)) {
+    if (Uses(kDotProduct, i)) {
       GeometryJet vectors[6], geometry[DotProductGeometry::kSize];
       for (int k = 0; k < 3; ++k) {
         vectors[k] = GeometryJet(v_m[k], k);
@@ -324,6 +324,17 @@ NoiseModel StartingNoise(const Samples3& mag, const Samples3& acc,
   };
   noise.mag_sigma = spread(kFieldNorm, mag_used, mag);
   noise.acc_sigma = spread(kGravityNorm, acc_used, acc);
+  return noise;
+}
+
+NoiseModel InitialNoise(const Samples3& mag, const Samples3& acc,
+                        const Calibration& calibration,
+                        const std::vector<bool>& mag_used,
+                        const std::vector<bool>& acc_used, double mag_noise,
+                        double acc_noise) {
+  NoiseModel noise = StartingNoise(mag, acc, calibration, mag_used, acc_used);
+  if (mag_noise > 0) noise.mag_sigma = mag_noise;
+  if (acc_noise > 0) noise.acc_sigma = acc_noise;
   return noise;
 }
 

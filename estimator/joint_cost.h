@@ -29,18 +29,21 @@ struct NoiseModel {
 /// Residual families, the rows of NormalizedResiduals.
 enum ResidualFamily { kFieldNorm = 0, kGravityNorm = 1, kDotProduct = 2 };
 
-/// Which samples' readings count, per sensor (null: all). A magnetometer
-/// reading left out (a disturbance) drops the field-norm and dot-product
-/// residuals of its sample, an accelerometer reading (motion) the
-/// gravity-norm and dot-product ones. The vectors must outlive the user.
-struct SampleUse {
-  const std::vector<bool>* mag = nullptr;
-  const std::vector<bool>* acc = nullptr;
+/// Which samples' readings count, per sensor (an empty vector: all; else
+/// one flag per sample). A magnetometer reading left out (a disturbance)
+/// drops the field-norm and dot-product residuals of its sample, an
+/// accelerometer reading (motion) the gravity-norm and dot-product ones.
+struct ReadingUse {
+  std::vector<bool> mag;
+  std::vector<bool> acc;
 
   bool Uses(ResidualFamily family, int sample) const {
-    const bool m = mag == nullptr || (*mag)[sample];
-    const bool a = acc == nullptr || (*acc)[sample];
+    const bool m = mag.empty() || mag[sample];
+    const bool a = acc.empty() || acc[sample];
     return family == kFieldNorm ? m : family == kGravityNorm ? a : m && a;
+  }
+  bool operator==(const ReadingUse& other) const {
+    return mag == other.mag && acc == other.acc;
   }
 };
 
@@ -51,11 +54,12 @@ class SampleBatchCost : public ceres::CostFunction {
  public:
   /// Samples [begin, end) of mag and acc, which must outlive the cost.
   /// loss may be null (plain least squares); it is not owned. Residuals of
-  /// readings `use` leaves out are zero.
+  /// readings `use` leaves out are zero; use may be null (all readings
+  /// count), else it must outlive the cost.
   SampleBatchCost(const Samples3& mag, const Samples3& acc, int begin,
                   int end, MatrixForm mag_form, MatrixForm acc_form,
                   const NoiseModel& noise, const ceres::LossFunction* loss,
-                  const SampleUse& use);
+                  const ReadingUse* use);
 
   bool Evaluate(double const* const* parameters, double* residuals,
                 double** jacobians) const override;
@@ -69,7 +73,11 @@ class SampleBatchCost : public ceres::CostFunction {
   const MatrixForm acc_form_;
   const NoiseModel noise_;
   const ceres::LossFunction* loss_;
-  const SampleUse use_;
+  const ReadingUse* use_;
+
+  bool Uses(ResidualFamily family, int sample) const {
+    return use_ == nullptr || use_->Uses(family, sample);
+  }
 };
 
 /// The normalised residuals (no loss) of every sample, 3 x N, rows as in
@@ -88,5 +96,13 @@ NoiseModel StartingNoise(const Samples3& mag, const Samples3& acc,
                          const Calibration& calibration,
                          const std::vector<bool>& mag_used,
                          const std::vector<bool>& acc_used);
+
+/// StartingNoise with the given noise levels (those > 0; raw units) in place
+/// of its estimates: where an estimator starts.
+NoiseModel InitialNoise(const Samples3& mag, const Samples3& acc,
+                        const Calibration& calibration,
+                        const std::vector<bool>& mag_used,
+                        const std::vector<bool>& acc_used, double mag_noise,
+                        double acc_noise);
 
 }  // namespace fieldcal

@@ -1,31 +1,22 @@
 #include "estimator/linear.h"
 
-#include "estimator/robust.h"
-
 #include <algorithm>
 #include <cmath>
-
-#include <glog/logging.h>
 #include <limits>
 #include <optional>
 #include <random>
 #include <sstream>
 
+#include <glog/logging.h>
+
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 
+#include "estimator/robust.h"
+#include "estimator/samples.h"
+
 namespace fieldcal {
 namespace {
-
-// Scatter of the centred readings: singular values tell whether the motion
-// spanned three dimensions.
-Eigen::Vector3d SpreadStddev(const Samples3& x) {
-  const Eigen::Vector3d mean = x.rowwise().mean();
-  const Samples3 centred = x.colwise() - mean;
-  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(
-      centred * centred.transpose() / double(x.cols()));
-  return eig.eigenvalues().cwiseMax(0.0).cwiseSqrt();  // ascending
-}
 
 // Smallest eigenvector of the scatter of the rows of D (homogeneous least
 // squares), and the two smallest eigenvalues relative to the largest.
@@ -44,55 +35,29 @@ Eigen::Matrix<double, kCols, 1> SmallestSingularVector(
 // Relative size of the smallest singular value of the design under which the
 // second-smallest is taken as zero: the fit is then not unique.
 constexpr double kNullSpaceRatio = 1e-9;
-// Stddev of the thinnest direction of the magnetometer readings relative to
-// the widest under which the motion counts as planar.
-constexpr double kPlanarRatio = 0.05;
-// Spread relative to the mean reading under which the samples are all the
-// same (rounding aside).
-constexpr double kConstantRatio = 1e-12;
+
+// Homogeneous least squares over n design rows row(i) (each a kCols-vector):
+// the smallest singular vector of the design, or Degenerate with `why` when
+// it is not unique (kNullSpaceRatio).
+template <int kCols, typename Row>
+StatusOr<Eigen::Matrix<double, kCols, 1>> HomogeneousFit(int n, const Row& row,
+                                                        const char* why) {
+  Eigen::Matrix<double, kCols, kCols> scatter =
+      Eigen::Matrix<double, kCols, kCols>::Zero();
+  for (int i = 0; i < n; ++i) {
+    const Eigen::Matrix<double, kCols, 1> r = row(i);
+    scatter.noalias() += r * r.transpose();
+  }
+  double ratio = 0.0;
+  const Eigen::Matrix<double, kCols, 1> v =
+      SmallestSingularVector(scatter, &ratio);
+  if (ratio < kNullSpaceRatio) return Degenerate(why);
+  return v;
+}
 // |cos(theta)| above which field and gravity count as parallel (2 degrees).
-const double kParallelCos = std::cos(2.0 * M_PI / 180.0);
+const double kParallelCos = std::cos(2.0 / kRadToDeg);
 
 }  // namespace
-
-Status CheckSamples(const Samples3& mag, const Samples3& acc) {
-  if (mag.cols() != acc.cols()) {
-    return InvalidInput("magnetometer and accelerometer sample counts differ");
-  }
-  if (mag.cols() < kMinSamples) {
-    return InvalidInput("too few samples: " + std::to_string(mag.cols()) +
-                        " (at least " + std::to_string(kMinSamples) +
-                        " needed; a few hundred over many attitudes is "
-                        "better)");
-  }
-  if (!mag.allFinite() || !acc.allFinite()) {
-    return InvalidInput("samples contain NaN or infinite values");
-  }
-  const Eigen::Vector3d spread = SpreadStddev(mag);
-  if (!std::isfinite(spread[2])) {
-    return InvalidInput("magnetometer readings too large to process (a value "
-                        "near the limit of double precision): check the "
-                        "samples' units and columns");
-  }
-  if (spread[2] <= kConstantRatio * mag.colwise().norm().mean()) {
-    return Degenerate("the magnetometer samples are all the same: the board "
-                      "did not move; rotate it through many attitudes");
-  }
-  if (!std::isfinite(SpreadStddev(acc)[2])) {
-    return InvalidInput("accelerometer readings too large to process (a value "
-                        "near the limit of double precision): check the "
-                        "samples' units and columns");
-  }
-  if (spread[0] < kPlanarRatio * spread[2]) {
-    std::ostringstream m;
-    m << "the magnetometer readings lie in a plane (spread "
-      << spread.transpose()
-      << "): the board was rotated about one axis only; rotate it about "
-         "the other axes too, so the readings cover an ellipsoid";
-    return Degenerate(m.str());
-  }
-  return Status::Ok();
-}
 
 StatusOr<SensorCalibration> FitEllipsoid(const Samples3& mag,
                                          double field_norm) {
@@ -104,21 +69,19 @@ StatusOr<SensorCalibration> FitEllipsoid(const Samples3& mag,
   if (!(scale > 0.0)) return Degenerate("magnetometer readings are constant");
   // Quadric x^T A x + p^T x + c = 0, coefficients
   // (a00 a11 a22 a01 a02 a12 p0 p1 p2 c), row [x² y² z² 2xy 2xz 2yz x y z 1].
-  Eigen::Matrix<double, 10, 10> scatter = Eigen::Matrix<double, 10, 10>::Zero();
-  for (int i = 0; i < n; ++i) {
-    const Eigen::Vector3d x = centred.col(i) / scale;
-    Eigen::Matrix<double, 10, 1> row;
-    row << x[0] * x[0], x[1] * x[1], x[2] * x[2], 2 * x[0] * x[1],
-        2 * x[0] * x[2], 2 * x[1] * x[2], x[0], x[1], x[2], 1.0;
-    scatter.noalias() += row * row.transpose();
-  }
-  double ratio = 0.0;
-  const Eigen::Matrix<double, 10, 1> q = SmallestSingularVector(scatter, &ratio);
-  if (ratio < kNullSpaceRatio) {
-    return Degenerate(
-        "the magnetometer readings do not determine a unique ellipsoid: "
-        "rotate the board through more attitudes (about all three axes)");
-  }
+  StatusOr<Eigen::Matrix<double, 10, 1>> fit = HomogeneousFit<10>(
+      n,
+      [&](int i) {
+        const Eigen::Vector3d x = centred.col(i) / scale;
+        Eigen::Matrix<double, 10, 1> row;
+        row << x[0] * x[0], x[1] * x[1], x[2] * x[2], 2 * x[0] * x[1],
+            2 * x[0] * x[2], 2 * x[1] * x[2], x[0], x[1], x[2], 1.0;
+        return row;
+      },
+      "the magnetometer readings do not determine a unique ellipsoid: "
+      "rotate the board through more attitudes (about all three axes)");
+  if (!fit.ok()) return fit.status();
+  const Eigen::Matrix<double, 10, 1>& q = *fit;
   Eigen::Matrix3d A;
   A << q[0], q[3], q[4], q[3], q[1], q[5], q[4], q[5], q[2];
   Eigen::Vector3d p(q[6], q[7], q[8]);
@@ -169,24 +132,22 @@ StatusOr<Calibration> FitProjection(const Samples3& mag, const Samples3& acc,
   // with K' = scale K_a and c' = K_a (b_a - mean). Unknowns z = (vec K' row
   // major, c', d): w^T K' x - w^T c' - d = 0, d = G cos(theta).
   const Samples3 w = mag_calibration.Apply(mag).colwise().normalized();
-  Eigen::Matrix<double, 13, 13> scatter = Eigen::Matrix<double, 13, 13>::Zero();
-  for (int i = 0; i < n; ++i) {
-    const Eigen::Vector3d x = centred.col(i) / scale;
-    Eigen::Matrix<double, 13, 1> row;
-    for (int r = 0; r < 3; ++r) {
-      for (int col = 0; col < 3; ++col) row[3 * r + col] = w(r, i) * x[col];
-    }
-    row.segment<3>(9) = -w.col(i);
-    row[12] = -1.0;
-    scatter.noalias() += row * row.transpose();
-  }
-  double ratio = 0.0;
-  const Eigen::Matrix<double, 13, 1> z = SmallestSingularVector(scatter, &ratio);
-  if (ratio < kNullSpaceRatio) {
-    return Degenerate(
-        "the accelerometer readings do not determine its calibration "
-        "against the magnetometer: tilt the board through more attitudes");
-  }
+  StatusOr<Eigen::Matrix<double, 13, 1>> fit = HomogeneousFit<13>(
+      n,
+      [&](int i) {
+        const Eigen::Vector3d x = centred.col(i) / scale;
+        Eigen::Matrix<double, 13, 1> row;
+        for (int r = 0; r < 3; ++r) {
+          for (int col = 0; col < 3; ++col) row[3 * r + col] = w(r, i) * x[col];
+        }
+        row.segment<3>(9) = -w.col(i);
+        row[12] = -1.0;
+        return row;
+      },
+      "the accelerometer readings do not determine its calibration against "
+      "the magnetometer: tilt the board through more attitudes");
+  if (!fit.ok()) return fit.status();
+  const Eigen::Matrix<double, 13, 1>& z = *fit;
   Eigen::Matrix3d K_scaled;
   K_scaled << z[0], z[1], z[2], z[3], z[4], z[5], z[6], z[7], z[8];
   const double det = K_scaled.determinant();
@@ -215,7 +176,7 @@ StatusOr<Calibration> FitProjection(const Samples3& mag, const Samples3& acc,
   if (std::abs(cos_angle) > kParallelCos) {
     std::ostringstream m;
     m << "the field is nearly parallel to gravity (angle "
-      << out.angle_rad * 180.0 / M_PI
+      << out.angle_rad * kRadToDeg
       << " deg): the rotation between the two sensors about the vertical "
          "cannot be determined here; calibrate at a site with a smaller dip";
     return Degenerate(m.str());
@@ -272,19 +233,6 @@ Eigen::VectorXd SphereErrors(const Samples3& x, const Sphere& sphere) {
       .transpose();
 }
 
-double Median(Eigen::VectorXd v) {
-  std::nth_element(v.data(), v.data() + v.size() / 2, v.data() + v.size());
-  return v[v.size() / 2];
-}
-
-Samples3 Select(const Samples3& x, const std::vector<bool>& keep) {
-  Samples3 out(3, std::count(keep.begin(), keep.end(), true));
-  for (int i = 0, k = 0; i < x.cols(); ++i) {
-    if (keep[i]) out.col(k++) = x.col(i);
-  }
-  return out;
-}
-
 // Inliers of an ellipsoid: within kInlierSigmas robust sigmas.
 std::vector<bool> Inliers(const Eigen::VectorXd& errors) {
   const double sigma = MadSigma(errors);
@@ -303,7 +251,7 @@ StatusOr<RobustTwoStep> CalibrateTwoStepRobust(
     const RobustTwoStepOptions& robust) {
   if (Status s = CheckSamples(mag, acc); !s.ok()) return s;
   const int n = static_cast<int>(mag.cols());
-  CHECK(acc_used.empty() || acc_used.size() == size_t(n));
+  if (Status s = CheckSampleFlags(n, {}, acc_used); !s.ok()) return s;
   RobustTwoStep out;
   out.mag_inlier.assign(n, true);
   // The projection step: on the samples with both readings usable.
@@ -317,8 +265,9 @@ StatusOr<RobustTwoStep> CalibrateTwoStepRobust(
                           std::to_string(count) + " (at least " +
                           std::to_string(kMinSamples) + " needed)");
     }
-    StatusOr<Calibration> c = FitProjection(Select(mag, both), Select(acc, both),
-                                            mag_calibration, options);
+    StatusOr<Calibration> c =
+        FitProjection(FlaggedColumns(mag, both), FlaggedColumns(acc, both),
+                      mag_calibration, options);
     if (!c.ok()) return c.status();
     return ToGauge(*c, options.gauge);
   };
@@ -372,7 +321,7 @@ StatusOr<RobustTwoStep> CalibrateTwoStepRobust(
   }
   out.mag_inlier = Inliers(SphereErrors(mag, *best));
   StatusOr<SensorCalibration> first =
-      FitEllipsoid(Select(mag, out.mag_inlier), options.field_norm);
+      FitEllipsoid(FlaggedColumns(mag, out.mag_inlier), options.field_norm);
   if (!first.ok()) return first.status();
   SensorCalibration consensus = *first;
   // Refit on the consensus set, twice, as the inliers settle.
@@ -390,7 +339,7 @@ StatusOr<RobustTwoStep> CalibrateTwoStepRobust(
           DescribeRanges(FlaggedRanges(outside, robust.origin), 5));
     }
     StatusOr<SensorCalibration> refit =
-        FitEllipsoid(Select(mag, out.mag_inlier), options.field_norm);
+        FitEllipsoid(FlaggedColumns(mag, out.mag_inlier), options.field_norm);
     if (!refit.ok()) return refit.status();
     consensus = *refit;
   }

@@ -9,6 +9,7 @@
 
 #include "estimator/calibration.h"
 #include "estimator/sample_ranges.h"
+#include "estimator/samples.h"
 #include "estimator/status.h"
 
 namespace fieldcal {
@@ -18,13 +19,6 @@ struct TwoStepOptions {
   double gravity_norm = 1.0;  ///< G, output units of the accelerometer
   Gauge gauge = Gauge::kMagUpper;
 };
-
-/// Fewest sample pairs any estimator accepts.
-constexpr int kMinSamples = 12;
-
-/// Refuses data that cannot determine a calibration (too few samples,
-/// non-finite values, planar motion), saying what motion is missing.
-Status CheckSamples(const Samples3& mag, const Samples3& acc);
 
 /// Magnetometer from an ellipsoid fit: K upper triangular with positive
 /// diagonal (the mag_upper gauge), |K (u - b)| = field_norm on the ellipsoid.

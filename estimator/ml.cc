@@ -11,10 +11,12 @@
 
 #include "estimator/bound.h"
 #include "estimator/joint_cost.h"
-#include "estimator/linear.h"
+#include "estimator/latent_information.h"
+#include "estimator/samples.h"
 #include "estimator/parallel.h"
 #include "estimator/parameters.h"
 #include "estimator/simulate.h"
+#include "estimator/timing.h"
 #include "residuals/latent_attitude.h"
 
 namespace fieldcal {
@@ -84,25 +86,6 @@ class SensorBlock {
   std::unique_ptr<ceres::Manifold> manifold_;
 };
 
-double Seconds(std::chrono::steady_clock::time_point since) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - since)
-      .count();
-}
-
-struct NoiseLevels {
-  double mag = 0.0;  ///< raw units
-  double acc = 0.0;
-};
-
-// Per sample, whether each sensor's reading enters the fit.
-struct ReadingUse {
-  std::vector<bool> mag;
-  std::vector<bool> acc;
-  bool operator==(const ReadingUse& other) const {
-    return mag == other.mag && acc == other.acc;
-  }
-};
-
 // The latent problem: one calibration block per sensor, one attitude block
 // per pose a kept reading sees, one residual block per kept reading.
 class MlProblem {
@@ -111,7 +94,7 @@ class MlProblem {
   // use: the readings the attitudes are first initialised from.
   MlProblem(const Samples3& mag, const Samples3& acc,
             const Calibration& initial, const std::vector<int>& of_sample,
-            int num_poses, const ReadingUse& use, const NoiseLevels& noise,
+            int num_poses, const ReadingUse& use, const NoiseModel& noise,
             const MlOptions& options)
       : mag_(mag),
         acc_(acc),
@@ -136,9 +119,9 @@ class MlProblem {
   // The problem of the readings `use` keeps; an attitude seen by no kept
   // reading is left out and keeps its value. Built again only when `use`
   // changes: the noise levels are read by the residuals at each evaluation.
-  void Build(const NoiseLevels& noise, const ReadingUse& use) {
-    mag_sensor_.sigma = noise.mag;
-    acc_sensor_.sigma = noise.acc;
+  void Build(const NoiseModel& noise, const ReadingUse& use) {
+    mag_sensor_.sigma = noise.mag_sigma;
+    acc_sensor_.sigma = noise.acc_sigma;
     if (problem_ != nullptr && use == built_use_) return;
     built_use_ = use;
     const PoseCounts counts = CountReadings(static_cast<int>(attitudes_.size()),
@@ -249,7 +232,7 @@ class MlProblem {
   // joint solve from these attitudes leaves it the calibration's step only,
   // which saves it about one of its three iterations.
   void InitializeAttitudes(int num_poses, const ReadingUse& use,
-                           const NoiseLevels& noise) {
+                           const NoiseModel& noise) {
     const PoseCounts counts =
         CountReadings(num_poses, of_sample_, use.mag, use.acc);
     Samples3 mag_mean = Samples3::Zero(3, num_poses);
@@ -289,12 +272,12 @@ class MlProblem {
             attitudes_[p].toRotationMatrix().transpose();
         LatentReadingJacobian d_m, d_a;
         Eigen::Matrix<double, 6, 1> r;
-        r << mag_weight * LatentReadingResidual(mag_mean.col(p), noise.mag,
-                                                R_t * h_w, like_.mag.K,
-                                                like_.mag.b, &d_m),
-            acc_weight * LatentReadingResidual(acc_mean.col(p), noise.acc,
-                                               R_t * g_w, like_.acc.K,
-                                               like_.acc.b, &d_a);
+        r << mag_weight * LatentReadingResidual(
+                              mag_mean.col(p), noise.mag_sigma, R_t * h_w,
+                              like_.mag.K, like_.mag.b, &d_m),
+            acc_weight * LatentReadingResidual(
+                             acc_mean.col(p), noise.acc_sigma, R_t * g_w,
+                             like_.acc.K, like_.acc.b, &d_a);
         Eigen::Matrix<double, 6, 3> J;
         J << mag_weight * d_m.position * R_t * h_cross,
             acc_weight * d_a.position * R_t * g_cross;
@@ -333,27 +316,14 @@ class MlProblem {
   std::unique_ptr<ceres::Problem> problem_;
 };
 
-// Noise levels to start from: given, or StartingNoise's over the allowed
-// readings.
-NoiseLevels InitialNoise(const Samples3& mag, const Samples3& acc,
-                         const Calibration& calibration,
-                         const ReadingUse& allowed, const MlOptions& options) {
-  const NoiseModel start =
-      StartingNoise(mag, acc, calibration, allowed.mag, allowed.acc);
-  return {options.mag_noise > 0 ? options.mag_noise : start.mag_sigma,
-          options.acc_noise > 0 ? options.acc_noise : start.acc_sigma};
-}
-
 // The readings `allowed` permits that are not outliers at `calibration`
 // (MlOptions::loss): normalised field-norm or gravity-norm residual beyond
 // `limit`, or, with both within it, a dot-product residual beyond it.
 ReadingUse Inliers(const Samples3& mag, const Samples3& acc,
-                   const Calibration& calibration, const NoiseLevels& noise,
+                   const Calibration& calibration, const NoiseModel& noise,
                    double limit, const ReadingUse& allowed) {
-  const NoiseModel model{noise.mag, noise.acc, calibration.field_norm,
-                         calibration.gravity_norm};
   const Eigen::Matrix<double, 3, Eigen::Dynamic> r =
-      NormalizedResiduals(mag, acc, calibration, model);
+      NormalizedResiduals(mag, acc, calibration, noise);
   ReadingUse use = allowed;
   for (int i = 0; i < r.cols(); ++i) {
     const bool mag_in = std::abs(r(kFieldNorm, i)) <= limit;
@@ -370,13 +340,13 @@ ReadingUse Inliers(const Samples3& mag, const Samples3& acc,
 // h_s) over its n_s used readings, with h_s the trace of the hat matrix over s's
 // rows: its share of the attitudes plus tr(C I_s), C the calibration
 // covariance and I_s the sensor's part of the reduced information.
-StatusOr<NoiseLevels> EstimateNoise(
+StatusOr<NoiseModel> EstimateNoise(
     const Eigen::Matrix<double, 6, Eigen::Dynamic>& r, const ReadingUse& use,
     const PoseCounts& counts, const Calibration& calibration,
-    const std::vector<Eigen::Quaterniond>& attitudes, const NoiseLevels& noise,
+    const std::vector<Eigen::Quaterniond>& attitudes, const NoiseModel& noise,
     const MlOptions& options) {
   StatusOr<LatentInformation> information = ComputeLatentInformation(
-      calibration, attitudes, counts, noise.mag, noise.acc,
+      calibration, attitudes, counts, noise.mag_sigma, noise.acc_sigma,
       options.num_threads);
   if (!information.ok()) return information.status();
   StatusOr<Uncertainty> uncertainty =
@@ -403,12 +373,12 @@ StatusOr<NoiseLevels> EstimateNoise(
     if (use.mag[i]) mag_squares += r.col(i).head<3>().squaredNorm();
     if (use.acc[i]) acc_squares += r.col(i).tail<3>().squaredNorm();
   }
-  NoiseLevels next = noise;
+  NoiseModel next = noise;
   if (!(options.mag_noise > 0)) {
-    next.mag = std::max(std::sqrt(mag_squares / mag_redundancy), 1e-300);
+    next.mag_sigma = std::max(std::sqrt(mag_squares / mag_redundancy), 1e-300);
   }
   if (!(options.acc_noise > 0)) {
-    next.acc = std::max(std::sqrt(acc_squares / acc_redundancy), 1e-300);
+    next.acc_sigma = std::max(std::sqrt(acc_squares / acc_redundancy), 1e-300);
   }
   return next;
 }
@@ -439,10 +409,10 @@ Status CheckInputs(const Samples3& mag, const Samples3& acc,
   if (!(options.loss_scale > 0.0)) {
     return InvalidInput("the loss scale must be positive");
   }
-  for (const std::vector<bool>* used : {&options.mag_used, &options.acc_used}) {
-    if (!used->empty() && used->size() != size_t(mag.cols())) {
-      return InvalidInput("a sample-use vector must flag every sample");
-    }
+  if (Status s = CheckSampleFlags(static_cast<int>(mag.cols()),
+                                  options.mag_used, options.acc_used);
+      !s.ok()) {
+    return s;
   }
   if (options.pose != nullptr) {
     if (static_cast<int>(options.pose->size()) != mag.cols()) {
@@ -485,11 +455,15 @@ StatusOr<MlResult> CalibrateMl(const Samples3& mag, const Samples3& acc,
                         " reading is left to fit: all are left out");
     }
   }
-  NoiseLevels noise = InitialNoise(mag, acc, in_gauge, allowed, options);
+  // Noise levels to start from: given, or StartingNoise's over the allowed
+  // readings.
+  NoiseModel noise =
+      InitialNoise(mag, acc, in_gauge, allowed.mag, allowed.acc,
+                   options.mag_noise, options.acc_noise);
   const bool estimate_noise = !(options.mag_noise > 0 && options.acc_noise > 0);
   const bool robust = options.loss != LossType::kNone;
   const auto inliers = [&](const Calibration& calibration,
-                           const NoiseLevels& levels) {
+                           const NoiseModel& levels) {
     return robust ? Inliers(mag, acc, calibration, levels,
                             kLeaveOutScale * options.loss_scale, allowed)
                   : allowed;
@@ -505,17 +479,18 @@ StatusOr<MlResult> CalibrateMl(const Samples3& mag, const Samples3& acc,
     result.iterations += *iterations;
     ++result.solves;
     if (round + 1 >= options.max_noise_iterations) break;
-    NoiseLevels next = noise;
+    NoiseModel next = noise;
     if (estimate_noise) {
-      StatusOr<NoiseLevels> estimate =
+      StatusOr<NoiseModel> estimate =
           EstimateNoise(ml.RawResiduals(), use,
                         CountReadings(num_poses, of_sample, use.mag, use.acc),
                         ml.calibration(), ml.attitudes(), noise, options);
       if (!estimate.ok()) return estimate.status();
       next = *estimate;
     }
-    const double change = std::max(std::abs(next.mag / noise.mag - 1.0),
-                                   std::abs(next.acc / noise.acc - 1.0));
+    const double change =
+        std::max(std::abs(next.mag_sigma / noise.mag_sigma - 1.0),
+                 std::abs(next.acc_sigma / noise.acc_sigma - 1.0));
     noise = next;
     const ReadingUse next_use = inliers(ml.calibration(), noise);
     if (change < options.noise_tolerance && next_use == use) break;
@@ -524,8 +499,8 @@ StatusOr<MlResult> CalibrateMl(const Samples3& mag, const Samples3& acc,
   result.solve_seconds = Seconds(start);
   result.calibration = ml.calibration();
   result.attitudes = ml.attitudes();
-  result.mag_noise = noise.mag;
-  result.acc_noise = noise.acc;
+  result.mag_noise = noise.mag_sigma;
+  result.acc_noise = noise.acc_sigma;
   result.noise_estimated = estimate_noise;
   if (robust) {
     const ReadingUse within = Inliers(mag, acc, result.calibration, noise,
@@ -544,8 +519,8 @@ StatusOr<MlResult> CalibrateMl(const Samples3& mag, const Samples3& acc,
     const auto covariance_start = std::chrono::steady_clock::now();
     StatusOr<LatentInformation> information = ComputeLatentInformation(
         result.calibration, result.attitudes,
-        CountReadings(num_poses, of_sample, use.mag, use.acc), noise.mag,
-        noise.acc, options.num_threads);
+        CountReadings(num_poses, of_sample, use.mag, use.acc), noise.mag_sigma,
+        noise.acc_sigma, options.num_threads);
     if (!information.ok()) return information.status();
     StatusOr<Uncertainty> uncertainty =
         InvertInformation(information->reduced, result.calibration);

@@ -10,6 +10,7 @@
 
 #include "estimator/diagnosis.h"
 #include "estimator/parameters.h"
+#include "estimator/robust.h"
 
 namespace fieldcal {
 namespace {
@@ -62,9 +63,8 @@ Status Restrict(SensorModel model, const std::optional<SensorCalibration>& given
       if (used.empty() || used[i]) norms.push_back((raw.col(i) - b).norm());
     }
     if (norms.empty()) return Status::Ok();
-    std::nth_element(norms.begin(), norms.begin() + norms.size() / 2,
-                     norms.end());
-    const double median = norms[norms.size() / 2];
+    const double median = Median(Eigen::Map<const Eigen::VectorXd>(
+        norms.data(), static_cast<Eigen::Index>(norms.size())));
     if (std::abs(median / norm - 1.0) > kUnitsTolerance) {
       std::ostringstream m;
       m << "the " << name << " model '" << SensorModelName(model)

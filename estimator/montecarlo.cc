@@ -14,13 +14,14 @@
 #include "estimator/ml.h"
 #include "estimator/parallel.h"
 #include "estimator/parameters.h"
+#include "estimator/robust.h"
+#include "estimator/timing.h"
 
 namespace fieldcal {
 namespace {
 
 // Failure messages kept per method for the report.
 constexpr int kFailureExamples = 3;
-constexpr double kRadToDeg = 180.0 / M_PI;
 
 SimulationOptions SeedPaper() { return SimulationOptions(); }
 
@@ -29,11 +30,6 @@ Scenario Make(const std::string& name, const std::string& description,
   Scenario scenario{name, description, SeedPaper()};
   change(&scenario.simulation);
   return scenario;
-}
-
-double Seconds(std::chrono::steady_clock::time_point since) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - since)
-      .count();
 }
 
 // CPU seconds used by the calling thread so far.
@@ -63,8 +59,7 @@ class Stopwatch {
 double MeanAngle(const Samples3& v_m, const Samples3& v_a) {
   double sum = 0.0;
   for (int i = 0; i < v_m.cols(); ++i) {
-    sum += std::acos(std::clamp(
-        v_m.col(i).normalized().dot(v_a.col(i).normalized()), -1.0, 1.0));
+    sum += AngleRad(v_m.col(i), v_a.col(i));
   }
   return sum / static_cast<double>(v_m.cols());
 }
@@ -428,8 +423,8 @@ MethodSummary Summarize(const std::vector<RunRecord>& runs, int method_index,
   if (!nees.empty()) {
     summary.nees_per_dof =
         std::accumulate(nees.begin(), nees.end(), 0.0) / nees.size();
-    std::nth_element(nees.begin(), nees.begin() + nees.size() / 2, nees.end());
-    summary.nees_median_per_dof = nees[nees.size() / 2];
+    summary.nees_median_per_dof = Median(Eigen::Map<const Eigen::VectorXd>(
+        nees.data(), static_cast<Eigen::Index>(nees.size())));
   }
   summary.attitude_error_deg = attitude / n;
   summary.seconds_per_run = seconds / n;

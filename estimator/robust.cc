@@ -1,14 +1,9 @@
 #include "estimator/robust.h"
 
 #include <algorithm>
+#include <cmath>
 
 namespace fieldcal {
-namespace {
-
-// Consistency factor of the median absolute deviation for a Gaussian.
-constexpr double kMadToSigma = 1.482602218505602;
-
-}  // namespace
 
 const char* LossName(LossType loss) {
   switch (loss) {
@@ -53,12 +48,16 @@ std::unique_ptr<ceres::LossFunction> MakeLoss(LossType type, double scale) {
   return nullptr;
 }
 
+double Median(Eigen::VectorXd v) {
+  const Eigen::Index n = v.size();
+  if (n == 0) return NAN;
+  std::nth_element(v.data(), v.data() + n / 2, v.data() + n);
+  return v[n / 2];
+}
+
 double MadSigma(Eigen::VectorXd r) {
-  const int n = static_cast<int>(r.size());
-  if (n == 0) return 0.0;
-  r = r.cwiseAbs();
-  std::nth_element(r.data(), r.data() + n / 2, r.data() + n);
-  return kMadToSigma * r[n / 2];
+  if (r.size() == 0) return 0.0;
+  return kMadToSigma * Median(r.cwiseAbs());
 }
 
 }  // namespace fieldcal

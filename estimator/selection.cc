@@ -1,5 +1,7 @@
 #include "estimator/selection.h"
 
+#include "estimator/robust.h"
+
 #include <glog/logging.h>
 
 #include <algorithm>
@@ -11,13 +13,6 @@ namespace {
 
 // Fewest samples a window needs for its spread to mean anything.
 constexpr int kMinWindowSamples = 3;
-
-double Median(std::vector<double> values) {
-  if (values.empty()) return 0.0;
-  const size_t mid = values.size() / 2;
-  std::nth_element(values.begin(), values.begin() + mid, values.end());
-  return values[mid];
-}
 
 // Inclusive sample range [first, last] of the window centred on each sample.
 struct Windows {
@@ -168,15 +163,18 @@ StatusOr<StaticDetection> DetectStatic(const Samples3& acc,
 
   // G_ref: the median norm of the low-spread samples, judged first against
   // the median norm of all.
-  const double all_median =
-      Median(std::vector<double>(norms.data(), norms.data() + n));
+  const double all_median = Median(norms);
   std::vector<double> quiet;
   for (int i = 0; i < n; ++i) {
     if (window_ok[i] && spread[i] < options.stddev_threshold * all_median) {
       quiet.push_back(norms[i]);
     }
   }
-  out.reference_norm = quiet.empty() ? all_median : Median(quiet);
+  out.reference_norm =
+      quiet.empty()
+          ? all_median
+          : Median(Eigen::Map<const Eigen::VectorXd>(
+                quiet.data(), static_cast<Eigen::Index>(quiet.size())));
   if (!(out.reference_norm > 0)) return out;  // all readings zero: none still
 
   Eigen::VectorXd rate_magnitude;
@@ -326,17 +324,6 @@ SelectedSamples SelectSamples(const Samples3& mag, const Samples3& acc,
   for (size_t c = 0; c < mag_columns.size(); ++c) {
     out.mag.col(c) = mag_columns[c];
     out.acc.col(c) = acc_columns[c];
-  }
-  return out;
-}
-
-Samples3 FlaggedColumns(const Samples3& samples,
-                        const std::vector<bool>& flags) {
-  CHECK_EQ(flags.size(), size_t(samples.cols()));
-  Samples3 out(3, std::count(flags.begin(), flags.end(), true));
-  int k = 0;
-  for (int i = 0; i < samples.cols(); ++i) {
-    if (flags[i]) out.col(k++) = samples.col(i);
   }
   return out;
 }

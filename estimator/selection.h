@@ -19,7 +19,8 @@
 #include <vector>
 
 #include "estimator/calibration.h"
-#include "estimator/joint.h"
+#include "estimator/diagnosis.h"
+#include "estimator/samples.h"
 #include "estimator/status.h"
 
 namespace fieldcal {
@@ -130,10 +131,6 @@ SelectedSamples SelectSamples(const Samples3& mag, const Samples3& acc,
                               const std::vector<bool>& acc_used,
                               const std::vector<StaticInterval>& intervals,
                               bool average_intervals);
-
-/// The columns of `samples` whose flag is true.
-Samples3 FlaggedColumns(const Samples3& samples,
-                        const std::vector<bool>& flags);
 
 /// ComputeResidualRms with the field norm over every column and the gravity
 /// norm and angle over the acc_used ones.

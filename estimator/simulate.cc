@@ -83,7 +83,7 @@ Simulation Simulate(const SimulationOptions& options) {
 
   Simulation sim;
   sim.truth = DefaultTruth(options.field_norm, options.gravity_norm,
-                           options.angle_deg * M_PI / 180.0);
+                           options.angle_deg / kRadToDeg);
   if (options.mag_bias_norm > 0.0) {
     sim.truth.mag.b *= options.mag_bias_norm / sim.truth.mag.b.norm();
   }
@@ -92,7 +92,7 @@ Simulation Simulate(const SimulationOptions& options) {
   sim.acc_noise = options.acc_noise;
   const Eigen::Vector3d h_w = WorldField(sim.truth);
   const Eigen::Vector3d g_w = WorldGravity(sim.truth);
-  const double tilt_limit = options.tilt_limit_deg * M_PI / 180.0;
+  const double tilt_limit = options.tilt_limit_deg / kRadToDeg;
 
   std::vector<Eigen::Quaterniond> poses;
   for (int p = 0; p < options.static_poses; ++p) {

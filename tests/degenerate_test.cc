@@ -120,7 +120,7 @@ TEST_P(DegenerateTest, RefusedOrHonest) {
 TEST(Degenerate, PlanarAboutHorizontalAxis) {
   constexpr int kSamples = 300;
   constexpr double kNoise = 0.01;
-  const Calibration truth = DefaultTruth(1.0, 1.0, 53.13 * M_PI / 180.0);
+  const Calibration truth = DefaultTruth(1.0, 1.0, 53.13 / kRadToDeg);
   std::mt19937_64 rng(kFirstSeed);
   std::normal_distribution<double> normal;
   Samples3 mag(3, kSamples), acc(3, kSamples);

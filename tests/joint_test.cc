@@ -86,7 +86,7 @@ TEST(SampleBatchCost, JacobianMatchesCentralDifferences) {
       const Calibration point = Perturbed(ToGauge(sim.truth, gauge), 0.01, 5);
       CalibrationBlocks blocks = CalibrationBlocks::FromCalibration(point);
       const SampleBatchCost cost(sim.mag, sim.acc, 3, 17, blocks.mag_form,
-                                 blocks.acc_form, noise, loss, SampleUse());
+                                 blocks.acc_form, noise, loss, nullptr);
       const std::vector<int> sizes = blocks.Sizes();
       std::vector<double*> x = blocks.Pointers();
       Eigen::VectorXd r, plus(cost.num_residuals()),
@@ -130,7 +130,7 @@ TEST(CompressedCost, KeepsCostGradientAndNormalEquations) {
     const auto make = [&] {
       return std::make_unique<SampleBatchCost>(sim.mag, sim.acc, 0, end,
                                                blocks.mag_form, blocks.acc_form,
-                                               noise, &cauchy, SampleUse());
+                                               noise, &cauchy, nullptr);
     };
     const std::unique_ptr<SampleBatchCost> batch = make();
     const CompressedCost compressed(make());
@@ -186,7 +186,7 @@ TEST(Covariance, MatchesCeresCovariance) {
     problem.AddResidualBlock(
         new SampleBatchCost(sim.mag, sim.acc, begin, begin + 100,
                             blocks.mag_form, blocks.acc_form, noise, &huber,
-                            SampleUse()),
+                            nullptr),
         nullptr, blocks.Pointers());
   }
   StatusOr<Uncertainty> ours = ComputeCovariance(&problem, &blocks, 1);

@@ -1,0 +1,29 @@
+// The sample pairs every estimator takes: what makes them usable, and
+// picking columns out of them.
+#pragma once
+
+#include <vector>
+
+#include "estimator/calibration.h"
+#include "estimator/status.h"
+
+namespace fieldcal {
+
+/// Fewest sample pairs any estimator accepts.
+constexpr int kMinSamples = 12;
+
+/// Refuses data that cannot determine a calibration (too few samples,
+/// non-finite values, planar motion), saying what motion is missing.
+Status CheckSamples(const Samples3& mag, const Samples3& acc);
+
+/// The rule for the per-sample flag vectors the estimators take (which
+/// readings are used): each empty (all) or one flag per sample, else
+/// InvalidInput.
+Status CheckSampleFlags(int num_samples, const std::vector<bool>& mag_used,
+                        const std::vector<bool>& acc_used);
+
+/// The columns of `samples` whose flag is true (one flag per column: CHECK).
+Samples3 FlaggedColumns(const Samples3& samples,
+                        const std::vector<bool>& flags);
+
+}  // namespace fieldcal
