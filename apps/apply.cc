@@ -38,12 +38,10 @@ int RunApply() {
       << "mx,my,mz,ax,ay,az,field_norm,gravity_norm,angle_deg\n";
   for (int i = 0; i < v_m.cols(); ++i) {
     if (has_time) out << recording->time[i] << ",";
-    const double cosine = std::clamp(
-        v_m.col(i).normalized().dot(v_a.col(i).normalized()), -1.0, 1.0);
     const double row[] = {v_m(0, i), v_m(1, i), v_m(2, i),
                           v_a(0, i), v_a(1, i), v_a(2, i),
                           v_m.col(i).norm(), v_a.col(i).norm(),
-                          std::acos(cosine) * 180.0 / M_PI};
+                          AngleRad(v_m.col(i), v_a.col(i)) * kRadToDeg};
     for (size_t k = 0; k < std::size(row); ++k) {
       out << row[k] << (k + 1 < std::size(row) ? "," : "\n");
     }

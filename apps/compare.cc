@@ -20,6 +20,7 @@
 #include "apps/io/table.h"
 #include "apps/sample_selection.h"
 #include "estimator/attitude.h"
+#include "estimator/diagnosis.h"
 
 DEFINE_string(calibrations, "", "compare: comma-separated calibration files");
 DEFINE_string(peer_input, "",
@@ -42,7 +43,6 @@ DECLARE_string(input);
 namespace fieldcal::apps {
 namespace {
 
-constexpr double kDeg = 180.0 / M_PI;
 // A reference frame is used for a sample only this close in time (s): half
 // a frame at 60 Hz, plus slack.
 constexpr double kReferenceTolerance = 0.01;
@@ -141,29 +141,25 @@ double Percentile(std::vector<double> v, double p) {
   return v[static_cast<size_t>(p * (v.size() - 1) + 0.5)];
 }
 
-void MeanStd(const std::vector<double>& v, double* mean, double* std_dev) {
-  double s = 0, ss = 0;
-  for (double x : v) s += x;
-  *mean = v.empty() ? NAN : s / v.size();
-  for (double x : v) ss += (x - *mean) * (x - *mean);
-  *std_dev = v.size() < 2 ? NAN : std::sqrt(ss / (v.size() - 1));
-}
-
 nlohmann::json Evaluate(const Method& m, const io::Recording& recording,
                         const SampleSelection& selection,
                         const Reference* reference) {
   const Samples3 v_m = m.calibration.mag.Apply(m.mag);
   const Samples3 v_a = m.calibration.acc.Apply(recording.acc);
-  std::vector<double> norms, angles;
+  // Norms over the unclipped samples, angles over the still ones of those.
+  const int n = static_cast<int>(v_m.cols());
+  std::vector<bool> unclipped(n), still(n);
+  int still_samples = 0;
+  for (int i = 0; i < n; ++i) {
+    unclipped[i] = !selection.mag_saturated[i];
+    still[i] = unclipped[i] && selection.still[i];
+    still_samples += still[i];
+  }
+  const Consistency consistency =
+      ComputeConsistency(v_m, v_a, unclipped, still);
   std::vector<Eigen::Matrix3d> ref, est;
-  for (int i = 0; i < v_m.cols(); ++i) {
-    if (selection.mag_saturated[i]) continue;
-    norms.push_back(v_m.col(i).norm());
-    if (!selection.still[i]) continue;
-    angles.push_back(
-        std::acos(std::clamp(
-            v_m.col(i).normalized().dot(v_a.col(i).normalized()), -1.0, 1.0)) *
-        kDeg);
+  for (int i = 0; i < n; ++i) {
+    if (!still[i]) continue;
     Eigen::Matrix3d R_ref, R_triad;
     if (reference != nullptr && recording.time.size() > 0 &&
         ReferenceAt(*reference, recording.time[i], &R_ref) &&
@@ -172,15 +168,12 @@ nlohmann::json Evaluate(const Method& m, const io::Recording& recording,
       est.push_back(R_triad);
     }
   }
-  double norm_mean, norm_std, angle_mean, angle_std;
-  MeanStd(norms, &norm_mean, &norm_std);
-  MeanStd(angles, &angle_mean, &angle_std);
   nlohmann::json out = {{"method", m.name},
-                        {"field_norm_mean", norm_mean},
-                        {"field_norm_spread", norm_std / norm_mean},
-                        {"still_samples", angles.size()},
-                        {"angle_mean_deg", angle_mean},
-                        {"angle_spread_deg", angle_std},
+                        {"field_norm_mean", consistency.field_norm_mean},
+                        {"field_norm_spread", consistency.field_norm_spread},
+                        {"still_samples", still_samples},
+                        {"angle_mean_deg", consistency.angle_mean_deg},
+                        {"angle_spread_deg", consistency.angle_spread_deg},
                         {"hard_iron",
                          {m.calibration.mag.b[0], m.calibration.mag.b[1],
                           m.calibration.mag.b[2]}}};
@@ -193,7 +186,7 @@ nlohmann::json Evaluate(const Method& m, const io::Recording& recording,
                        {"rms_deg", std::sqrt(sum_squares / a.error_deg.size())},
                        {"median_deg", Percentile(a.error_deg, 0.5)},
                        {"p90_deg", Percentile(a.error_deg, 0.9)},
-                       {"body_rotation_deg", body.angle() * kDeg}};
+                       {"body_rotation_deg", body.angle() * kRadToDeg}};
   }
   return out;
 }

@@ -1,5 +1,6 @@
 #include "apps/diagnosis_output.h"
 
+#include <cmath>
 #include <cstdio>
 #include <string>
 
@@ -17,6 +18,14 @@ nlohmann::json CoverageToJson(const Coverage& c) {
 std::string Percent(double fraction) {
   char text[32];
   std::snprintf(text, sizeof text, "%.1f %%", 100 * fraction);
+  return text;
+}
+
+// Two decimals, or "n/a" for a value without data (NaN).
+std::string Fixed(double value) {
+  if (std::isnan(value)) return "n/a";
+  char text[32];
+  std::snprintf(text, sizeof text, "%.2f", value);
   return text;
 }
 
@@ -57,13 +66,14 @@ void PrintDiagnosis(const Diagnosis& d, std::ostream& out) {
       << Percent(d.acc_coverage.fraction) << " (" << d.acc_samples
       << " samples with gravity residuals)\n";
   const Consistency& c = d.consistency;
-  char line[200];
-  std::snprintf(line, sizeof line,
-                "  consistency: field norm spread %.2f %%, gravity norm "
-                "spread %.2f %%, angle %.2f +- %.2f deg; outliers %.1f %%\n",
-                100 * c.field_norm_spread, 100 * c.gravity_norm_spread,
-                c.angle_mean_deg, c.angle_spread_deg, 100 * d.outlier_fraction);
-  out << line;
+  char line[64];
+  std::snprintf(line, sizeof line, "; outliers %.1f %%\n",
+                100 * d.outlier_fraction);
+  out << "  consistency: field norm spread "
+      << Fixed(100 * c.field_norm_spread) << " %, gravity norm spread "
+      << Fixed(100 * c.gravity_norm_spread) << " %, angle "
+      << Fixed(c.angle_mean_deg) << " +- " << Fixed(c.angle_spread_deg)
+      << " deg" << line;
   if (!d.weakest.empty()) {
     out << "  weakest parameters (one sigma relative to scale):";
     for (const ParameterDetermination& p : d.weakest) {

@@ -10,6 +10,7 @@
 #include "apps/report/page.h"
 #include "apps/sample_selection.h"
 #include "estimator/joint_cost.h"
+#include "estimator/robust.h"
 
 DECLARE_string(calibration);
 DECLARE_string(output);
@@ -18,46 +19,11 @@ DECLARE_string(input);
 namespace fieldcal::apps {
 namespace {
 
-// Consistency factor of the median absolute deviation for a Gaussian.
-constexpr double kMadToSigma = 1.482602218505602;
-
-// The file's "uncertainty" when it is present and well formed.
-StatusOr<std::optional<Uncertainty>> ReadUncertainty(const nlohmann::json& file,
-                                                     const std::string& path) {
-  if (!file.contains("uncertainty")) return std::optional<Uncertainty>();
-  const nlohmann::json& u = file["uncertainty"];
-  const Status bad =
-      InvalidInput(path +
-                   ": 'uncertainty' needs 'names' and a square 'covariance' of "
-                   "finite numbers, one row per name");
-  if (!u.is_object() || !u.contains("names") || !u.contains("covariance") ||
-      !u["names"].is_array() || !u["covariance"].is_array()) {
-    return bad;
-  }
-  Uncertainty out;
-  const size_t n = u["names"].size();
-  if (u["covariance"].size() != n) return bad;
-  out.covariance.resize(n, n);
-  for (size_t r = 0; r < n; ++r) {
-    if (!u["names"][r].is_string()) return bad;
-    out.names.push_back(u["names"][r].get<std::string>());
-    const nlohmann::json& row = u["covariance"][r];
-    if (!row.is_array() || row.size() != n) return bad;
-    for (size_t c = 0; c < n; ++c) {
-      if (!row[c].is_number() || !std::isfinite(row[c].get<double>()))
-        return bad;
-      out.covariance(r, c) = row[c].get<double>();
-    }
-  }
-  return std::optional<Uncertainty>(out);
-}
-
-double RobustScale(std::vector<double> values) {
+// MadSigma of the values; 1 when there are none.
+double RobustScale(const std::vector<double>& values) {
   if (values.empty()) return 1.0;
-  for (double& v : values) v = std::abs(v);
-  std::nth_element(values.begin(), values.begin() + values.size() / 2,
-                   values.end());
-  return kMadToSigma * values[values.size() / 2];
+  return MadSigma(Eigen::Map<const Eigen::VectorXd>(
+      values.data(), static_cast<Eigen::Index>(values.size())));
 }
 
 // Noise levels from the file, else from the residuals (the normalised
@@ -99,7 +65,7 @@ int RunReport() {
       io::CalibrationFromJson(*file, FLAGS_calibration);
   if (!calibration.ok()) return Fail(calibration.status());
   StatusOr<std::optional<Uncertainty>> uncertainty =
-      ReadUncertainty(*file, FLAGS_calibration);
+      io::UncertaintyFromJson(*file, FLAGS_calibration);
   if (!uncertainty.ok()) return Fail(uncertainty.status());
   const io::InputOptions input = InputOptionsFromFlags();
   StatusOr<io::Recording> recording = io::LoadRecording(input);

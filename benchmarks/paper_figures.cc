@@ -151,14 +151,32 @@ void WriteOrDie(const std::string& path, const std::string& contents) {
   CHECK(s.ok()) << s.message();
 }
 
+// A plot titled and labelled so.
+Plot LabelledPlot(const std::string& title, const std::string& x_label,
+                  const std::string& y_label) {
+  Plot plot;
+  plot.title = title;
+  plot.x_label = x_label;
+  plot.y_label = y_label;
+  return plot;
+}
+
+// The same with a log x axis and the legend at the top left (the CDF and
+// sweep figures).
+Plot LogXPlot(const std::string& title, const std::string& x_label,
+              const std::string& y_label) {
+  Plot plot = LabelledPlot(title, x_label, y_label);
+  plot.log_x = true;
+  plot.legend = apps::report::Corner::kTopLeft;
+  return plot;
+}
+
 Plot Histograms(
     const std::string& title,
     const std::vector<std::pair<std::string, std::vector<double>>>& data,
     double hi) {
-  Plot plot;
-  plot.title = title;
-  plot.x_label = "||K_a estimated - K_a true||_F";
-  plot.y_label = "probability density";
+  Plot plot = LabelledPlot(title, "||K_a estimated - K_a true||_F",
+                           "probability density");
   bool dashed = false;
   for (const auto& [label, values] : data) {
     plot.series.push_back(HistogramSeries(label, values, 0.0, hi, 60));
@@ -302,12 +320,10 @@ std::string PaperFigures(const std::string& dir) {
   }
 
   // Figure 2: attitude errors.
-  Plot attitude;
-  attitude.title = "Figure 2: TRIAD attitude error, noise-free readings";
-  attitude.x_label = "RMS attitude error of a run (degrees, log scale)";
-  attitude.y_label = "fraction of runs";
-  attitude.log_x = true;
-  attitude.legend = apps::report::Corner::kTopLeft;
+  Plot attitude =
+      LogXPlot("Figure 2: TRIAD attitude error, noise-free readings",
+               "RMS attitude error of a run (degrees, log scale)",
+               "fraction of runs");
   md << "\nFigure 2: RMS TRIAD attitude error per run (degrees), noise-free "
         "readings at the run's attitudes, in the frame of the truth "
         "(mag_upper).\n\n| calibration | mean | median | 95 % | max |\n"
@@ -334,12 +350,8 @@ std::string SampleSweep(const std::string& dir) {
     counts.push_back(std::stoi(item));
   }
   if (counts.empty()) return "";
-  Plot plot;
-  plot.title = "Figure 3: total RMSE / Cramer-Rao bound, seed_paper";
-  plot.x_label = "samples N (log scale)";
-  plot.y_label = "RMSE / bound";
-  plot.log_x = true;
-  plot.legend = apps::report::Corner::kTopLeft;
+  Plot plot = LogXPlot("Figure 3: total RMSE / Cramer-Rao bound, seed_paper",
+                       "samples N (log scale)", "RMSE / bound");
   for (Method m : {Method::kTwoStep, Method::kJoint, Method::kMl}) {
     plot.series.emplace_back();
     plot.series.back().label = MethodName(m);

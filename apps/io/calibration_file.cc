@@ -92,7 +92,7 @@ json CalibrationToJson(const Calibration& c) {
           {"accelerometer", SensorToJson(c.acc)},
           {"field_norm", c.field_norm},
           {"gravity_norm", c.gravity_norm},
-          {"angle_deg", c.angle_rad * 180.0 / M_PI}};
+          {"angle_deg", c.angle_rad * kRadToDeg}};
 }
 
 json UncertaintyToJson(const Uncertainty& u) {
@@ -139,7 +139,7 @@ StatusOr<Calibration> CalibrationFromJson(const json& root,
   if (!(c.field_norm > 0) || !(c.gravity_norm > 0)) {
     return InvalidInput(path + ": field_norm and gravity_norm must be positive");
   }
-  c.angle_rad = angle_deg * M_PI / 180.0;
+  c.angle_rad = angle_deg / kRadToDeg;
   c.gauge = Gauge::kMagUpper;
   if (root.contains("gauge")) {
     if (!root.at("gauge").is_string() ||
@@ -169,6 +169,37 @@ StatusOr<Calibration> CalibrationFromJson(const json& root,
   return c;
 }
 
+StatusOr<std::optional<Uncertainty>> UncertaintyFromJson(
+    const json& root, const std::string& path) {
+  if (!root.contains("uncertainty")) return std::optional<Uncertainty>();
+  const json& u = root.at("uncertainty");
+  const Status bad =
+      InvalidInput(path +
+                   ": 'uncertainty' needs 'names' and a square 'covariance' of "
+                   "finite numbers, one row per name");
+  if (!u.is_object() || !u.contains("names") || !u.contains("covariance") ||
+      !u.at("names").is_array() || !u.at("covariance").is_array()) {
+    return bad;
+  }
+  Uncertainty out;
+  const size_t n = u.at("names").size();
+  if (u.at("covariance").size() != n) return bad;
+  out.covariance.resize(n, n);
+  for (size_t r = 0; r < n; ++r) {
+    if (!u.at("names").at(r).is_string()) return bad;
+    out.names.push_back(u.at("names").at(r).get<std::string>());
+    const json& row = u.at("covariance").at(r);
+    if (!row.is_array() || row.size() != n) return bad;
+    for (size_t c = 0; c < n; ++c) {
+      if (!row.at(c).is_number() || !std::isfinite(row.at(c).get<double>())) {
+        return bad;
+      }
+      out.covariance(r, c) = row.at(c).get<double>();
+    }
+  }
+  return std::optional<Uncertainty>(out);
+}
+
 StatusOr<ParameterPrior> ReadPriorFile(const std::string& path,
                                        const Calibration& like) {
   StatusOr<json> root = ReadJsonFile(path);
@@ -186,9 +217,9 @@ StatusOr<ParameterPrior> ReadPriorFile(const std::string& path,
                         SensorModelName(like.mag_model) + "/" +
                         SensorModelName(like.acc_model) + ")");
   }
-  const json& u = root->value("uncertainty", json());
-  if (!u.is_object() || !u.contains("names") || !u.contains("covariance") ||
-      !u.at("names").is_array() || !u.at("covariance").is_array()) {
+  StatusOr<std::optional<Uncertainty>> u = UncertaintyFromJson(*root, path);
+  if (!u.ok()) return u.status();
+  if (!u->has_value()) {
     return InvalidInput(path + ": a prior needs 'uncertainty' with 'names' "
                                "and 'covariance'");
   }
@@ -196,32 +227,16 @@ StatusOr<ParameterPrior> ReadPriorFile(const std::string& path,
   const CalibrationBlocks blocks = CalibrationBlocks::FromCalibration(*c);
   const std::vector<std::string> names = blocks.Names();
   const Eigen::VectorXd values = blocks.Pack();
-  const int k = static_cast<int>(u.at("names").size());
-  prior.mean.resize(k);
-  prior.covariance.resize(k, k);
-  for (int i = 0; i < k; ++i) {
-    if (!u.at("names").at(i).is_string()) {
-      return InvalidInput(path + ": uncertainty.names must be strings");
-    }
-    prior.names.push_back(u.at("names").at(i).get<std::string>());
+  prior.names = (*u)->names;
+  prior.covariance = (*u)->covariance;
+  prior.mean.resize(prior.names.size());
+  for (size_t i = 0; i < prior.names.size(); ++i) {
     const auto it = std::find(names.begin(), names.end(), prior.names[i]);
     if (it == names.end()) {
       return InvalidInput(path + ": uncertainty names '" + prior.names[i] +
                           "', not a parameter of its gauge");
     }
     prior.mean[i] = values[it - names.begin()];
-    const json& row = u.at("covariance").at(i);
-    if (!row.is_array() || int(row.size()) != k) {
-      return InvalidInput(path + ": uncertainty.covariance must be " +
-                          std::to_string(k) + " x " + std::to_string(k));
-    }
-    for (int j = 0; j < k; ++j) {
-      if (!row.at(j).is_number()) {
-        return InvalidInput(path + ": uncertainty.covariance has a "
-                                   "non-numeric entry");
-      }
-      prior.covariance(i, j) = row.at(j).get<double>();
-    }
   }
   return prior;
 }

@@ -2,6 +2,7 @@
 // be added; the documented ones are never renamed.
 #pragma once
 
+#include <optional>
 #include <string>
 
 #include <nlohmann/json.hpp>
@@ -25,6 +26,12 @@ StatusOr<Calibration> ReadCalibrationFile(const std::string& path);
 /// The same from parsed JSON; `path` only names the source in messages.
 StatusOr<Calibration> CalibrationFromJson(const nlohmann::json& json,
                                           const std::string& path);
+
+/// The file's "uncertainty" block: 'names' and a square 'covariance' of
+/// finite numbers, one row per name; nullopt when the file has none. Errors
+/// name the file (`path`).
+StatusOr<std::optional<Uncertainty>> UncertaintyFromJson(
+    const nlohmann::json& json, const std::string& path);
 
 /// A Gaussian prior from a calibration file with `uncertainty`: the means
 /// are the file's parameter values, the covariance its covariance. The file

@@ -13,7 +13,6 @@
 namespace fieldcal::apps::report {
 namespace {
 
-constexpr double kDeg = 180.0 / M_PI;
 // Points drawn per scatter plot and per time series, at most: enough to
 // see the shape, small enough for a light page.
 constexpr int kMaxPoints = 1500;
@@ -27,7 +26,9 @@ const char* const kCalibrated = "#1f77b4";
 const char* const kStill = "#ff7f0e";
 const char* const kFit = "#d62728";
 
+// printf of one value; "n/a" for a value without data (NaN).
 std::string Format(const char* format, double v) {
+  if (std::isnan(v)) return "n/a";
   char text[64];
   std::snprintf(text, sizeof text, format, v);
   return text;
@@ -201,9 +202,7 @@ std::string TimeSection(const ReportInput& in) {
       still_angle;
   std::vector<double> ts, norms, angles;
   const auto angle = [](const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
-    return std::acos(
-               std::clamp(a.normalized().dot(b.normalized()), -1.0, 1.0)) *
-           kDeg;
+    return AngleRad(a, b) * kRadToDeg;
   };
   for (int k : Decimate(static_cast<int>(fit.mag.cols()), kMaxSeries)) {
     const double t = has_time ? time[fit.source[k]] : fit.source[k];
