@@ -1,3 +1,7 @@
+# Helpers the tests share (testing.h).
+add_library(fieldcal_testing STATIC testing.cc)
+target_link_libraries(fieldcal_testing PUBLIC fieldcal::estimator GTest::gtest)
+
 fieldcal_add_test(io_test io_test.cc LIBS fieldcal_io)
 fieldcal_add_test(linear_test linear_test.cc)
 fieldcal_add_test(joint_test joint_test.cc)

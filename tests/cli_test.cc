@@ -30,11 +30,14 @@
 #include <thread>
 #include <vector>
 
+#include "tests/testing.h"
+
 namespace fieldcal {
 namespace {
 
 namespace fs = std::filesystem;
 using nlohmann::json;
+using testing::MakeTempDir;
 
 // Exit codes (README, apps/commands.h).
 constexpr int kOk = 0;
@@ -66,12 +69,6 @@ std::string ReadFile(const fs::path& path) {
 
 void WriteFile(const fs::path& path, const std::string& contents) {
   std::ofstream(path, std::ios::binary) << contents;
-}
-
-fs::path MakeTempDir(const std::string& prefix) {
-  std::string dir = (fs::temp_directory_path() / (prefix + ".XXXXXX")).string();
-  CHECK_NE(mkdtemp(dir.data()), nullptr) << dir;
-  return dir;
 }
 
 // Runs the fieldcal binary with `args` in `dir`, stdin from /dev/null;

@@ -15,12 +15,12 @@
 #include "estimator/linear.h"
 #include "estimator/parameters.h"
 #include "estimator/simulate.h"
+#include "tests/testing.h"
 
 namespace fieldcal {
 namespace {
 
-// 99.9 % quantile of chi-square with 22 degrees of freedom.
-constexpr double kChi2_22_999 = 48.27;
+using testing::kChiSquare22Quantile999;
 // Seeds per scenario: each run is judged on its own.
 constexpr int kSeeds = 3;
 constexpr uint64_t kFirstSeed = 1;
@@ -50,11 +50,9 @@ struct Outcome {
 
 Outcome Calibrate(const Samples3& mag, const Samples3& acc,
                   const Calibration& truth) {
-  TwoStepOptions two_step_options;
-  two_step_options.field_norm = truth.field_norm;
-  two_step_options.gravity_norm = truth.gravity_norm;
   Outcome outcome;
-  StatusOr<Calibration> two_step = CalibrateTwoStep(mag, acc, two_step_options);
+  StatusOr<Calibration> two_step =
+      CalibrateTwoStep(mag, acc, testing::TwoStepFor(truth));
   if (!two_step.ok()) {
     outcome.refusal = two_step.status();
     return outcome;
@@ -71,7 +69,7 @@ Outcome Calibrate(const Samples3& mag, const Samples3& acc,
   // The covariance is in the estimate's gauge; compare there.
   const Eigen::VectorXd error = ParameterError(estimate, truth, estimate.gauge);
   EXPECT_EQ(error.size(), uncertainty.covariance.rows());
-  outcome.nees = error.dot(uncertainty.covariance.ldlt().solve(error));
+  outcome.nees = testing::Nees(error, uncertainty);
   outcome.z = error.cwiseQuotient(uncertainty.Stddev());
   outcome.names = uncertainty.names;
   return outcome;
@@ -97,7 +95,8 @@ void ExpectRefusedOrHonest(const Outcome& outcome, const std::string& name) {
     EXPECT_FALSE(outcome.refusal.message().empty()) << what;
     EXPECT_EQ(outcome.refusal.message().find('\n'), std::string::npos) << what;
   } else {
-    EXPECT_LT(outcome.nees, kChi2_22_999) << "confident wrong answer: " << what;
+    EXPECT_LT(outcome.nees, kChiSquare22Quantile999)
+        << "confident wrong answer: " << what;
   }
 }
 

@@ -14,6 +14,7 @@
 #include "apps/io/atomic_file.h"
 #include "apps/io/recording.h"
 #include "apps/io/table.h"
+#include "tests/testing.h"
 
 namespace fieldcal::io {
 namespace {
@@ -38,11 +39,7 @@ void ExpectError(const Status& status, StatusCode code,
 // Each test gets a fresh temporary directory to write its files in.
 class IoTest : public ::testing::Test {
  protected:
-  void SetUp() override {
-    std::string dir = (fs::temp_directory_path() / "io_test.XXXXXX").string();
-    ASSERT_NE(mkdtemp(dir.data()), nullptr);
-    dir_ = dir;
-  }
+  void SetUp() override { dir_ = testing::MakeTempDir("io_test"); }
   void TearDown() override { fs::remove_all(dir_); }
 
   std::string Write(const std::string& name, const std::string& contents) {

@@ -14,61 +14,22 @@
 #include "estimator/linear.h"
 #include "estimator/parameters.h"
 #include "estimator/simulate.h"
+#include "tests/testing.h"
 
 namespace fieldcal {
 namespace {
 
 constexpr double kNoiseFreeTolerance = 1e-9;
 constexpr double kGradientTolerance = 1e-7;
-// 99.9 % quantile of chi-square with 22 degrees of freedom.
-constexpr double kChi2_22_999 = 48.27;
 
 const Gauge kGauges[] = {Gauge::kMagUpper, Gauge::kAccUpper,
                          Gauge::kMagSymmetric};
 
-TwoStepOptions TwoStepFor(const Simulation& sim) {
-  TwoStepOptions options;
-  options.field_norm = sim.truth.field_norm;
-  options.gravity_norm = sim.truth.gravity_norm;
-  return options;
-}
-
-// Truth with every free parameter moved by a relative step.
-Calibration Perturbed(const Calibration& truth, double step, uint64_t seed) {
-  std::mt19937_64 rng(seed);
-  std::normal_distribution<double> normal;
-  CalibrationBlocks blocks = CalibrationBlocks::FromCalibration(truth);
-  Eigen::VectorXd x = blocks.Pack();
-  for (int i = 0; i < x.size(); ++i) x[i] += step * normal(rng);
-  blocks.Unpack(x);
-  return blocks.ToCalibration(truth);
-}
-
-double Nees(const Eigen::VectorXd& error, const Uncertainty& uncertainty) {
-  return error.dot(uncertainty.covariance.ldlt().solve(error));
-}
-
-// The residuals and the Jacobian over all calibration blocks side by side.
-Eigen::MatrixXd StackedJacobian(const ceres::CostFunction& cost,
-                                const std::vector<double*>& x,
-                                const std::vector<int>& sizes,
-                                Eigen::VectorXd* residuals) {
-  using RowMajor =
-      Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
-  const int rows = cost.num_residuals();
-  std::vector<RowMajor> jacobians;
-  std::vector<double*> pointers;
-  for (int size : sizes) jacobians.emplace_back(rows, size);
-  for (auto& j : jacobians) pointers.push_back(j.data());
-  residuals->resize(rows);
-  EXPECT_TRUE(cost.Evaluate(x.data(), residuals->data(), pointers.data()));
-  Eigen::MatrixXd J(rows, 0);
-  for (const RowMajor& j : jacobians) {
-    J.conservativeResize(Eigen::NoChange, J.cols() + j.cols());
-    J.rightCols(j.cols()) = j;
-  }
-  return J;
-}
+using testing::kChiSquare22Quantile999;
+using testing::Nees;
+using testing::Perturbed;
+using testing::StackedJacobian;
+using testing::TwoStepAndJoint;
 
 // Central differences with an absolute step: ceres::GradientChecker's step
 // is relative to |x|, too small for the near-zero off-diagonal entries.
@@ -311,20 +272,16 @@ TEST(Joint, ErrorsAgreeWithReportedCovariance) {
     SimulationOptions options;
     options.seed = 100 + run;
     const Simulation sim = Simulate(options);
-    StatusOr<Calibration> two_step =
-        CalibrateTwoStep(sim.mag, sim.acc, TwoStepFor(sim));
-    ASSERT_TRUE(two_step.ok()) << two_step.status().message();
-    JointOptions joint;
-    joint.loss = LossType::kNone;
-    StatusOr<JointResult> result =
-        CalibrateJoint(sim.mag, sim.acc, *two_step, joint);
-    ASSERT_TRUE(result.ok()) << result.status().message();
+    Calibration two_step;
+    JointResult result;
+    ASSERT_NO_FATAL_FAILURE(
+        TwoStepAndJoint(sim, LossType::kNone, &two_step, &result));
     const Eigen::VectorXd error =
-        ParameterError(result->calibration, sim.truth, Gauge::kMagUpper);
-    nees += Nees(error, result->uncertainty) / error.size();
+        ParameterError(result.calibration, sim.truth, Gauge::kMagUpper);
+    nees += Nees(error, result.uncertainty) / error.size();
     joint_squared += error.squaredNorm();
     two_step_squared +=
-        ParameterError(*two_step, sim.truth, Gauge::kMagUpper).squaredNorm();
+        ParameterError(two_step, sim.truth, Gauge::kMagUpper).squaredNorm();
   }
   nees /= kRuns;
   // The mean of 40 x 22 chi-square degrees of freedom has a standard
@@ -341,24 +298,20 @@ TEST(Joint, CauchyLossResistsDisturbancesAndMotion) {
   options.disturbance_fraction = 0.10;
   options.motion_fraction = 0.05;
   const Simulation sim = Simulate(options);
-  StatusOr<Calibration> two_step =
-      CalibrateTwoStep(sim.mag, sim.acc, TwoStepFor(sim));
-  ASSERT_TRUE(two_step.ok()) << two_step.status().message();
-  JointOptions joint;
-  joint.loss = LossType::kCauchy;
-  StatusOr<JointResult> result =
-      CalibrateJoint(sim.mag, sim.acc, *two_step, joint);
-  ASSERT_TRUE(result.ok()) << result.status().message();
+  Calibration two_step;
+  JointResult result;
+  ASSERT_NO_FATAL_FAILURE(
+      TwoStepAndJoint(sim, LossType::kCauchy, &two_step, &result));
   const Eigen::VectorXd error =
-      ParameterError(result->calibration, sim.truth, Gauge::kMagUpper);
-  EXPECT_LT(Nees(error, result->uncertainty), kChi2_22_999)
+      ParameterError(result.calibration, sim.truth, Gauge::kMagUpper);
+  EXPECT_LT(Nees(error, result.uncertainty), kChiSquare22Quantile999)
       << error.transpose();
   // Most rejected samples are the disturbed ones.
   int true_outliers = 0;
-  for (int i : result->rejected) true_outliers += sim.outlier[i];
-  EXPECT_GT(true_outliers, 0.8 * result->rejected.size());
+  for (int i : result.rejected) true_outliers += sim.outlier[i];
+  EXPECT_GT(true_outliers, 0.8 * result.rejected.size());
   const Eigen::VectorXd two_step_error =
-      ParameterError(*two_step, sim.truth, Gauge::kMagUpper);
+      ParameterError(two_step, sim.truth, Gauge::kMagUpper);
   EXPECT_LT(error.norm(), two_step_error.norm());
 }
 

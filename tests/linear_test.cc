@@ -4,19 +4,14 @@
 #include "estimator/linear.h"
 #include "estimator/simulate.h"
 #include "estimator/parameters.h"
+#include "tests/testing.h"
 
 namespace fieldcal {
 namespace {
 
 constexpr double kNoiseFreeTolerance = 1e-9;
 
-TwoStepOptions OptionsFor(const Simulation& sim, Gauge gauge) {
-  TwoStepOptions options;
-  options.field_norm = sim.truth.field_norm;
-  options.gravity_norm = sim.truth.gravity_norm;
-  options.gauge = gauge;
-  return options;
-}
+using testing::TwoStepFor;
 
 class NoiseFreeRoundTrip
     : public ::testing::TestWithParam<std::tuple<Gauge, double>> {};
@@ -30,7 +25,7 @@ TEST_P(NoiseFreeRoundTrip, RecoversTruth) {
   options.seed = 7;
   const Simulation sim = Simulate(options);
   StatusOr<Calibration> estimate =
-      CalibrateTwoStep(sim.mag, sim.acc, OptionsFor(sim, gauge));
+      CalibrateTwoStep(sim.mag, sim.acc, TwoStepFor(sim, gauge));
   ASSERT_TRUE(estimate.ok()) << estimate.status().message();
   EXPECT_EQ(estimate->gauge, gauge);
   const Eigen::VectorXd error = ParameterError(*estimate, sim.truth, gauge);
@@ -56,7 +51,7 @@ TEST(TwoStep, RawUnitsWithLargeHardIron) {
   sim.mag.colwise() += Eigen::Vector3d(40.0, -25.0, 30.0);
   sim.truth.mag.b += Eigen::Vector3d(40.0, -25.0, 30.0);
   StatusOr<Calibration> estimate =
-      CalibrateTwoStep(sim.mag, sim.acc, OptionsFor(sim, Gauge::kMagUpper));
+      CalibrateTwoStep(sim.mag, sim.acc, TwoStepFor(sim, Gauge::kMagUpper));
   ASSERT_TRUE(estimate.ok()) << estimate.status().message();
   const Eigen::VectorXd error =
       ParameterError(*estimate, sim.truth, Gauge::kMagUpper);
@@ -68,7 +63,7 @@ TEST(TwoStep, RefusesTooFewSamples) {
   options.samples = kMinSamples - 1;
   const Simulation sim = Simulate(options);
   StatusOr<Calibration> estimate =
-      CalibrateTwoStep(sim.mag, sim.acc, OptionsFor(sim, Gauge::kMagUpper));
+      CalibrateTwoStep(sim.mag, sim.acc, TwoStepFor(sim, Gauge::kMagUpper));
   ASSERT_FALSE(estimate.ok());
   EXPECT_NE(estimate.status().message().find("too few samples"),
             std::string::npos)
@@ -80,7 +75,7 @@ TEST(TwoStep, RefusesPlanarRotation) {
   options.tilt_limit_deg = 0.0;  // yaw only: rotation about one axis
   const Simulation sim = Simulate(options);
   StatusOr<Calibration> estimate =
-      CalibrateTwoStep(sim.mag, sim.acc, OptionsFor(sim, Gauge::kMagUpper));
+      CalibrateTwoStep(sim.mag, sim.acc, TwoStepFor(sim, Gauge::kMagUpper));
   ASSERT_FALSE(estimate.ok());
   EXPECT_EQ(estimate.status().code(), StatusCode::kDegenerate);
   EXPECT_NE(estimate.status().message().find("one axis"), std::string::npos)
@@ -93,7 +88,7 @@ TEST(TwoStep, RefusesFieldParallelToGravity) {
   options.mag_noise = options.acc_noise = 0.0;
   const Simulation sim = Simulate(options);
   StatusOr<Calibration> estimate =
-      CalibrateTwoStep(sim.mag, sim.acc, OptionsFor(sim, Gauge::kMagUpper));
+      CalibrateTwoStep(sim.mag, sim.acc, TwoStepFor(sim, Gauge::kMagUpper));
   ASSERT_FALSE(estimate.ok());
   EXPECT_NE(estimate.status().message().find("parallel"), std::string::npos)
       << estimate.status().message();
@@ -123,7 +118,7 @@ TEST(TwoStep, NoisyErrorsAreNoiseSized) {
   options.seed = 3;
   const Simulation sim = Simulate(options);
   StatusOr<Calibration> estimate =
-      CalibrateTwoStep(sim.mag, sim.acc, OptionsFor(sim, Gauge::kMagUpper));
+      CalibrateTwoStep(sim.mag, sim.acc, TwoStepFor(sim, Gauge::kMagUpper));
   ASSERT_TRUE(estimate.ok()) << estimate.status().message();
   const Eigen::VectorXd error =
       ParameterError(*estimate, sim.truth, Gauge::kMagUpper);

@@ -14,41 +14,28 @@
 #include "estimator/ml.h"
 #include "estimator/parameters.h"
 #include "estimator/simulate.h"
+#include "tests/testing.h"
 
 namespace fieldcal {
 namespace {
 
 constexpr double kNoiseFreeTolerance = 1e-9;
-// Chi-square 99.9 % quantile with 22 degrees of freedom: a single run's
-// normalised error beyond it means the covariance is wrong.
-constexpr double kChiSquare22Quantile999 = 48.27;
+using testing::kChiSquare22Quantile999;
+using testing::Nees;
+using testing::TwoStep;
 constexpr int kFree = 22;
 
 // The truth in `gauge`, every free parameter moved by about `size`.
 Calibration Perturbed(const Calibration& truth, Gauge gauge, double size,
                       uint64_t seed) {
-  const Calibration in_gauge = ToGauge(truth, gauge);
-  CalibrationBlocks blocks = CalibrationBlocks::FromCalibration(in_gauge);
-  std::mt19937_64 rng(seed);
-  std::normal_distribution<double> normal;
-  Eigen::VectorXd packed = blocks.Pack();
-  for (int k = 0; k < packed.size(); ++k) packed[k] += size * normal(rng);
-  blocks.Unpack(packed);
-  return blocks.ToCalibration(in_gauge);
+  return testing::Perturbed(ToGauge(truth, gauge), size, seed);
 }
 
 // e^T C^-1 e of an estimate's error against its own covariance.
 double NormalizedError(const MlResult& result, const Calibration& truth) {
   const Eigen::VectorXd e =
       ParameterError(result.calibration, truth, result.calibration.gauge);
-  return e.dot(result.uncertainty.covariance.ldlt().solve(e));
-}
-
-StatusOr<Calibration> TwoStep(const Simulation& sim) {
-  TwoStepOptions options;
-  options.field_norm = sim.truth.field_norm;
-  options.gravity_norm = sim.truth.gravity_norm;
-  return CalibrateTwoStep(sim.mag, sim.acc, options);
+  return Nees(e, result.uncertainty);
 }
 
 class NoiseFreeRoundTrip : public ::testing::TestWithParam<Gauge> {};

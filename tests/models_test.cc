@@ -11,24 +11,17 @@
 #include "estimator/parameters.h"
 #include "estimator/sample_ranges.h"
 #include "estimator/simulate.h"
+#include "tests/testing.h"
 
 namespace fieldcal {
 namespace {
 
-// 99.9 % quantiles of chi-square: what a single run's NEES stays below.
-constexpr double kChi2_16_999 = 39.25;
-constexpr double kChi2_22_999 = 48.27;
-
-TwoStepOptions TwoStepFor(const Simulation& sim) {
-  TwoStepOptions options;
-  options.field_norm = sim.truth.field_norm;
-  options.gravity_norm = sim.truth.gravity_norm;
-  return options;
-}
-
-double Nees(const Eigen::VectorXd& error, const Uncertainty& uncertainty) {
-  return error.dot(uncertainty.covariance.ldlt().solve(error));
-}
+using testing::kChiSquare16Quantile999;
+using testing::kChiSquare22Quantile999;
+using testing::Nees;
+using testing::TwoStep;
+using testing::TwoStepAndJoint;
+using testing::TwoStepFor;
 
 // The truth in the frame a held accelerometer calibration fixes: its own.
 Calibration TruthWithAccModel(const Simulation& sim, SensorModel acc_model) {
@@ -94,8 +87,7 @@ TEST(Models, LayoutCountsFreeParameters) {
 // estimate consistent with its own covariance.
 TEST(Models, HeldAccelerometerMatrixUnderLimitedTilt) {
   const Simulation sim = TiltLimited(4);
-  StatusOr<Calibration> two_step =
-      CalibrateTwoStep(sim.mag, sim.acc, TwoStepFor(sim));
+  StatusOr<Calibration> two_step = TwoStep(sim);
   ASSERT_TRUE(two_step.ok()) << two_step.status().message();
   ModelOptions models;
   models.acc_model = SensorModel::kBias;
@@ -110,7 +102,7 @@ TEST(Models, HeldAccelerometerMatrixUnderLimitedTilt) {
   ASSERT_TRUE(result.ok()) << result.status().message();
   EXPECT_EQ(result->uncertainty.names.size(), 16u);
   EXPECT_EQ(result->calibration.acc.K, sim.truth.acc.K);  // held
-  EXPECT_LT(NeesWithHeldAccMatrix(*result, sim), kChi2_16_999);
+  EXPECT_LT(NeesWithHeldAccMatrix(*result, sim), kChiSquare16Quantile999);
 }
 
 TEST(Models, HeldIdentityInWrongUnitsIsRefused) {
@@ -156,21 +148,19 @@ ParameterPrior AccMatrixPrior(const Calibration& mean, double sigma) {
 TEST(Models, PriorDecidesWhereTheDataIsWeak) {
   constexpr double kPriorSigma = 0.0005;
   const Simulation sim = TiltLimited(8);
-  StatusOr<Calibration> two_step =
-      CalibrateTwoStep(sim.mag, sim.acc, TwoStepFor(sim));
-  ASSERT_TRUE(two_step.ok()) << two_step.status().message();
+  Calibration two_step;
+  JointResult data_only;
+  ASSERT_NO_FATAL_FAILURE(
+      TwoStepAndJoint(sim, LossType::kNone, &two_step, &data_only));
   JointOptions joint;
   joint.loss = LossType::kNone;
-  StatusOr<JointResult> data_only =
-      CalibrateJoint(sim.mag, sim.acc, *two_step, joint);
-  ASSERT_TRUE(data_only.ok()) << data_only.status().message();
   joint.prior = AccMatrixPrior(sim.truth, kPriorSigma);
   StatusOr<JointResult> with_prior =
-      CalibrateJoint(sim.mag, sim.acc, *two_step, joint);
+      CalibrateJoint(sim.mag, sim.acc, two_step, joint);
   ASSERT_TRUE(with_prior.ok()) << with_prior.status().message();
 
   const std::vector<std::string>& names = with_prior->uncertainty.names;
-  const Eigen::VectorXd before = data_only->uncertainty.Stddev();
+  const Eigen::VectorXd before = data_only.uncertainty.Stddev();
   const Eigen::VectorXd after = with_prior->uncertainty.Stddev();
   for (size_t i = 0; i < names.size(); ++i) {
     if (names[i].rfind("acc.K", 0) != 0) continue;
@@ -179,7 +169,7 @@ TEST(Models, PriorDecidesWhereTheDataIsWeak) {
   }
   const Eigen::VectorXd error =
       ParameterError(with_prior->calibration, sim.truth, Gauge::kMagUpper);
-  EXPECT_LT(Nees(error, with_prior->uncertainty), kChi2_22_999)
+  EXPECT_LT(Nees(error, with_prior->uncertainty), kChiSquare22Quantile999)
       << error.transpose();
 }
 
@@ -191,24 +181,22 @@ TEST(Models, PriorBarelyMovesAWellDeterminedEstimate) {
   SimulationOptions options;
   options.seed = 9;
   const Simulation sim = Simulate(options);
-  StatusOr<Calibration> two_step =
-      CalibrateTwoStep(sim.mag, sim.acc, TwoStepFor(sim));
-  ASSERT_TRUE(two_step.ok()) << two_step.status().message();
+  Calibration two_step;
+  JointResult data_only;
+  ASSERT_NO_FATAL_FAILURE(
+      TwoStepAndJoint(sim, LossType::kNone, &two_step, &data_only));
   JointOptions joint;
   joint.loss = LossType::kNone;
-  StatusOr<JointResult> data_only =
-      CalibrateJoint(sim.mag, sim.acc, *two_step, joint);
-  ASSERT_TRUE(data_only.ok()) << data_only.status().message();
   Calibration off_centre = sim.truth;
   off_centre.acc.K += Eigen::Matrix3d::Constant(kPriorSigma);
   joint.prior = AccMatrixPrior(off_centre, kPriorSigma);
   StatusOr<JointResult> with_prior =
-      CalibrateJoint(sim.mag, sim.acc, *two_step, joint);
+      CalibrateJoint(sim.mag, sim.acc, two_step, joint);
   ASSERT_TRUE(with_prior.ok()) << with_prior.status().message();
   const Eigen::VectorXd shift =
-      ParameterError(with_prior->calibration, data_only->calibration,
+      ParameterError(with_prior->calibration, data_only.calibration,
                      Gauge::kMagUpper)
-          .cwiseQuotient(data_only->uncertainty.Stddev());
+          .cwiseQuotient(data_only.uncertainty.Stddev());
   EXPECT_LT(shift.cwiseAbs().maxCoeff(), kLargestShiftInSigmas)
       << shift.transpose();
 }
@@ -216,8 +204,7 @@ TEST(Models, PriorBarelyMovesAWellDeterminedEstimate) {
 TEST(Models, PriorInAnotherGaugeIsRefused) {
   SimulationOptions options;
   const Simulation sim = Simulate(options);
-  StatusOr<Calibration> two_step =
-      CalibrateTwoStep(sim.mag, sim.acc, TwoStepFor(sim));
+  StatusOr<Calibration> two_step = TwoStep(sim);
   ASSERT_TRUE(two_step.ok());
   JointOptions joint;
   joint.prior = ParameterPrior{{"mag.K10"}, Eigen::VectorXd::Zero(1),
@@ -240,8 +227,7 @@ TEST(RobustInit, RecoversTheMajorityAcrossAHardIronJump) {
   for (int i = jump_begin; i < jump_end; ++i) {
     sim.mag.col(i) += Eigen::Vector3d(0.5, -0.3, 0.4);
   }
-  StatusOr<Calibration> plain_two_step =
-      CalibrateTwoStep(sim.mag, sim.acc, TwoStepFor(sim));
+  StatusOr<Calibration> plain_two_step = TwoStep(sim);
   StatusOr<RobustTwoStep> robust = CalibrateTwoStepRobust(
       sim.mag, sim.acc, {}, TwoStepFor(sim), RobustTwoStepOptions());
   ASSERT_TRUE(robust.ok()) << robust.status().message();
@@ -282,7 +268,7 @@ TEST(RobustInit, RecoversTheMajorityAcrossAHardIronJump) {
   ASSERT_TRUE(result.ok()) << result.status().message();
   const Eigen::VectorXd error =
       ParameterError(result->calibration, sim.truth, Gauge::kMagUpper);
-  EXPECT_LT(Nees(error, result->uncertainty), kChi2_22_999)
+  EXPECT_LT(Nees(error, result->uncertainty), kChiSquare22Quantile999)
       << error.transpose();
   if (plain_two_step.ok()) {
     EXPECT_LT(error.norm(),
@@ -326,8 +312,7 @@ std::string Table(const ModelChoice& choice) {
 StatusOr<ModelChoice> ChooseBoth(const Simulation& sim,
                                  const ModelOptions& models,
                                  Calibration* two_step) {
-  StatusOr<Calibration> start =
-      CalibrateTwoStep(sim.mag, sim.acc, TwoStepFor(sim));
+  StatusOr<Calibration> start = TwoStep(sim);
   if (!start.ok()) return start.status();
   *two_step = *start;
   ModelChoiceOptions choice;
@@ -375,7 +360,7 @@ TEST(ModelChoice, LimitedTiltKeepsTheFactoryMatrix) {
   StatusOr<JointResult> result =
       CalibrateJoint(sim.mag, sim.acc, *start, JointOptions());
   ASSERT_TRUE(result.ok()) << result.status().message();
-  EXPECT_LT(NeesWithHeldAccMatrix(*result, sim), kChi2_16_999);
+  EXPECT_LT(NeesWithHeldAccMatrix(*result, sim), kChiSquare16Quantile999);
 }
 
 // Without a factory calibration at 20 degrees of tilt nothing determines the
@@ -416,8 +401,7 @@ TEST(RobustInit, KeepsThePlainFitOnCleanData) {
       sim.mag, sim.acc, {}, TwoStepFor(sim), RobustTwoStepOptions());
   ASSERT_TRUE(robust.ok()) << robust.status().message();
   EXPECT_FALSE(robust->robust) << robust->reason;
-  StatusOr<Calibration> plain =
-      CalibrateTwoStep(sim.mag, sim.acc, TwoStepFor(sim));
+  StatusOr<Calibration> plain = TwoStep(sim);
   ASSERT_TRUE(plain.ok());
   EXPECT_EQ(ParameterError(robust->calibration, *plain, Gauge::kMagUpper).norm(),
             0.0);

@@ -18,6 +18,7 @@
 
 #include "estimator/bound.h"
 #include "estimator/simulate.h"
+#include "tests/testing.h"
 
 namespace fieldcal {
 namespace {
@@ -205,11 +206,7 @@ TEST(RunMonteCarlo, JointNearTheBoundAtSeedPaperSize) {
 
 class CrlbCliTest : public ::testing::Test {
  protected:
-  void SetUp() override {
-    std::string dir = (fs::temp_directory_path() / "crlb_test.XXXXXX").string();
-    ASSERT_NE(mkdtemp(dir.data()), nullptr);
-    dir_ = dir;
-  }
+  void SetUp() override { dir_ = testing::MakeTempDir("crlb_test"); }
   void TearDown() override { fs::remove_all(dir_); }
 
   // Runs fieldcal with `args`; returns its exit code.

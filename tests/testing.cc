@@ -1,0 +1,87 @@
+#include "tests/testing.h"
+
+#include <stdlib.h>
+
+#include <random>
+
+#include <Eigen/Cholesky>
+#include <glog/logging.h>
+#include <gtest/gtest.h>
+
+#include "estimator/parameters.h"
+
+namespace fieldcal::testing {
+
+TwoStepOptions TwoStepFor(const Calibration& truth, Gauge gauge) {
+  TwoStepOptions options;
+  options.field_norm = truth.field_norm;
+  options.gravity_norm = truth.gravity_norm;
+  options.gauge = gauge;
+  return options;
+}
+
+TwoStepOptions TwoStepFor(const Simulation& sim, Gauge gauge) {
+  return TwoStepFor(sim.truth, gauge);
+}
+
+StatusOr<Calibration> TwoStep(const Simulation& sim) {
+  return CalibrateTwoStep(sim.mag, sim.acc, TwoStepFor(sim));
+}
+
+void TwoStepAndJoint(const Simulation& sim, LossType loss,
+                     Calibration* two_step, JointResult* joint) {
+  StatusOr<Calibration> initial = TwoStep(sim);
+  ASSERT_TRUE(initial.ok()) << initial.status().message();
+  JointOptions options;
+  options.loss = loss;
+  StatusOr<JointResult> result =
+      CalibrateJoint(sim.mag, sim.acc, *initial, options);
+  ASSERT_TRUE(result.ok()) << result.status().message();
+  *two_step = *initial;
+  *joint = *result;
+}
+
+Calibration Perturbed(const Calibration& calibration, double size,
+                      uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> normal;
+  CalibrationBlocks blocks = CalibrationBlocks::FromCalibration(calibration);
+  Eigen::VectorXd x = blocks.Pack();
+  for (int i = 0; i < x.size(); ++i) x[i] += size * normal(rng);
+  blocks.Unpack(x);
+  return blocks.ToCalibration(calibration);
+}
+
+double Nees(const Eigen::VectorXd& error, const Uncertainty& uncertainty) {
+  return error.dot(uncertainty.covariance.ldlt().solve(error));
+}
+
+Eigen::MatrixXd StackedJacobian(const ceres::CostFunction& cost,
+                                const std::vector<double*>& x,
+                                const std::vector<int>& sizes,
+                                Eigen::VectorXd* residuals) {
+  using RowMajor =
+      Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  const int rows = cost.num_residuals();
+  std::vector<RowMajor> jacobians;
+  std::vector<double*> pointers;
+  for (int size : sizes) jacobians.emplace_back(rows, size);
+  for (auto& j : jacobians) pointers.push_back(j.data());
+  residuals->resize(rows);
+  EXPECT_TRUE(cost.Evaluate(x.data(), residuals->data(), pointers.data()));
+  Eigen::MatrixXd J(rows, 0);
+  for (const RowMajor& j : jacobians) {
+    J.conservativeResize(Eigen::NoChange, J.cols() + j.cols());
+    J.rightCols(j.cols()) = j;
+  }
+  return J;
+}
+
+std::filesystem::path MakeTempDir(const std::string& prefix) {
+  std::string dir =
+      (std::filesystem::temp_directory_path() / (prefix + ".XXXXXX")).string();
+  CHECK_NE(mkdtemp(dir.data()), nullptr) << dir;
+  return dir;
+}
+
+}  // namespace fieldcal::testing

@@ -1,0 +1,63 @@
+// Helpers the tests share: the two-step options for a simulation, perturbed
+// starting points, NEES, chi-square quantiles, stacked Jacobians and
+// temporary directories.
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include <ceres/cost_function.h>
+#include <Eigen/Core>
+
+#include "estimator/calibration.h"
+#include "estimator/covariance.h"
+#include "estimator/joint.h"
+#include "estimator/linear.h"
+#include "estimator/simulate.h"
+#include "estimator/status.h"
+
+namespace fieldcal::testing {
+
+/// 99.9 % quantiles of chi-square (16 and 22 degrees of freedom): what a
+/// single run's NEES stays below when the covariance is right.
+constexpr double kChiSquare16Quantile999 = 39.25;
+constexpr double kChiSquare22Quantile999 = 48.27;
+
+/// The two-step options with the truth's norms, the result in `gauge`.
+TwoStepOptions TwoStepFor(const Calibration& truth,
+                          Gauge gauge = Gauge::kMagUpper);
+TwoStepOptions TwoStepFor(const Simulation& sim,
+                          Gauge gauge = Gauge::kMagUpper);
+
+/// The two-step calibration of a simulation (TwoStepFor's options).
+StatusOr<Calibration> TwoStep(const Simulation& sim);
+
+/// The two-step calibration of `sim` and the joint estimate started from it
+/// with `loss`; either failing is a fatal test failure (call it within
+/// ASSERT_NO_FATAL_FAILURE).
+void TwoStepAndJoint(const Simulation& sim, LossType loss,
+                     Calibration* two_step, JointResult* joint);
+
+/// `calibration` with every free parameter (in its own gauge and models)
+/// moved by `size` times a seeded standard normal draw.
+Calibration Perturbed(const Calibration& calibration, double size,
+                      uint64_t seed);
+
+/// e^T C^-1 e: the normalised estimation error squared.
+double Nees(const Eigen::VectorXd& error, const Uncertainty& uncertainty);
+
+/// The residuals of `cost` at x and its Jacobian over all parameter blocks
+/// side by side (`sizes`: the blocks' sizes); a failed evaluation is a test
+/// failure.
+Eigen::MatrixXd StackedJacobian(const ceres::CostFunction& cost,
+                                const std::vector<double*>& x,
+                                const std::vector<int>& sizes,
+                                Eigen::VectorXd* residuals);
+
+/// A new empty directory prefix.XXXXXX under the system's temporary one
+/// (CHECK that it could be made); the caller removes it.
+std::filesystem::path MakeTempDir(const std::string& prefix);
+
+}  // namespace fieldcal::testing
