@@ -8,6 +8,7 @@ add_library(fieldcal_estimator
   diagnosis.cc
   joint.cc
   joint_cost.cc
+  latent_information.cc
   linear.cc
   models.cc
   ml.cc
@@ -19,6 +20,7 @@ add_library(fieldcal_estimator
   robust.cc
   sample_ranges.cc
   sample_selection.cc
+  samples.cc
   selection.cc
   simulate.cc)
 add_library(fieldcal::estimator ALIAS fieldcal_estimator)

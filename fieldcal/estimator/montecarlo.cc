@@ -14,13 +14,14 @@
 #include "fieldcal/estimator/ml.h"
 #include "fieldcal/estimator/parallel.h"
 #include "fieldcal/estimator/parameters.h"
+#include "fieldcal/estimator/robust.h"
+#include "fieldcal/estimator/timing.h"
 
 namespace fieldcal {
 namespace {
 
 // Failure messages kept per method for the report.
 constexpr int kFailureExamples = 3;
-constexpr double kRadToDeg = 180.0 / M_PI;
 
 SimulationOptions SeedPaper() { return SimulationOptions(); }
 
@@ -29,11 +30,6 @@ Scenario Make(const std::string& name, const std::string& description,
   Scenario scenario{name, description, SeedPaper()};
   change(&scenario.simulation);
   return scenario;
-}
-
-double Seconds(std::chrono::steady_clock::time_point since) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - since)
-      .count();
 }
 
 bool InChain(Method method) {
@@ -315,8 +311,8 @@ MethodSummary Summarize(const std::vector<RunRecord>& runs, int method_index,
   if (!nees.empty()) {
     summary.nees_per_dof =
         std::accumulate(nees.begin(), nees.end(), 0.0) / nees.size();
-    std::nth_element(nees.begin(), nees.begin() + nees.size() / 2, nees.end());
-    summary.nees_median_per_dof = nees[nees.size() / 2];
+    summary.nees_median_per_dof = Median(Eigen::Map<const Eigen::VectorXd>(
+        nees.data(), static_cast<Eigen::Index>(nees.size())));
   }
   summary.attitude_error_deg = attitude / n;
   summary.seconds_per_run = seconds / n;

@@ -8,6 +8,7 @@
 #include <utility>
 
 #include "fieldcal/estimator/parameters.h"
+#include "fieldcal/estimator/timing.h"
 
 namespace fieldcal {
 namespace {
@@ -29,10 +30,7 @@ class StageTimer {
         wall_(std::chrono::steady_clock::now()),
         cpu_(ThreadCpuSeconds()) {}
   ~StageTimer() {
-    const double wall = std::chrono::duration<double>(
-                            std::chrono::steady_clock::now() - wall_)
-                            .count();
-    timings_->push_back({stage_, wall, ThreadCpuSeconds() - cpu_});
+    timings_->push_back({stage_, Seconds(wall_), ThreadCpuSeconds() - cpu_});
   }
 
  private:
@@ -47,8 +45,7 @@ class StageTimer {
 double MeanAngle(const Samples3& v_m, const Samples3& v_a) {
   double sum = 0.0;
   for (int i = 0; i < v_m.cols(); ++i) {
-    sum += std::acos(std::clamp(
-        v_m.col(i).normalized().dot(v_a.col(i).normalized()), -1.0, 1.0));
+    sum += AngleRad(v_m.col(i), v_a.col(i));
   }
   return sum / static_cast<double>(v_m.cols());
 }

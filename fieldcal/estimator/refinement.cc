@@ -1,7 +1,8 @@
 #include "fieldcal/estimator/refinement.h"
 
 #include <cmath>
-#include <string>
+
+#include "fieldcal/estimator/samples.h"
 
 namespace fieldcal {
 
@@ -16,14 +17,7 @@ Status RefinementOptions::Check(int num_samples) const {
   if (max_noise_iterations < 1 || max_iterations < 1 || num_threads < 1) {
     return InvalidInput("iteration counts and threads must be positive");
   }
-  for (const std::vector<bool>* used : {&mag_used, &acc_used}) {
-    if (!used->empty() && used->size() != size_t(num_samples)) {
-      return InvalidInput("a sample-use vector flags " +
-                          std::to_string(used->size()) + " samples of " +
-                          std::to_string(num_samples));
-    }
-  }
-  return Status::Ok();
+  return CheckSampleFlags(num_samples, mag_used, acc_used);
 }
 
 }  // namespace fieldcal

@@ -19,7 +19,9 @@
 #include <vector>
 
 #include "fieldcal/estimator/calibration.h"
+#include "fieldcal/estimator/diagnosis.h"
 #include "fieldcal/estimator/joint.h"
+#include "fieldcal/estimator/samples.h"
 #include "fieldcal/estimator/status.h"
 
 namespace fieldcal {
@@ -130,10 +132,6 @@ SelectedSamples SelectSamples(const Samples3& mag, const Samples3& acc,
                               const std::vector<bool>& acc_used,
                               const std::vector<StaticInterval>& intervals,
                               bool average_intervals);
-
-/// The columns of `samples` whose flag is true.
-Samples3 FlaggedColumns(const Samples3& samples,
-                        const std::vector<bool>& flags);
 
 /// ComputeResidualRms with the field norm over every column and the gravity
 /// norm and angle over the acc_used ones.
