@@ -1,5 +1,7 @@
 #include "fieldcal/io/table.h"
 
+#include <algorithm>
+
 #include <cerrno>
 #include <charconv>
 #include <cmath>
@@ -210,6 +212,14 @@ StatusOr<std::vector<int>> ResolveColumns(const Table& table,
                           "'; give columns by 0-based index");
     }
     columns.push_back(matches[0]);
+  }
+  for (size_t i = 1; i < columns.size(); ++i) {
+    if (std::find(columns.begin(), columns.begin() + i, columns[i]) !=
+        columns.begin() + i) {
+      return InvalidInput(table.path + ": " + source + " names column " +
+                          std::to_string(columns[i]) +
+                          " twice; each axis needs a column of its own");
+    }
   }
   return columns;
 }
