@@ -17,6 +17,7 @@ enum class StatusCode {
   kDegenerate,    ///< data that cannot determine the calibration
   kFitFailed,     ///< a solver that did not converge, a non-ellipsoid
   kIoError,       ///< a file that cannot be read or written
+  kCancelled,     ///< stopped on request (a cancel flag the caller set)
 };
 
 class Status {
@@ -46,6 +47,9 @@ inline Status FitFailed(std::string m) {
 }
 inline Status IoError(std::string m) {
   return Status(StatusCode::kIoError, std::move(m));
+}
+inline Status Cancelled(std::string m) {
+  return Status(StatusCode::kCancelled, std::move(m));
 }
 
 // A value or the Status that explains why there is none.

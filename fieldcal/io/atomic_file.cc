@@ -1,9 +1,11 @@
 #include "fieldcal/io/atomic_file.h"
 
+#include <fcntl.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
 #include <cerrno>
+#include <climits>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -37,24 +39,80 @@ int WriteAll(int fd, const std::string& contents) {
   return 0;
 }
 
+Status WriteError(const std::string& path, int error) {
+  return IoError(path + ": cannot write: " + std::strerror(error));
+}
+
+// Where one output goes: a regular file replaced through a temporary, or a
+// stream (standard output, a pipe, a device) written through.
+struct Target {
+  const OutputFile* file = nullptr;
+  std::string path;       ///< the file renamed onto; empty for a stream
+  std::string temp_path;  ///< its temporary, once written
+};
+
+// The target of `file`: a stream for "-", an existing pipe or character
+// device; else the regular file, at the end of its symbolic links. Other
+// existing things (a directory, a block device, a socket) are refused.
+StatusOr<Target> TargetOf(const OutputFile& file) {
+  Target target;
+  target.file = &file;
+  struct stat info;
+  if (file.path == "-") return target;
+  if (stat(file.path.c_str(), &info) != 0) {
+    target.path = file.path;  // new, or a dangling link: replaced
+    return target;
+  }
+  if (S_ISFIFO(info.st_mode) || S_ISCHR(info.st_mode)) return target;
+  if (S_ISDIR(info.st_mode)) return WriteError(file.path, EISDIR);
+  if (!S_ISREG(info.st_mode)) {
+    return IoError(file.path + ": cannot write: not a regular file, pipe or "
+                   "character device");
+  }
+  char resolved[PATH_MAX];
+  target.path = realpath(file.path.c_str(), resolved) ? resolved : file.path;
+  return target;
+}
+
 // Writes `contents` to a new temporary file next to `path`, named in
 // *temp_path; on failure removes it.
 Status WriteTemporary(const std::string& path, const std::string& contents,
                       std::string* temp_path) {
   *temp_path = path + ".tmp.XXXXXX";
   const int fd = mkstemp(temp_path->data());
-  if (fd < 0) return IoError(path + ": cannot write: " + std::strerror(errno));
+  if (fd < 0) return WriteError(path, errno);
 
   int error = WriteAll(fd, contents);
   if (error == 0 && fchmod(fd, kNewFileMode & ~CurrentUmask()) != 0) {
     error = errno;
   }
+  if (error == 0 && fsync(fd) != 0) error = errno;
   if (close(fd) != 0 && error == 0) error = errno;
   if (error != 0) {
     unlink(temp_path->c_str());
-    return IoError(path + ": cannot write: " + std::strerror(error));
+    temp_path->clear();
+    return WriteError(path, error);
   }
   return Status::Ok();
+}
+
+// Writes a stream target through.
+Status WriteStream(const OutputFile& file) {
+  if (file.path == "-") {
+    const int error = WriteAll(STDOUT_FILENO, file.contents);
+    return error == 0 ? Status::Ok() : WriteError("standard output", error);
+  }
+  const int fd = open(file.path.c_str(), O_WRONLY | O_CLOEXEC);
+  if (fd < 0) return WriteError(file.path, errno);
+  int error = WriteAll(fd, file.contents);
+  if (close(fd) != 0 && error == 0) error = errno;
+  return error == 0 ? Status::Ok() : WriteError(file.path, error);
+}
+
+void RemoveTemporaries(const std::vector<Target>& targets, size_t from) {
+  for (size_t i = from; i < targets.size(); ++i) {
+    if (!targets[i].temp_path.empty()) unlink(targets[i].temp_path.c_str());
+  }
 }
 
 }  // namespace
@@ -64,28 +122,42 @@ Status WriteFileAtomically(const std::string& path,
   return WriteFilesAtomically({{path, contents}});
 }
 
-Status WriteFilesAtomically(const std::vector<OutputFile>& files) {
-  std::vector<std::string> temp_paths;
-  Status status;
+Status WriteFilesAtomically(const std::vector<OutputFile>& files,
+                            const std::atomic<bool>* cancel) {
+  std::vector<Target> targets;
   for (const OutputFile& file : files) {
-    std::string temp_path;
-    status = WriteTemporary(file.path, file.contents, &temp_path);
-    if (!status.ok()) break;
-    temp_paths.push_back(temp_path);
+    StatusOr<Target> target = TargetOf(file);
+    if (!target.ok()) return target.status();
+    targets.push_back(*target);
   }
-  size_t renamed = 0;
-  for (; status.ok() && renamed < temp_paths.size(); ++renamed) {
-    const std::string& path = files[renamed].path;
-    if (std::rename(temp_paths[renamed].c_str(), path.c_str()) != 0) {
-      status = IoError(path + ": cannot write: " + std::strerror(errno));
-      break;
-    }
+  Status status;
+  for (Target& t : targets) {
+    if (t.path.empty()) continue;
+    status = WriteTemporary(t.path, t.file->contents, &t.temp_path);
+    if (!status.ok()) break;
+  }
+  if (status.ok() && cancel != nullptr && cancel->load()) {
+    status = Cancelled("cancelled");
+  }
+  for (size_t i = 0; status.ok() && i < targets.size(); ++i) {
+    if (targets[i].path.empty()) status = WriteStream(*targets[i].file);
   }
   if (!status.ok()) {
-    for (size_t i = 0; i < renamed; ++i) unlink(files[i].path.c_str());
-    for (size_t i = renamed; i < temp_paths.size(); ++i) {
-      unlink(temp_paths[i].c_str());
+    RemoveTemporaries(targets, 0);
+    return status;
+  }
+  for (size_t i = 0; i < targets.size(); ++i) {
+    const Target& t = targets[i];
+    if (t.path.empty() ||
+        std::rename(t.temp_path.c_str(), t.path.c_str()) == 0) {
+      continue;
     }
+    status = WriteError(t.path, errno);
+    for (size_t k = 0; k < i; ++k) {
+      if (!targets[k].path.empty()) unlink(targets[k].path.c_str());
+    }
+    RemoveTemporaries(targets, i);
+    break;
   }
   return status;
 }
