@@ -6,11 +6,12 @@
 #include <map>
 #include <set>
 #include <sstream>
-#include <thread>
 #include <utility>
 #include <vector>
 
 #include <Eigen/Eigenvalues>
+
+#include "fieldcal/estimator/parallel.h"
 
 namespace fieldcal {
 namespace {
@@ -79,10 +80,7 @@ Eigen::MatrixXd Information(ceres::Problem* problem, CalibrationBlocks* blocks,
           jacobian.transpose());
     }
   };
-  std::vector<std::thread> workers;
-  for (int t = 1; t < threads; ++t) workers.emplace_back(accumulate, t);
-  accumulate(0);
-  for (std::thread& worker : workers) worker.join();
+  ParallelFor(threads, threads, accumulate);
   Eigen::MatrixXd information = Eigen::MatrixXd::Zero(columns, columns);
   for (const Eigen::MatrixXd& p : partial) information += p;
   return information.selfadjointView<Eigen::Lower>();

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <memory>
 #include <sstream>
+#include <system_error>
 
 #include <Eigen/Cholesky>
 #include <ceres/dynamic_autodiff_cost_function.h>
@@ -149,7 +150,12 @@ class JointProblem {
     solver_options.parameter_tolerance = 1e-12;
     solver_options.logging_type = ceres::SILENT;
     ceres::Solver::Summary summary;
-    ceres::Solve(solver_options, problem_.get(), &summary);
+    try {  // Ceres starts its threads here
+      ceres::Solve(solver_options, problem_.get(), &summary);
+    } catch (const std::system_error& e) {
+      return FitFailed(std::string("the joint fit cannot start its threads (") +
+                       e.what() + "); try a smaller --num_threads");
+    }
     if (!summary.IsSolutionUsable() ||
         summary.termination_type != ceres::CONVERGENCE) {
       return FitFailed("the joint fit did not converge (" +

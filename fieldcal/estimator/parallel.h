@@ -9,6 +9,8 @@ namespace fieldcal {
 /// once; order unspecified). after(done) is called, serialised, after each.
 /// For results that do not depend on the thread count, each index writes
 /// its own slot and the slots are combined in index order afterwards.
+/// Threads the system cannot start are done without: their indices run on
+/// the others (at worst all on the caller's).
 void ParallelFor(int count, int num_threads,
                  const std::function<void(int)>& body,
                  const std::function<void(int)>& after = nullptr);
