@@ -2,6 +2,7 @@ add_executable(fieldcal
   main.cc
   commands.cc
   flags.cc
+  interrupt.cc
   calibrate.cc
   compare.cc
   diagnosis_output.cc

@@ -8,6 +8,7 @@
 
 #include "apps/commands.h"
 #include "apps/flags.h"
+#include "apps/interrupt.h"
 #include "fieldcal/io/atomic_file.h"
 #include "fieldcal/io/calibration_file.h"
 
@@ -44,7 +45,7 @@ int RunApply() {
       out << row[k] << (k + 1 < std::size(row) ? "," : "\n");
     }
   }
-  if (Status s = io::WriteFileAtomically(FLAGS_output, out.str()); !s.ok()) {
+  if (Status s = WriteOutputs({{FLAGS_output, out.str()}}); !s.ok()) {
     return Fail(s);
   }
   return 0;

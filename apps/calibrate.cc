@@ -4,6 +4,8 @@
 
 #include "apps/commands.h"
 #include "apps/flags.h"
+#include "apps/interrupt.h"
+#include "apps/memory.h"
 #include "apps/summary.h"
 #include "fieldcal/estimator/pipeline.h"
 #include "fieldcal/io/atomic_file.h"
@@ -25,6 +27,25 @@ std::string RejectedCsv(const io::Recording& recording,
   return out.str();
 }
 
+// Refuses a recording whose calibration would not fit in memory, before
+// the estimate allocates it.
+Status CheckMemory(const io::Recording& recording, Method method) {
+  const double per_sample =
+      method == Method::kMl ? kMlBytesPerSample : kJointBytesPerSample;
+  const double needed = per_sample * recording.mag.cols();
+  const double limit = MemoryLimit();
+  if (needed <= limit) return Status::Ok();
+  const auto megabytes = [](double bytes) {
+    return std::to_string(static_cast<long long>(bytes / 1e6)) + " MB";
+  };
+  return InvalidInput(
+      FLAGS_input + ": " + std::to_string(recording.mag.cols()) +
+      " samples need about " + megabytes(needed) + " for --method " +
+      MethodName(method) + ", more than the " + megabytes(limit) +
+      " this process may use (physical memory or ulimit -v); use fewer "
+      "samples" + (method == Method::kMl ? " or --method joint" : ""));
+}
+
 }  // namespace
 
 int RunCalibrate() {
@@ -33,6 +54,9 @@ int RunCalibrate() {
   if (FLAGS_input.empty()) return Fail(InvalidInput("--input is required"));
   StatusOr<io::Recording> recording = io::LoadRecording(InputOptionsFromFlags());
   if (!recording.ok()) return Fail(recording.status());
+  if (Status s = CheckMemory(*recording, options->method); !s.ok()) {
+    return Fail(s);
+  }
   StatusOr<CalibrationResult> result = Calibrate(*recording, *options);
   if (!result.ok()) return Fail(result.status());
 
@@ -45,7 +69,7 @@ int RunCalibrate() {
     outputs.push_back(
         {FLAGS_rejected_output, RejectedCsv(*recording, result->rejected)});
   }
-  if (Status s = io::WriteFilesAtomically(outputs); !s.ok()) return Fail(s);
+  if (Status s = WriteOutputs(outputs); !s.ok()) return Fail(s);
   PrintSummary(*result, *options, std::cout);
   return 0;
 }

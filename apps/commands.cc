@@ -4,6 +4,7 @@
 #include <iostream>
 
 #include "apps/flags.h"
+#include "apps/interrupt.h"
 
 namespace fieldcal::apps {
 
@@ -20,6 +21,8 @@ int Fail(const Status& status) {
       return kExitFitFailed;
     case StatusCode::kIoError:
       return kExitIoError;
+    case StatusCode::kCancelled:
+      return InterruptExitCode();
   }
   return kExitUsage;
 }

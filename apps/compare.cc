@@ -19,6 +19,7 @@
 #include "fieldcal/io/calibration_file.h"
 #include "fieldcal/io/table.h"
 #include "apps/flags.h"
+#include "apps/interrupt.h"
 #include "fieldcal/estimator/attitude.h"
 
 namespace fieldcal::apps {
@@ -268,7 +269,7 @@ int RunCompare() {
               << last[(*columns)[1]] << " " << last[(*columns)[2]] << "\n";
   }
   if (!FLAGS_output.empty()) {
-    if (Status s = io::WriteFileAtomically(FLAGS_output, out.dump(2) + "\n");
+    if (Status s = WriteOutputs({{FLAGS_output, out.dump(2) + "\n"}});
         !s.ok()) {
       return Fail(s);
     }

@@ -13,6 +13,7 @@
 
 #include "apps/commands.h"
 #include "apps/flags.h"
+#include "apps/interrupt.h"
 #include "fieldcal/io/atomic_file.h"
 #include "fieldcal/io/calibration_file.h"
 #include "fieldcal/io/table.h"
@@ -26,12 +27,16 @@ using nlohmann::json;
 // Attitude columns (R: sensor -> world) as simulate writes them.
 const char kAttitudeColumns[] = "qw,qx,qy,qz";
 
-// A noise level: the flag's value where given (> 0), else the truth
-// file's noise.<key>.
+// A noise level: the flag's value where given (which must be positive),
+// else the truth file's noise.<key>.
 StatusOr<double> ReadNoise(const json& truth, const std::string& key,
                            double flag) {
-  double level = flag;
-  if (!(level > 0)) {
+  double level = 0;
+  if (Status s = NoiseFromFlag((key + "_noise").c_str(), flag, &level);
+      !s.ok()) {
+    return s;
+  }
+  if (level == 0) {
     const json* noise = truth.contains("noise") ? &truth.at("noise") : nullptr;
     if (noise == nullptr || !noise->is_object() || !noise->contains(key) ||
         !noise->at(key).is_number()) {
@@ -126,7 +131,7 @@ int RunCrlb() {
   out["attitudes"] = recorded ? "true" : "triad";
   out["samples"] = attitudes->size();
   out["noise"] = {{"mag", *mag_noise}, {"acc", *acc_noise}};
-  if (Status s = io::WriteFileAtomically(FLAGS_output, out.dump(2) + "\n");
+  if (Status s = WriteOutputs({{FLAGS_output, out.dump(2) + "\n"}});
       !s.ok()) {
     return Fail(s);
   }

@@ -41,7 +41,8 @@ DEFINE_double(acc_noise, -1.0, "Accelerometer noise stddev per axis, raw "
 DEFINE_string(rejected_output, "", "CSV file listing the samples the robust "
               "loss treated as outliers");
 DEFINE_int32(num_threads, 0,
-             "Threads (0: all cores); the ml solve itself runs on one");
+             "Threads (0: all cores; more than 4 per core are capped at 4 "
+             "per core); the ml solve itself runs on one");
 
 // calibrate: the sensors' models, given calibrations, a prior, the start.
 DEFINE_string(mag_model, "full", "Magnetometer parameters estimated: full, "
@@ -162,21 +163,6 @@ DEFINE_int32(saturation_repeats, 5,
 namespace fieldcal::apps {
 namespace {
 
-// A noise flag: unset means estimated (0 in the options); a value given
-// must be positive.
-Status NoiseFromFlag(const char* name, double flag, double* noise) {
-  if (gflags::GetCommandLineFlagInfoOrDie(name).is_default) {
-    *noise = 0.0;
-    return Status::Ok();
-  }
-  if (!(flag > 0) || !std::isfinite(flag)) {
-    return InvalidInput(std::string("--") + name +
-                        " must be positive (leave it unset to estimate it)");
-  }
-  *noise = flag;
-  return Status::Ok();
-}
-
 Status ReadGiven(const std::string& path, bool magnetometer, SensorModel model,
                  bool choose, std::optional<SensorCalibration>* given) {
   if (path.empty()) return Status::Ok();
@@ -291,6 +277,19 @@ Status EstimationFromFlags(CalibrationOptions* o) {
 
 }  // namespace
 
+Status NoiseFromFlag(const char* name, double flag, double* noise) {
+  if (gflags::GetCommandLineFlagInfoOrDie(name).is_default) {
+    *noise = 0.0;
+    return Status::Ok();
+  }
+  if (!(flag > 0) || !std::isfinite(flag)) {
+    return InvalidInput(std::string("--") + name +
+                        " must be positive and finite (or left unset)");
+  }
+  *noise = flag;
+  return Status::Ok();
+}
+
 const std::vector<std::string>& SelectionFlagNames() {
   static const std::vector<std::string> kNames = {
       "select_static",         "static_window",     "static_threshold",
@@ -358,8 +357,8 @@ StatusOr<CalibrationOptions> CalibrationOptionsFromFlags() {
 }
 
 int ThreadCount(int flag) {
-  if (flag > 0) return flag;
-  return std::max(1u, std::thread::hardware_concurrency());
+  const int cores = std::max(1u, std::thread::hardware_concurrency());
+  return flag > 0 ? std::min(flag, kThreadsPerCore * cores) : cores;
 }
 
 }  // namespace fieldcal::apps

@@ -68,6 +68,11 @@ DECLARE_bool(average_static);
 DECLARE_int32(saturation_repeats);
 namespace fieldcal::apps {
 
+/// A noise flag (mag_noise, acc_noise): 0 when unset (calibrate: estimated;
+/// crlb: the truth's; simulate: 0.01), else its value, which must be
+/// positive and finite: InvalidInput naming the flag.
+Status NoiseFromFlag(const char* name, double flag, double* noise);
+
 /// The selection flags' names, for the subcommand table.
 const std::vector<std::string>& SelectionFlagNames();
 
@@ -89,7 +94,10 @@ StatusOr<SampleSelection> SelectFromFlags(const io::Recording& recording);
 /// flag for a bad value.
 StatusOr<CalibrationOptions> CalibrationOptionsFromFlags();
 
-/// --num_threads: 0 means all cores.
+/// The most threads per core --num_threads gives.
+constexpr int kThreadsPerCore = 4;
+
+/// --num_threads: 0 means all cores; at most kThreadsPerCore per core.
 int ThreadCount(int flag);
 
 }  // namespace fieldcal::apps

@@ -1,18 +1,25 @@
 // fieldcal: joint magnetometer and accelerometer calibration.
 // Usage: fieldcal SUBCOMMAND [--flag value ...]; fieldcal SUBCOMMAND --help.
+#include <sys/stat.h>
+
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <filesystem>
 #include <iostream>
+#include <new>
+#include <sstream>
 #include <string>
+#include <system_error>
 #include <vector>
 
 #include <gflags/gflags.h>
 #include <glog/logging.h>
 
 #include "apps/commands.h"
-#include "apps/memory.h"
 #include "apps/flags.h"
+#include "apps/interrupt.h"
+#include "apps/memory.h"
 
 namespace fieldcal::apps {
 
@@ -27,6 +34,15 @@ struct Subcommand {
 
 const std::vector<std::string> kInputFlags = {
     "input", "acc_input", "mag_columns", "acc_columns", "time_column"};
+
+// The flags naming files read and files written: no output may be one of
+// the command's inputs (or another of its outputs).
+const std::vector<std::string> kFileInputFlags = {
+    "input",           "acc_input", "calibration", "calibrations",
+    "prior",           "mag_calibration", "acc_calibration", "truth",
+    "peer_input",      "reference_attitude"};
+const std::vector<std::string> kFileOutputFlags = {
+    "output", "rejected_output", "truth_output", "markdown"};
 
 std::vector<std::string> Concat(std::vector<std::string> a,
                                 const std::vector<std::string>& b) {
@@ -89,6 +105,67 @@ const std::vector<Subcommand>& Subcommands() {
         "markdown"}},
   };
   return kSubcommands;
+}
+
+// The files given by those of `names` that are the command's flags, with
+// the flag of each (--calibrations: a comma-separated list).
+std::vector<std::pair<std::string, std::string>> GivenFiles(
+    const Subcommand& command, const std::vector<std::string>& names) {
+  std::vector<std::pair<std::string, std::string>> files;
+  for (const std::string& name : names) {
+    if (std::find(command.flags.begin(), command.flags.end(), name) ==
+        command.flags.end()) {
+      continue;
+    }
+    std::istringstream value(
+        gflags::GetCommandLineFlagInfoOrDie(name.c_str()).current_value);
+    std::string path;
+    while (std::getline(value, path, name == "calibrations" ? ',' : '\0')) {
+      if (!path.empty()) files.emplace_back(name, path);
+    }
+  }
+  return files;
+}
+
+// Whether two paths name one file: the same device and inode when both
+// exist (symbolic and hard links alike), else the same canonical path.
+bool SameFile(const std::string& a, const std::string& b) {
+  struct stat sa, sb;
+  if (stat(a.c_str(), &sa) == 0 && stat(b.c_str(), &sb) == 0) {
+    return sa.st_dev == sb.st_dev && sa.st_ino == sb.st_ino;
+  }
+  std::error_code ea, eb;
+  const auto ca = std::filesystem::weakly_canonical(a, ea);
+  const auto cb = std::filesystem::weakly_canonical(b, eb);
+  return !ea && !eb && ca == cb;
+}
+
+// Refuses, before anything is read, an output that is one of the inputs or
+// another output ("-", standard output, excepted).
+int CheckOutputsAreNotInputs(const Subcommand& command) {
+  const auto outputs = GivenFiles(command, kFileOutputFlags);
+  std::vector<std::pair<std::string, std::string>> others =
+      GivenFiles(command, kFileInputFlags);
+  for (const auto& [flag, path] : outputs) {
+    for (const auto& [other_flag, other] : others) {
+      if (path != "-" && SameFile(path, other)) {
+        return Fail(InvalidInput(
+            "--" + flag + " '" + path + "' is the --" + other_flag +
+            " file" + (other != path ? " '" + other + "'" : "") +
+            "; refusing to overwrite it"));
+      }
+    }
+    others.emplace_back(flag, path);
+  }
+  return 0;
+}
+
+// With an output on standard output ("-"), what the command prints (its
+// summary) goes to stderr.
+void SummariesOffStandardOutput(const Subcommand& command) {
+  for (const auto& file : GivenFiles(command, kFileOutputFlags)) {
+    if (file.second == "-") std::cout.rdbuf(std::cerr.rdbuf());
+  }
 }
 
 void PrintUsage() {
@@ -162,11 +239,24 @@ int main(int argc, char** argv) {
       }
     }
   }
+  if (int code = fieldcal::apps::CheckOutputsAreNotInputs(*command)) {
+    return code;
+  }
+  fieldcal::apps::SummariesOffStandardOutput(*command);
+  fieldcal::apps::InstallInterruptHandler();
   FLAGS_logtostderr = true;
   // Errors reach the user as one line through Fail(); Ceres' own warnings
   // (a non-finite evaluation, a rank-deficient step) would add noise. --v 1
   // shows the progress messages and everything else.
   if (FLAGS_v == 0) FLAGS_minloglevel = google::GLOG_FATAL;
   google::InitGoogleLogging(argv[0]);
-  return command->run();
+  // The last resort: what the estimates' containers and threads throw.
+  try {
+    return command->run();
+  } catch (const std::bad_alloc&) {
+    std::cerr << "fieldcal: out of memory (physical memory or ulimit -v)\n";
+  } catch (const std::system_error& e) {
+    std::cerr << "fieldcal: " << e.what() << "\n";
+  }
+  return fieldcal::apps::kExitIoError;
 }

@@ -1,10 +1,13 @@
-// The process's allocator policy, for the tool and its benchmarks alike.
+// The process's allocator policy, for the tool and its benchmarks alike, and
+// the memory a calibration may use.
 #pragma once
 
 #include <malloc.h>
 #include <sys/mman.h>
+#include <sys/resource.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cstdint>
 #include <cstdlib>
 
@@ -41,6 +44,25 @@ inline void SetAllocatorPolicy() {
   }
   std::free(reserved);
 #endif
+}
+
+/// Peak address space per sample of `calibrate` (the table read, the
+/// recording and the estimate), measured at 10^5 samples under ulimit -v:
+/// the ml's latent problem, and the two-step's or joint's.
+constexpr double kMlBytesPerSample = 4000;
+constexpr double kJointBytesPerSample = 2000;
+
+/// Bytes this process may use: the physical memory, or its address-space
+/// limit (ulimit -v) where that is lower.
+inline double MemoryLimit() {
+  double limit = static_cast<double>(sysconf(_SC_PHYS_PAGES)) *
+                 static_cast<double>(sysconf(_SC_PAGESIZE));
+  struct rlimit address_space;
+  if (getrlimit(RLIMIT_AS, &address_space) == 0 &&
+      address_space.rlim_cur != RLIM_INFINITY) {
+    limit = std::min(limit, static_cast<double>(address_space.rlim_cur));
+  }
+  return limit;
 }
 
 }  // namespace fieldcal::apps

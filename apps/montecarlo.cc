@@ -15,6 +15,7 @@
 
 #include "apps/commands.h"
 #include "apps/flags.h"
+#include "apps/interrupt.h"
 #include "fieldcal/io/atomic_file.h"
 
 namespace fieldcal::apps {
@@ -265,7 +266,7 @@ int RunMonteCarloCommand() {
          ResultToJson(scenario, options, *result).dump(2) + "\n"});
   }
   if (!FLAGS_markdown.empty()) outputs.push_back({FLAGS_markdown, markdown});
-  if (Status s = io::WriteFilesAtomically(outputs); !s.ok()) return Fail(s);
+  if (Status s = WriteOutputs(outputs); !s.ok()) return Fail(s);
   std::cout << markdown;
   return 0;
 }

@@ -9,6 +9,7 @@
 #include "fieldcal/io/calibration_file.h"
 #include "apps/report/page.h"
 #include "apps/flags.h"
+#include "apps/interrupt.h"
 #include "fieldcal/estimator/joint_cost.h"
 
 DECLARE_string(calibration);
@@ -136,7 +137,7 @@ int RunReport() {
       DiagnoseFit(*selection, in.calibration,
                   in.uncertainty ? &*in.uncertainty : nullptr, rejected);
   if (Status s =
-          io::WriteFileAtomically(FLAGS_output, report::RenderReport(in));
+          WriteOutputs({{FLAGS_output, report::RenderReport(in)}});
       !s.ok()) {
     return Fail(s);
   }

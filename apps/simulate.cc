@@ -1,11 +1,13 @@
 // fieldcal simulate: a synthetic recording with known truth.
 #include <cmath>
 #include <sstream>
+#include <tuple>
 
 #include <gflags/gflags.h>
 
 #include "apps/commands.h"
 #include "apps/flags.h"
+#include "apps/interrupt.h"
 #include "fieldcal/io/atomic_file.h"
 #include "fieldcal/io/calibration_file.h"
 #include "fieldcal/estimator/simulate.h"
@@ -18,8 +20,12 @@ constexpr double kDefaultNoise = 0.01;
 Status ParseSimulationOptions(SimulationOptions* o) {
   o->samples = FLAGS_samples;
   o->seed = FLAGS_seed;
-  o->mag_noise = FLAGS_mag_noise < 0 ? kDefaultNoise : FLAGS_mag_noise;
-  o->acc_noise = FLAGS_acc_noise < 0 ? kDefaultNoise : FLAGS_acc_noise;
+  for (auto [flag, value, noise] :
+       {std::tuple("mag_noise", FLAGS_mag_noise, &o->mag_noise),
+        std::tuple("acc_noise", FLAGS_acc_noise, &o->acc_noise)}) {
+    if (Status s = NoiseFromFlag(flag, value, noise); !s.ok()) return s;
+    if (*noise == 0) *noise = kDefaultNoise;
+  }
   o->field_norm = FLAGS_field_norm;
   o->gravity_norm = FLAGS_gravity_norm;
   o->angle_deg = FLAGS_angle_deg;
@@ -90,7 +96,7 @@ int RunSimulate() {
     truth["samples"] = {{"used", options.samples}, {"rejected", 0}};
     outputs.push_back({FLAGS_truth_output, truth.dump(2) + "\n"});
   }
-  if (Status s = io::WriteFilesAtomically(outputs); !s.ok()) return Fail(s);
+  if (Status s = WriteOutputs(outputs); !s.ok()) return Fail(s);
   return 0;
 }
 
