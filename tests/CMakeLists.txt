@@ -12,6 +12,14 @@ fieldcal_add_test(diagnosis_test diagnosis_test.cc)
 fieldcal_add_test(report_test report_test.cc LIBS fieldcal::io)
 fieldcal_add_test(attitude_test attitude_test.cc)
 
+# Data safety and resource limits of the tool; the shim fakes a full disk.
+add_library(enospc_shim MODULE enospc_shim.cc)
+target_link_libraries(enospc_shim PRIVATE ${CMAKE_DL_LIBS})
+fieldcal_add_test(safety_test safety_test.cc LIBS fieldcal::io)
+target_compile_definitions(safety_test PRIVATE
+  ENOSPC_SHIM="$<TARGET_FILE:enospc_shim>")
+add_dependencies(safety_test enospc_shim fieldcal)
+
 option(FIELDCAL_BUILD_FUZZERS "Build the libFuzzer targets (clang only)" OFF)
 if(FIELDCAL_BUILD_FUZZERS)
   add_subdirectory(fuzz)
