@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <charconv>
+#include <cmath>
 
 #include "fieldcal/io/table.h"
 
@@ -72,7 +73,12 @@ Eigen::Vector3d Interpolate(const Stream& stream, double t) {
   const size_t after =
       std::upper_bound(time.begin(), time.end(), t) - time.begin();
   if (after == time.size()) return stream.xyz.col(after - 1);
-  const double w = (t - time[after - 1]) / (time[after] - time[after - 1]);
+  double offset = t - time[after - 1], span = time[after] - time[after - 1];
+  if (!std::isfinite(span)) {  // two finite times that far apart: in halves
+    offset = t / 2 - time[after - 1] / 2;
+    span = time[after] / 2 - time[after - 1] / 2;
+  }
+  const double w = offset / span;
   return (1 - w) * stream.xyz.col(after - 1) + w * stream.xyz.col(after);
 }
 
