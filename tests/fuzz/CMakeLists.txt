@@ -1,6 +1,6 @@
 # libFuzzer targets for the readers of untrusted text: the delimited-table
-# parser and the calibration-file reader. Clang only: configure a separate
-# build with
+# parser, the two-file time alignment and the calibration-file reader. Clang
+# only: configure a separate build with
 #   -DCMAKE_CXX_COMPILER=clang++ -DFIELDCAL_BUILD_FUZZERS=ON
 # and build the target fieldcal_fuzzers (README, "Reliability"). Each
 # target's seed corpus is corpus/<target>/; `ctest -R _corpus` replays it.
@@ -11,11 +11,12 @@ endif()
 
 # Each target is built from the sources it exercises, all instrumented
 # (coverage, ASan, UBSan), rather than linked against fieldcal_io, which
-# would compile the whole estimator: the fuzz build compiles six files.
+# would compile the whole estimator: the fuzz build compiles nine files.
 set(table_fuzzer_sources fieldcal/io/table.cc)
 set(calibration_file_fuzzer_sources fieldcal/io/calibration_file.cc
     fieldcal/estimator/calibration.cc fieldcal/estimator/parameters.cc)
-set(FIELDCAL_FUZZERS table_fuzzer calibration_file_fuzzer)
+set(alignment_fuzzer_sources fieldcal/io/recording.cc fieldcal/io/table.cc)
+set(FIELDCAL_FUZZERS table_fuzzer alignment_fuzzer calibration_file_fuzzer)
 foreach(fuzzer ${FIELDCAL_FUZZERS})
   list(TRANSFORM ${fuzzer}_sources PREPEND ${PROJECT_SOURCE_DIR}/)
   add_executable(${fuzzer} ${fuzzer}.cc ${${fuzzer}_sources})
