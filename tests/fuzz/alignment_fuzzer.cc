@@ -36,9 +36,14 @@ void CheckRecording(const Recording& r) {
   Require(r.dropped_outside_overlap >= 0);
 }
 
-std::string TempPath(const char* name) {
-  return "/tmp/alignment_fuzzer." + std::to_string(getpid()) + "." + name;
-}
+// This process's scratch file `name`, removed at exit.
+struct TempPath {
+  explicit TempPath(const char* name)
+      : path("/tmp/alignment_fuzzer." + std::to_string(getpid()) + "." +
+             name) {}
+  ~TempPath() { unlink(path.c_str()); }
+  const std::string path;
+};
 
 }  // namespace
 }  // namespace fieldcal::io
@@ -48,8 +53,9 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const std::string contents(reinterpret_cast<const char*>(data), size);
   const size_t split = contents.find('\f');
   if (split == std::string::npos) return 0;
-  static const std::string mag_path = TempPath("mag.csv");
-  static const std::string acc_path = TempPath("acc.csv");
+  static const TempPath mag_file("mag.csv"), acc_file("acc.csv");
+  const std::string& mag_path = mag_file.path;
+  const std::string& acc_path = acc_file.path;
   std::ofstream(mag_path, std::ios::binary) << contents.substr(0, split);
   std::ofstream(acc_path, std::ios::binary) << contents.substr(split + 1);
   InputOptions options;
