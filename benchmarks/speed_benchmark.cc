@@ -1,6 +1,6 @@
 // Speed of each stage over the number of samples (Google Benchmark):
 // loading a CSV recording, the ellipsoid fit, the projection fit, the joint
-// solve (known noise, 1 and 2 threads), its covariance, the Cramer-Rao bound
+// solve (known noise; it runs on one thread), its covariance, the Cramer-Rao bound
 // and the latent ML; and the whole calibration (Calibrate(), the tool's
 // default: selection, robust start, joint with estimated noise and
 // covariance, diagnosis) on an in-memory recording. Timings are reported,
@@ -163,7 +163,7 @@ void BM_JointJacobian(benchmark::State& state) {
 void BM_JointSolve(benchmark::State& state) {
   const Simulation& sim = SimulationOf(state.range(0));
   const Calibration& initial = TwoStepOf(state.range(0));
-  const JointOptions options = KnownNoise(sim, state.range(1));
+  const JointOptions options = KnownNoise(sim, 1);  // the solve's one thread
   int iterations = 0;
   for (auto _ : state) {
     StatusOr<JointResult> result =
@@ -275,7 +275,7 @@ BENCHMARK(BM_JointJacobian)->Apply([](auto* b) {
   SampleCounts(b, kLargestCount, false);
 });
 BENCHMARK(BM_JointSolve)->Apply([](auto* b) {
-  SampleCounts(b, kLargestCount, true);
+  SampleCounts(b, kLargestCount, false);
 });
 BENCHMARK(BM_Covariance)->UseManualTime()->Apply([](auto* b) {
   SampleCounts(b, kLargestCount, true);

@@ -49,10 +49,6 @@ constexpr int kIoError = 5;
 
 // Generous, for sanitizer builds; a run this long has hung.
 constexpr auto kTimeout = std::chrono::seconds(120);
-// Thread counts may change the rounding of sums Ceres makes over threads,
-// nothing more.
-constexpr double kThreadRelativeTolerance = 1e-9;
-
 constexpr char kUnwritable[] = "/nonexistent/x";
 
 struct ProcessResult {
@@ -1270,33 +1266,6 @@ TEST_F(CliPipeline, RowOutOfTimeOrderIsDroppedAndCounted) {
       << strict.err;
 }
 
-// Walks two parsed JSON documents together: numbers within a relative
-// tolerance, everything else equal.
-void ExpectClose(const json& a, const json& b, const std::string& where) {
-  if (a.is_number() && b.is_number()) {
-    const double x = a.get<double>(), y = b.get<double>();
-    EXPECT_LE(std::abs(x - y),
-              kThreadRelativeTolerance * std::max(std::abs(x), std::abs(y)))
-        << where << ": " << x << " vs " << y;
-    return;
-  }
-  ASSERT_EQ(a.type(), b.type()) << where;
-  if (a.is_object()) {
-    ASSERT_EQ(a.size(), b.size()) << where;
-    for (auto it = a.begin(); it != a.end(); ++it) {
-      ASSERT_TRUE(b.contains(it.key())) << where << "." << it.key();
-      ExpectClose(it.value(), b.at(it.key()), where + "." + it.key());
-    }
-  } else if (a.is_array()) {
-    ASSERT_EQ(a.size(), b.size()) << where;
-    for (size_t i = 0; i < a.size(); ++i) {
-      ExpectClose(a[i], b[i], where + "[" + std::to_string(i) + "]");
-    }
-  } else {
-    EXPECT_EQ(a, b) << where;
-  }
-}
-
 // calibrate on the bundled real recording when present (else the simulated
 // one) with `threads` threads, writing `output` and `extra` flags.
 std::vector<std::string> CalibrateForDeterminism(
@@ -1367,14 +1336,9 @@ TEST_F(CliPipeline, ThreadCountChangesNoEstimate) {
     EXPECT_EQ(ReadFile(dir_ / (method + "1.json")),
               ReadFile(dir_ / (method + "2.json")))
         << "--method " << method;
-    if (method == std::string("two_step")) {
-      EXPECT_EQ(ReadFile(dir_ / "real_two_step1.json"),
-                ReadFile(dir_ / "real_two_step2.json"));
-    } else {
-      ExpectClose(json::parse(ReadFile(dir_ / ("real_" + method + "1.json"))),
-                  json::parse(ReadFile(dir_ / ("real_" + method + "2.json"))),
-                  method + " calibration");
-    }
+    EXPECT_EQ(ReadFile(dir_ / ("real_" + method + "1.json")),
+              ReadFile(dir_ / ("real_" + method + "2.json")))
+        << "--method " << method << " on the real recording";
   }
 }
 
@@ -1398,7 +1362,7 @@ TEST_F(CliPipeline, MonteCarloThreadCountChangesNoEstimate) {
     }
     return mc;
   };
-  ExpectClose(estimates("mc1.json"), estimates("mc2.json"), "montecarlo");
+  EXPECT_EQ(estimates("mc1.json"), estimates("mc2.json"));
 }
 
 }  // namespace

@@ -5,7 +5,6 @@
 #include <cmath>
 #include <memory>
 #include <sstream>
-#include <system_error>
 
 #include <Eigen/Cholesky>
 #include <ceres/dynamic_autodiff_cost_function.h>
@@ -122,18 +121,16 @@ class JointProblem {
     ceres::Solver::Options solver_options;
     solver_options.linear_solver_type = ceres::DENSE_NORMAL_CHOLESKY;
     solver_options.max_num_iterations = options_.max_iterations;
-    solver_options.num_threads = options_.num_threads;
+    // One thread: Ceres sums the cost and gradient over its threads in an
+    // order that varies, which moved the estimate's last digits with the
+    // thread count; the covariance after the solve uses the threads.
+    solver_options.num_threads = 1;
     solver_options.function_tolerance = 1e-12;
     solver_options.gradient_tolerance = 1e-14;
     solver_options.parameter_tolerance = 1e-12;
     solver_options.logging_type = ceres::SILENT;
     ceres::Solver::Summary summary;
-    try {  // Ceres starts its threads here
-      ceres::Solve(solver_options, problem_.get(), &summary);
-    } catch (const std::system_error& e) {
-      return FitFailed(std::string("the joint fit cannot start its threads (") +
-                       e.what() + "); try a smaller --num_threads");
-    }
+    ceres::Solve(solver_options, problem_.get(), &summary);
     if (!summary.IsSolutionUsable() ||
         summary.termination_type != ceres::CONVERGENCE) {
       return FitFailed("the joint fit did not converge (" +
