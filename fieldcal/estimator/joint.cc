@@ -166,6 +166,69 @@ Eigen::Matrix<double, 3, Eigen::Dynamic> UsedResiduals(
   return r;
 }
 
+// Free parameters of one sensor's blocks, for the degrees of freedom.
+int FreeParameters(const CalibrationBlocks& blocks, BlockIndex matrix,
+                   BlockIndex bias) {
+  const std::vector<int> sizes = blocks.Sizes();
+  return (blocks.constant[matrix] ? 0 : sizes[matrix]) +
+         (blocks.constant[bias] ? 0 : sizes[bias]);
+}
+
+// Solves, re-estimating the noise levels not given by variance components:
+// each sensor's sigma rescaled by the spread of its normalised norm
+// residuals, re-solving until the levels settle. The problem is left built
+// with the final weights (the covariance needs them).
+Status SolveForNoise(const Samples3& mag, const Samples3& acc,
+                     const JointOptions& options, JointProblem* joint,
+                     NoiseModel* noise, JointResult* result) {
+  const bool estimate_noise = !(options.mag_noise > 0 && options.acc_noise > 0);
+  const bool robust = options.loss != LossType::kNone;
+  const int mag_params = FreeParameters(*joint->blocks(), kMagMatrix, kMagBias);
+  const int acc_params = FreeParameters(*joint->blocks(), kAccMatrix, kAccBias);
+  for (int round = 0;; ++round) {
+    joint->Build(*noise);
+    StatusOr<int> iterations = joint->Solve();
+    if (!iterations.ok()) return iterations.status();
+    result->iterations += *iterations;
+    ++result->solves;
+    if (!estimate_noise || round + 1 >= options.max_noise_iterations) break;
+    const Eigen::Matrix<double, 3, Eigen::Dynamic> r = UsedResiduals(
+        mag, acc, joint->calibration(), *noise, joint->use());
+    NoiseModel next = *noise;
+    if (!(options.mag_noise > 0)) {
+      next.mag_sigma *= ResidualScale(r.row(kFieldNorm), robust, mag_params);
+    }
+    if (!(options.acc_noise > 0)) {
+      next.acc_sigma *= ResidualScale(r.row(kGravityNorm), robust, acc_params);
+    }
+    const double change =
+        std::max(std::abs(next.mag_sigma / noise->mag_sigma - 1.0),
+                 std::abs(next.acc_sigma / noise->acc_sigma - 1.0));
+    noise->mag_sigma = std::max(next.mag_sigma, 1e-300);
+    noise->acc_sigma = std::max(next.acc_sigma, 1e-300);
+    if (change < options.noise_tolerance) {
+      joint->Build(*noise);
+      break;
+    }
+  }
+  result->noise_estimated = estimate_noise;
+  return Status::Ok();
+}
+
+// Samples with a normalised residual beyond the loss scale (NaN, a reading
+// left out, compares false: not counted).
+std::vector<int> Rejected(const Samples3& mag, const Samples3& acc,
+                          JointProblem& joint, const NoiseModel& noise,
+                          double loss_scale) {
+  const Eigen::Matrix<double, 3, Eigen::Dynamic> r =
+      UsedResiduals(mag, acc, joint.calibration(), noise, joint.use());
+  std::vector<int> rejected;
+  for (int i = 0; i < r.cols(); ++i) {
+    if ((r.col(i).array().abs() > loss_scale).any()) rejected.push_back(i);
+  }
+  return rejected;
+}
+
 }  // namespace
 
 StatusOr<JointResult> CalibrateJoint(const Samples3& mag, const Samples3& acc,
@@ -179,43 +242,10 @@ StatusOr<JointResult> CalibrateJoint(const Samples3& mag, const Samples3& acc,
   NoiseModel noise =
       InitialNoise(mag, acc, initial, options.mag_used, options.acc_used,
                    options.mag_noise, options.acc_noise);
-  const bool estimate_noise = !(options.mag_noise > 0 && options.acc_noise > 0);
-  const bool robust = options.loss != LossType::kNone;
-  // Free parameters of each sensor, for the degrees of freedom.
-  const CalibrationBlocks& blocks = *joint.blocks();
-  const std::vector<int> sizes = blocks.Sizes();
-  const auto free_size = [&](int b) { return blocks.constant[b] ? 0 : sizes[b]; };
-  const int mag_params = free_size(kMagMatrix) + free_size(kMagBias);
-  const int acc_params = free_size(kAccMatrix) + free_size(kAccBias);
-
   JointResult result;
-  for (int round = 0;; ++round) {
-    joint.Build(noise);
-    StatusOr<int> iterations = joint.Solve();
-    if (!iterations.ok()) return iterations.status();
-    result.iterations += *iterations;
-    ++result.solves;
-    if (!estimate_noise || round + 1 >= options.max_noise_iterations) break;
-    // Variance components: rescale each sensor's sigma by the spread of its
-    // normalised norm residuals, then re-solve until the levels settle.
-    const Eigen::Matrix<double, 3, Eigen::Dynamic> r = UsedResiduals(
-        mag, acc, joint.calibration(), noise, joint.use());
-    NoiseModel next = noise;
-    if (!(options.mag_noise > 0)) {
-      next.mag_sigma *= ResidualScale(r.row(kFieldNorm), robust, mag_params);
-    }
-    if (!(options.acc_noise > 0)) {
-      next.acc_sigma *= ResidualScale(r.row(kGravityNorm), robust, acc_params);
-    }
-    const double change =
-        std::max(std::abs(next.mag_sigma / noise.mag_sigma - 1.0),
-                 std::abs(next.acc_sigma / noise.acc_sigma - 1.0));
-    noise.mag_sigma = std::max(next.mag_sigma, 1e-300);
-    noise.acc_sigma = std::max(next.acc_sigma, 1e-300);
-    if (change < options.noise_tolerance) {
-      joint.Build(noise);  // the covariance needs the final weights
-      break;
-    }
+  if (Status s = SolveForNoise(mag, acc, options, &joint, &noise, &result);
+      !s.ok()) {
+    return s;
   }
   result.solve_seconds = Seconds(start);
   joint.problem()->Evaluate(ceres::Problem::EvaluateOptions(), &result.cost,
@@ -229,21 +259,11 @@ StatusOr<JointResult> CalibrateJoint(const Samples3& mag, const Samples3& acc,
   result.calibration = joint.calibration();
   result.mag_noise = noise.mag_sigma;
   result.acc_noise = noise.acc_sigma;
-  result.noise_estimated = estimate_noise;
   if (!HasInvertibleMatrices(result.calibration)) {
     return FitFailed("the joint fit gave a singular calibration matrix");
   }
-
-  if (robust) {
-    const Eigen::Matrix<double, 3, Eigen::Dynamic> r = UsedResiduals(
-        mag, acc, result.calibration, noise, joint.use());
-    for (int i = 0; i < r.cols(); ++i) {
-      // NaN (a reading left out) compares false: not counted as rejected.
-      const bool outlier = (r.col(i).array().abs() > options.loss_scale).any();
-      if (outlier) {
-        result.rejected.push_back(i);
-      }
-    }
+  if (options.loss != LossType::kNone) {
+    result.rejected = Rejected(mag, acc, joint, noise, options.loss_scale);
   }
   if (options.compute_covariance) {
     const auto covariance_start = std::chrono::steady_clock::now();

@@ -130,6 +130,53 @@ void StoreRow(const ceres::LossFunction* loss, const int* matrix_size,
   if (jacobians[kAngle] != nullptr) jacobians[kAngle][row] = factor * angle;
 }
 
+// The dot-product residual of one sample and its derivatives over both
+// sensors' slots and the angle: through the geometry of the calibrated
+// vectors, the quadratic forms of the metrics, then the residual.
+double DotProductRow(const DotProductResidual& dot_product,
+                     const SensorStage& mag_stage, const SensorStage& acc_stage,
+                     const VectorMetricJet (&metric)[2][kMetricSize],
+                     const DotJet& angle, const double* v_m, const double* v_a,
+                     const Eigen::Matrix<double, 3, kSensorSlots>& dv_m,
+                     const Eigen::Matrix<double, 3, kSensorSlots>& dv_a,
+                     SensorGradient* d_mag, SensorGradient* d_acc,
+                     double* d_angle) {
+  GeometryJet vectors[6], geometry[DotProductGeometry::kSize];
+  for (int k = 0; k < 3; ++k) {
+    vectors[k] = GeometryJet(v_m[k], k);
+    vectors[3 + k] = GeometryJet(v_a[k], 3 + k);
+  }
+  DotProductGeometry()(vectors, vectors + 3, geometry);
+  VectorMetricJet form[2];
+  for (int s = 0; s < 2; ++s) {
+    VectorMetricJet w[3];
+    for (int k = 0; k < 3; ++k) {
+      w[k] = VectorMetricJet(geometry[1 + 3 * s + k].a, k);
+    }
+    form[s] = QuadraticForm(metric[s], w);
+  }
+  const DotJet cosine(geometry[0].a, 0), mag_form(form[0].a, 1),
+      acc_form(form[1].a, 2);
+  DotJet d;
+  dot_product(&cosine, &mag_form, &acc_form, &angle, &d);
+  // Back through the forms and the geometry.
+  double d_metric[2][kMetricSize];
+  Eigen::Matrix<double, 6, 1> d_vectors = d.v[0] * geometry[0].v;
+  for (int s = 0; s < 2; ++s) {
+    const double d_form = d.v[1 + s];
+    for (int k = 0; k < 3; ++k) {
+      d_vectors += d_form * form[s].v[k] * geometry[1 + 3 * s + k].v;
+    }
+    for (int j = 0; j < kMetricSize; ++j) {
+      d_metric[s][j] = d_form * form[s].v[3 + j];
+    }
+  }
+  *d_mag = mag_stage.Chain(dv_m, d_vectors.data(), d_metric[0]);
+  *d_acc = acc_stage.Chain(dv_a, d_vectors.data() + 3, d_metric[1]);
+  *d_angle = d.v[3];
+  return d.a;
+}
+
 }  // namespace
 
 SampleBatchCost::SampleBatchCost(const Samples3& mag, const Samples3& acc,
@@ -151,29 +198,32 @@ SampleBatchCost::SampleBatchCost(const Samples3& mag, const Samples3& acc,
                                       FreeEntries(acc_form), 3, 1};
 }
 
+bool SampleBatchCost::EvaluateResiduals(double const* const* parameters,
+                                        double* residuals) const {
+  Calibration calibration;
+  calibration.mag.K = ExpandMatrix(mag_form_, parameters[kMagMatrix]);
+  calibration.mag.b = Eigen::Vector3d(parameters[kMagBias]);
+  calibration.acc.K = ExpandMatrix(acc_form_, parameters[kAccMatrix]);
+  calibration.acc.b = Eigen::Vector3d(parameters[kAccBias]);
+  calibration.angle_rad = parameters[kAngle][0];
+  const Samples3 mag = mag_.middleCols(begin_, end_ - begin_);
+  const Samples3 acc = acc_.middleCols(begin_, end_ - begin_);
+  const Eigen::Matrix<double, 3, Eigen::Dynamic> r =
+      NormalizedResiduals(mag, acc, calibration, noise_);
+  for (int j = 0; j < r.cols(); ++j) {
+    for (int f = 0; f < 3; ++f) {
+      const bool used = Uses(static_cast<ResidualFamily>(f), begin_ + j);
+      double value = used ? r(f, j) : 0.0;
+      ApplyLoss(loss_, &value);
+      residuals[3 * j + f] = value;
+    }
+  }
+  return r.allFinite();
+}
+
 bool SampleBatchCost::Evaluate(double const* const* parameters,
                                double* residuals, double** jacobians) const {
-  if (jacobians == nullptr) {
-    Calibration calibration;
-    calibration.mag.K = ExpandMatrix(mag_form_, parameters[kMagMatrix]);
-    calibration.mag.b = Eigen::Vector3d(parameters[kMagBias]);
-    calibration.acc.K = ExpandMatrix(acc_form_, parameters[kAccMatrix]);
-    calibration.acc.b = Eigen::Vector3d(parameters[kAccBias]);
-    calibration.angle_rad = parameters[kAngle][0];
-    const Samples3 mag = mag_.middleCols(begin_, end_ - begin_);
-    const Samples3 acc = acc_.middleCols(begin_, end_ - begin_);
-    const Eigen::Matrix<double, 3, Eigen::Dynamic> r =
-        NormalizedResiduals(mag, acc, calibration, noise_);
-    for (int j = 0; j < r.cols(); ++j) {
-      for (int f = 0; f < 3; ++f) {
-        const bool used = Uses(static_cast<ResidualFamily>(f), begin_ + j);
-        double value = used ? r(f, j) : 0.0;
-        ApplyLoss(loss_, &value);
-        residuals[3 * j + f] = value;
-      }
-    }
-    return r.allFinite();
-  }
+  if (jacobians == nullptr) return EvaluateResiduals(parameters, residuals);
 
   const SensorStage mag_stage(mag_form_, parameters[kMagMatrix],
                               parameters[kMagBias]);
@@ -232,39 +282,11 @@ bool SampleBatchCost::Evaluate(double const* const* parameters,
       store(kGravityNorm, 0.0, nullptr, nullptr, 0.0);
     }
     if (Uses(kDotProduct, i)) {
-      GeometryJet vectors[6], geometry[DotProductGeometry::kSize];
-      for (int k = 0; k < 3; ++k) {
-        vectors[k] = GeometryJet(v_m[k], k);
-        vectors[3 + k] = GeometryJet(v_a[k], 3 + k);
-      }
-      DotProductGeometry()(vectors, vectors + 3, geometry);
-      VectorMetricJet form[2];
-      for (int s = 0; s < 2; ++s) {
-        VectorMetricJet w[3];
-        for (int k = 0; k < 3; ++k) {
-          w[k] = VectorMetricJet(geometry[1 + 3 * s + k].a, k);
-        }
-        form[s] = QuadraticForm(metric[s], w);
-      }
-      const DotJet cosine(geometry[0].a, 0), mag_form(form[0].a, 1),
-          acc_form(form[1].a, 2);
-      DotJet d;
-      dot_product(&cosine, &mag_form, &acc_form, &angle, &d);
-      // Back through the forms and the geometry.
-      double d_metric[2][kMetricSize];
-      Eigen::Matrix<double, 6, 1> d_vectors = d.v[0] * geometry[0].v;
-      for (int s = 0; s < 2; ++s) {
-        const double d_form = d.v[1 + s];
-        for (int k = 0; k < 3; ++k) {
-          d_vectors += d_form * form[s].v[k] * geometry[1 + 3 * s + k].v;
-        }
-        for (int j = 0; j < kMetricSize; ++j) {
-          d_metric[s][j] = d_form * form[s].v[3 + j];
-        }
-      }
-      d_mag = mag_stage.Chain(dv_m, d_vectors.data(), d_metric[0]);
-      d_acc = acc_stage.Chain(dv_a, d_vectors.data() + 3, d_metric[1]);
-      store(kDotProduct, d.a, &d_mag, &d_acc, d.v[3]);
+      double d_angle = 0.0;
+      const double r = DotProductRow(dot_product, mag_stage, acc_stage, metric,
+                                     angle, v_m, v_a, dv_m, dv_a, &d_mag,
+                                     &d_acc, &d_angle);
+      store(kDotProduct, r, &d_mag, &d_acc, d_angle);
     } else {
       store(kDotProduct, 0.0, nullptr, nullptr, 0.0);
     }

@@ -65,6 +65,10 @@ class SampleBatchCost : public ceres::CostFunction {
                 double** jacobians) const override;
 
  private:
+  /// The residuals alone (no Jacobian asked).
+  bool EvaluateResiduals(double const* const* parameters,
+                         double* residuals) const;
+
   const Samples3& mag_;
   const Samples3& acc_;
   const int begin_;

@@ -244,57 +244,16 @@ std::vector<bool> Inliers(const Eigen::VectorXd& errors) {
   return inlier;
 }
 
-}  // namespace
-
-StatusOr<RobustTwoStep> CalibrateTwoStepRobust(
-    const Samples3& mag, const Samples3& acc,
-    const std::vector<bool>& acc_used, const TwoStepOptions& options,
-    const RobustTwoStepOptions& robust) {
-  if (Status s = CheckSamples(mag, acc); !s.ok()) return s;
+// The consensus ellipsoid and its inliers: least median of squares over
+// random small sphere fits (a sphere, 4 parameters, from a few samples is
+// stable where a 9-parameter ellipsoid from ten is not, and a hard-iron
+// change moves its centre), then ellipsoid fits on the best sphere's
+// inliers, refitted twice as the inliers settle. `why` names what asked for
+// it, for the error when no sphere fits.
+StatusOr<SensorCalibration> ConsensusEllipsoid(
+    const Samples3& mag, double field_norm, const RobustTwoStepOptions& robust,
+    const std::string& why, std::vector<bool>* inlier) {
   const int n = static_cast<int>(mag.cols());
-  if (Status s = CheckSampleFlags(n, {}, acc_used); !s.ok()) return s;
-  RobustTwoStep out;
-  out.mag_inlier.assign(n, true);
-  // The projection step: on the samples with both readings usable.
-  const auto project = [&](const SensorCalibration& mag_calibration)
-      -> StatusOr<Calibration> {
-    std::vector<bool> both = out.mag_inlier;
-    for (size_t i = 0; i < acc_used.size(); ++i) both[i] = both[i] && acc_used[i];
-    const int count = std::count(both.begin(), both.end(), true);
-    if (count < kMinSamples) {
-      return InvalidInput("too few samples for the accelerometer: " +
-                          std::to_string(count) + " (at least " +
-                          std::to_string(kMinSamples) + " needed)");
-    }
-    StatusOr<Calibration> c =
-        FitProjection(FlaggedColumns(mag, both), FlaggedColumns(acc, both),
-                      mag_calibration, options);
-    if (!c.ok()) return c.status();
-    return ToGauge(*c, options.gauge);
-  };
-  StatusOr<SensorCalibration> plain = FitEllipsoid(mag, options.field_norm);
-  // Only a quadric that is not an ellipsoid is worth a consensus search.
-  if (!plain.ok() && plain.status().code() != StatusCode::kFitFailed) {
-    return plain.status();
-  }
-  const auto keep_plain = [&](const std::string& reason) -> StatusOr<RobustTwoStep> {
-    if (!plain.ok()) return plain.status();
-    out.mag_inlier.assign(n, true);
-    StatusOr<Calibration> c = project(*plain);
-    if (!c.ok()) return c.status();
-    out.calibration = *c;
-    out.reason = reason;
-    return out;
-  };
-  if (robust.mode == RobustInit::kNever) return keep_plain("plain ellipsoid fit");
-  out.reason = !plain.ok() ? "the plain fit failed: " + plain.status().message()
-               : robust.mode == RobustInit::kAlways
-                   ? "robust initialisation requested"
-                   : "a consensus of the readings fits much better than all "
-                     "of them";
-  // Least median of squares over random small sphere fits: a sphere (4
-  // parameters) from a few samples is stable where a 9-parameter ellipsoid
-  // from ten is not, and a hard-iron change moves its centre.
   std::mt19937_64 rng(robust.seed);
   std::uniform_int_distribution<int> pick(0, n - 1);
   Samples3 score_set = mag;  // scored against; bounded for speed
@@ -316,22 +275,17 @@ StatusOr<RobustTwoStep> CalibrateTwoStepRobust(
     }
   }
   if (!best) {
-    if (plain.ok()) return keep_plain("plain ellipsoid fit");
-    return FitFailed("no ellipsoid fits the magnetometer readings: " +
-                     out.reason);
+    return FitFailed("no ellipsoid fits the magnetometer readings: " + why);
   }
-  out.mag_inlier = Inliers(SphereErrors(mag, *best));
-  StatusOr<SensorCalibration> first =
-      FitEllipsoid(FlaggedColumns(mag, out.mag_inlier), options.field_norm);
-  if (!first.ok()) return first.status();
-  SensorCalibration consensus = *first;
-  // Refit on the consensus set, twice, as the inliers settle.
-  for (int round = 0; round < 2; ++round) {
-    out.mag_inlier = Inliers(FieldNormErrors(mag, consensus, options.field_norm));
-    const int count = std::count(out.mag_inlier.begin(), out.mag_inlier.end(), true);
+  *inlier = Inliers(SphereErrors(mag, *best));
+  StatusOr<SensorCalibration> consensus =
+      FitEllipsoid(FlaggedColumns(mag, *inlier), field_norm);
+  for (int round = 0; round < 2 && consensus.ok(); ++round) {
+    *inlier = Inliers(FieldNormErrors(mag, *consensus, field_norm));
+    const int count = std::count(inlier->begin(), inlier->end(), true);
     if (2 * count < n) {
       std::vector<bool> outside(n);
-      for (int i = 0; i < n; ++i) outside[i] = !out.mag_inlier[i];
+      for (int i = 0; i < n; ++i) outside[i] = !(*inlier)[i];
       return FitFailed(
           "no consistent ellipsoid: the largest set of magnetometer readings "
           "that agree is " + std::to_string(count) + " of " +
@@ -339,26 +293,80 @@ StatusOr<RobustTwoStep> CalibrateTwoStepRobust(
           "readings that disagree with it: " +
           DescribeRanges(FlaggedRanges(outside, robust.origin), 5));
     }
-    StatusOr<SensorCalibration> refit =
-        FitEllipsoid(FlaggedColumns(mag, out.mag_inlier), options.field_norm);
-    if (!refit.ok()) return refit.status();
-    consensus = *refit;
+    consensus = FitEllipsoid(FlaggedColumns(mag, *inlier), field_norm);
   }
-  out.mag_inlier = Inliers(FieldNormErrors(mag, consensus, options.field_norm));
+  if (!consensus.ok()) return consensus.status();
+  *inlier = Inliers(FieldNormErrors(mag, *consensus, field_norm));
+  return consensus;
+}
+
+}  // namespace
+
+StatusOr<RobustTwoStep> CalibrateTwoStepRobust(
+    const Samples3& mag, const Samples3& acc,
+    const std::vector<bool>& acc_used, const TwoStepOptions& options,
+    const RobustTwoStepOptions& robust) {
+  if (Status s = CheckSamples(mag, acc); !s.ok()) return s;
+  const int n = static_cast<int>(mag.cols());
+  if (Status s = CheckSampleFlags(n, {}, acc_used); !s.ok()) return s;
+  RobustTwoStep out;
+  // The projection step, on the samples with both readings usable.
+  const auto project = [&](const SensorCalibration& mag_calibration,
+                           const std::string& reason) -> StatusOr<RobustTwoStep> {
+    std::vector<bool> both = out.mag_inlier;
+    for (size_t i = 0; i < acc_used.size(); ++i) both[i] = both[i] && acc_used[i];
+    const int count = std::count(both.begin(), both.end(), true);
+    if (count < kMinSamples) {
+      return InvalidInput("too few samples for the accelerometer: " +
+                          std::to_string(count) + " (at least " +
+                          std::to_string(kMinSamples) + " needed)");
+    }
+    StatusOr<Calibration> c =
+        FitProjection(FlaggedColumns(mag, both), FlaggedColumns(acc, both),
+                      mag_calibration, options);
+    if (!c.ok()) return c.status();
+    out.calibration = ToGauge(*c, options.gauge);
+    out.reason = reason;
+    return out;
+  };
+  StatusOr<SensorCalibration> plain = FitEllipsoid(mag, options.field_norm);
+  // Only a quadric that is not an ellipsoid is worth a consensus search.
+  if (!plain.ok() && plain.status().code() != StatusCode::kFitFailed) {
+    return plain.status();
+  }
+  const auto keep_plain = [&](const std::string& reason) -> StatusOr<RobustTwoStep> {
+    if (!plain.ok()) return plain.status();
+    out.mag_inlier.assign(n, true);
+    return project(*plain, reason);
+  };
+  if (robust.mode == RobustInit::kNever) return keep_plain("plain ellipsoid fit");
+  const std::string why =
+      !plain.ok() ? "the plain fit failed: " + plain.status().message()
+      : robust.mode == RobustInit::kAlways
+          ? "robust initialisation requested"
+          : "a consensus of the readings fits much better than all of them";
+  StatusOr<SensorCalibration> consensus = ConsensusEllipsoid(
+      mag, options.field_norm, robust, why, &out.mag_inlier);
+  if (!consensus.ok()) {
+    // Under auto a consensus is only a candidate: the plain fit stands.
+    if (plain.ok() && (robust.mode == RobustInit::kAuto ||
+                       out.mag_inlier.empty())) {
+      return keep_plain("plain ellipsoid fit (no consensus: " +
+                        consensus.status().message() + ")");
+    }
+    return consensus.status();
+  }
   if (robust.mode == RobustInit::kAuto && plain.ok()) {
     const double plain_median = Median(
         FieldNormErrors(mag, *plain, options.field_norm).cwiseAbs());
     const double consensus_median = Median(
-        FieldNormErrors(mag, consensus, options.field_norm).cwiseAbs());
+        FieldNormErrors(mag, *consensus, options.field_norm).cwiseAbs());
     if (!(consensus_median < kConsensusGain * plain_median)) {
       return keep_plain("plain ellipsoid fit (no consensus fits better)");
     }
   }
-  StatusOr<Calibration> c = project(consensus);
-  if (!c.ok()) return c.status();
-  out.calibration = *c;
   out.robust = true;
-  return out;
+  return project(*consensus, why);
 }
 
 StatusOr<Calibration> CalibrateTwoStep(const Samples3& mag,

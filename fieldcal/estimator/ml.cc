@@ -421,23 +421,9 @@ Status CheckInputs(const Samples3& mag, const Samples3& acc,
   return Status::Ok();
 }
 
-}  // namespace
-
-StatusOr<MlResult> CalibrateMl(const Samples3& mag, const Samples3& acc,
-                               const Calibration& initial,
-                               const MlOptions& options) {
-  if (Status s = CheckInputs(mag, acc, initial, options); !s.ok()) return s;
-  const auto start = std::chrono::steady_clock::now();
-  const int n = static_cast<int>(mag.cols());
-  std::vector<int> of_sample(n);
-  int num_poses = n;
-  if (options.pose != nullptr) {
-    of_sample = *options.pose;
-    num_poses = 1 + *std::max_element(of_sample.begin(), of_sample.end());
-  } else {
-    std::iota(of_sample.begin(), of_sample.end(), 0);
-  }
-  const Calibration in_gauge = InForm(initial);
+// The readings the use vectors allow (all where empty); Degenerate when a
+// sensor has none.
+StatusOr<ReadingUse> AllowedReadings(int n, const MlOptions& options) {
   const ReadingUse allowed{
       options.mag_used.empty() ? std::vector<bool>(n, true) : options.mag_used,
       options.acc_used.empty() ? std::vector<bool>(n, true) : options.acc_used};
@@ -449,20 +435,77 @@ StatusOr<MlResult> CalibrateMl(const Samples3& mag, const Samples3& acc,
                         " reading is left to fit: all are left out");
     }
   }
+  return allowed;
+}
+
+// The pose of each sample and the number of poses.
+int PosesOf(int n, const MlOptions& options, std::vector<int>* of_sample) {
+  of_sample->resize(n);
+  if (options.pose == nullptr) {
+    std::iota(of_sample->begin(), of_sample->end(), 0);
+    return n;
+  }
+  *of_sample = *options.pose;
+  return 1 + *std::max_element(of_sample->begin(), of_sample->end());
+}
+
+// The covariance (with the attitudes eliminated) and the bias correction at
+// the estimate, from the readings `use` keeps.
+Status AddCovarianceAndBias(const std::vector<int>& of_sample, int num_poses,
+                            const ReadingUse& use, const NoiseModel& noise,
+                            const MlOptions& options, MlResult* result) {
+  const auto start = std::chrono::steady_clock::now();
+  StatusOr<LatentInformation> information = ComputeLatentInformation(
+      result->calibration, result->attitudes,
+      CountReadings(num_poses, of_sample, use.mag, use.acc), noise.mag_sigma,
+      noise.acc_sigma, options.num_threads);
+  if (!information.ok()) return information.status();
+  StatusOr<Uncertainty> uncertainty =
+      InvertInformation(information->reduced, result->calibration);
+  if (!uncertainty.ok()) return uncertainty.status();
+  if (options.correct_bias) {
+    CalibrationBlocks blocks =
+        CalibrationBlocks::FromCalibration(result->calibration);
+    const Eigen::VectorXd bias =
+        uncertainty->covariance * information->attitude_bias;
+    blocks.Unpack(blocks.Pack() - bias);
+    result->calibration = blocks.ToCalibration(result->calibration);
+  }
+  if (options.compute_covariance) {
+    result->uncertainty =
+        SecondOrderUncertainty(*uncertainty, result->calibration);
+    result->covariance_seconds = Seconds(start);
+  }
+  return Status::Ok();
+}
+
+}  // namespace
+
+StatusOr<MlResult> CalibrateMl(const Samples3& mag, const Samples3& acc,
+                               const Calibration& initial,
+                               const MlOptions& options) {
+  if (Status s = CheckInputs(mag, acc, initial, options); !s.ok()) return s;
+  const auto start = std::chrono::steady_clock::now();
+  const int n = static_cast<int>(mag.cols());
+  std::vector<int> of_sample;
+  const int num_poses = PosesOf(n, options, &of_sample);
+  const Calibration in_gauge = InForm(initial);
+  StatusOr<ReadingUse> allowed = AllowedReadings(n, options);
+  if (!allowed.ok()) return allowed.status();
   // Noise levels to start from: given, or StartingNoise's over the allowed
   // readings.
   NoiseModel noise =
-      InitialNoise(mag, acc, in_gauge, allowed.mag, allowed.acc,
+      InitialNoise(mag, acc, in_gauge, allowed->mag, allowed->acc,
                    options.mag_noise, options.acc_noise);
   const bool estimate_noise = !(options.mag_noise > 0 && options.acc_noise > 0);
   const bool robust = options.loss != LossType::kNone;
   const auto inliers = [&](const Calibration& calibration,
-                           const NoiseModel& levels) {
+                           const NoiseModel& levels, double scale) {
     return robust ? Inliers(mag, acc, calibration, levels,
-                            kLeaveOutScale * options.loss_scale, allowed)
-                  : allowed;
+                            scale * options.loss_scale, *allowed)
+                  : *allowed;
   };
-  ReadingUse use = inliers(in_gauge, noise);
+  ReadingUse use = inliers(in_gauge, noise, kLeaveOutScale);
   MlProblem ml(mag, acc, in_gauge, of_sample, num_poses, use, noise, options);
 
   MlResult result;
@@ -486,7 +529,7 @@ StatusOr<MlResult> CalibrateMl(const Samples3& mag, const Samples3& acc,
         std::max(std::abs(next.mag_sigma / noise.mag_sigma - 1.0),
                  std::abs(next.acc_sigma / noise.acc_sigma - 1.0));
     noise = next;
-    const ReadingUse next_use = inliers(ml.calibration(), noise);
+    const ReadingUse next_use = inliers(ml.calibration(), noise, kLeaveOutScale);
     if (change < options.noise_tolerance && next_use == use) break;
     use = next_use;
   }
@@ -496,13 +539,10 @@ StatusOr<MlResult> CalibrateMl(const Samples3& mag, const Samples3& acc,
   result.mag_noise = noise.mag_sigma;
   result.acc_noise = noise.acc_sigma;
   result.noise_estimated = estimate_noise;
-  if (robust) {
-    const ReadingUse within = Inliers(mag, acc, result.calibration, noise,
-                                      options.loss_scale, allowed);
-    for (int i = 0; i < n; ++i) {
-      if (within.mag[i] != allowed.mag[i] || within.acc[i] != allowed.acc[i]) {
-        result.rejected.push_back(i);
-      }
+  const ReadingUse within = inliers(result.calibration, noise, 1.0);
+  for (int i = 0; i < n; ++i) {
+    if (within.mag[i] != allowed->mag[i] || within.acc[i] != allowed->acc[i]) {
+      result.rejected.push_back(i);
     }
   }
   if (!HasInvertibleMatrices(result.calibration)) {
@@ -510,27 +550,10 @@ StatusOr<MlResult> CalibrateMl(const Samples3& mag, const Samples3& acc,
         "the latent-attitude fit gave a singular calibration matrix");
   }
   if (options.compute_covariance || options.correct_bias) {
-    const auto covariance_start = std::chrono::steady_clock::now();
-    StatusOr<LatentInformation> information = ComputeLatentInformation(
-        result.calibration, result.attitudes,
-        CountReadings(num_poses, of_sample, use.mag, use.acc), noise.mag_sigma,
-        noise.acc_sigma, options.num_threads);
-    if (!information.ok()) return information.status();
-    StatusOr<Uncertainty> uncertainty =
-        InvertInformation(information->reduced, result.calibration);
-    if (!uncertainty.ok()) return uncertainty.status();
-    if (options.correct_bias) {
-      CalibrationBlocks blocks =
-          CalibrationBlocks::FromCalibration(result.calibration);
-      const Eigen::VectorXd bias =
-          uncertainty->covariance * information->attitude_bias;
-      blocks.Unpack(blocks.Pack() - bias);
-      result.calibration = blocks.ToCalibration(result.calibration);
-    }
-    if (options.compute_covariance) {
-      result.uncertainty =
-          SecondOrderUncertainty(*uncertainty, result.calibration);
-      result.covariance_seconds = Seconds(covariance_start);
+    if (Status s = AddCovarianceAndBias(of_sample, num_poses, use, noise,
+                                        options, &result);
+        !s.ok()) {
+      return s;
     }
   }
   return result;
