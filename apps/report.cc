@@ -97,10 +97,11 @@ int RunReport() {
   SetNoise(fit, &in);
   int rejected = 0;
   if (in.file.contains("samples") && in.file["samples"].is_object()) {
-    rejected = in.file["samples"].value("rejected", 0);
+    rejected = in.file["samples"].value("rejected", 0) +
+               in.file["samples"].value("init_rejected", 0);
   }
   in.diagnosis =
-      DiagnoseFit(*selection, in.calibration,
+      DiagnoseFit(*selection, {}, in.calibration,
                   in.uncertainty ? &*in.uncertainty : nullptr, rejected);
   if (Status s =
           WriteOutputs({{FLAGS_output, report::RenderReport(in)}});

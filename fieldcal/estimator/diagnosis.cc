@@ -301,7 +301,8 @@ Diagnosis Diagnose(const Samples3& mag, const Samples3& acc,
                    const std::vector<bool>& acc_used,
                    const Calibration& calibration,
                    const Uncertainty* uncertainty, int num_rejected,
-                   const DiagnosisOptions& options) {
+                   const DiagnosisOptions& options,
+                   const std::vector<bool>& mag_used) {
   CHECK_EQ(mag.cols(), acc.cols());
   CHECK(acc_used.empty() || acc_used.size() == size_t(mag.cols()));
   const Samples3 v_m = calibration.mag.Apply(mag);
@@ -316,7 +317,7 @@ Diagnosis Diagnose(const Samples3& mag, const Samples3& acc,
   still_acc.conservativeResize(3, d.acc_samples);
   d.mag_coverage = ComputeCoverage(v_m, options);
   d.acc_coverage = ComputeCoverage(still_acc, options);
-  d.consistency = ComputeConsistency(v_m, v_a, {}, acc_used);
+  d.consistency = ComputeConsistency(v_m, v_a, mag_used, acc_used);
   d.outlier_fraction = d.samples > 0 ? double(num_rejected) / d.samples : 0.0;
 
   if (d.acc_samples < options.usable_acc_samples) {
@@ -373,7 +374,8 @@ Diagnosis Diagnose(const Samples3& mag, const Samples3& acc,
                      options.usable_outlier_fraction);
       level != Verdict::kGood) {
     d.AddConcern(level,
-                 Printf("the robust loss rejected %.0f %% of the samples",
+                 Printf("%.0f %% of the samples were left out as disturbed "
+                        "or rejected by the robust loss",
                         100 * d.outlier_fraction),
                  "record away from disturbances and with slower motion");
   }
@@ -381,11 +383,13 @@ Diagnosis Diagnose(const Samples3& mag, const Samples3& acc,
 }
 
 Diagnosis DiagnoseFit(const SampleSelection& selection,
+                      const std::vector<bool>& mag_used,
                       const Calibration& calibration,
                       const Uncertainty* uncertainty, int num_rejected) {
   const SelectedSamples& fit = selection.fit;
-  Diagnosis diagnosis = Diagnose(fit.mag, fit.acc, fit.acc_used, calibration,
-                                 uncertainty, num_rejected, DiagnosisOptions());
+  Diagnosis diagnosis =
+      Diagnose(fit.mag, fit.acc, fit.acc_used, calibration, uncertainty,
+               num_rejected, DiagnosisOptions(), mag_used);
   if (selection.fell_back) {
     diagnosis.AddConcern(Verdict::kUsable, selection.note,
                          "hold the board still for a second in a dozen or "

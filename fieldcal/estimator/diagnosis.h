@@ -151,17 +151,23 @@ std::vector<ParameterDetermination> RankParameters(
     const Calibration& calibration, const Uncertainty& uncertainty);
 
 /// `acc_used`: per column, whether its accelerometer residuals were used
-/// (empty: all). `uncertainty` may be null (no covariance: the parameter
-/// criterion is skipped). `num_rejected`: samples the robust loss rejected.
+/// (empty: all); `mag_used` likewise for the magnetometer's (false for a
+/// reading the fit left out as disturbed), so that the consistency is that
+/// of the readings the calibration was fitted to. `uncertainty` may be null
+/// (no covariance: the parameter criterion is skipped). `num_rejected`:
+/// samples the fit did not trust (left out or rejected by the robust loss).
 Diagnosis Diagnose(const Samples3& mag, const Samples3& acc,
                    const std::vector<bool>& acc_used,
                    const Calibration& calibration,
                    const Uncertainty* uncertainty, int num_rejected,
-                   const DiagnosisOptions& options);
+                   const DiagnosisOptions& options,
+                   const std::vector<bool>& mag_used = {});
 
-/// Diagnose() on a selection's fit columns, with a concern added when the
+/// Diagnose() on a selection's fit columns and the magnetometer readings the
+/// fit used (`mag_used`, empty: all), with a concern added when the
 /// selection fell back to every sample. `uncertainty` may be null.
 Diagnosis DiagnoseFit(const SampleSelection& selection,
+                      const std::vector<bool>& mag_used,
                       const Calibration& calibration,
                       const Uncertainty* uncertainty, int num_rejected);
 

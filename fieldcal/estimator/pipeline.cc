@@ -217,9 +217,13 @@ void Summarize(CalibrationResult* result) {
   result->after = result->refinement() == nullptr
                       ? result->before
                       : ComputeResidualRms(fit, result->calibration);
-  result->diagnosis =
-      DiagnoseFit(result->selection, result->calibration, result->uncertainty(),
-                  static_cast<int>(result->rejected.size()));
+  // Judged on the readings the fit used; those it left out or rejected
+  // count as outliers.
+  const RobustTwoStep& start = result->initialisation;
+  result->diagnosis = DiagnoseFit(
+      result->selection, start.robust ? start.mag_inlier : std::vector<bool>(),
+      result->calibration, result->uncertainty(),
+      static_cast<int>(result->rejected.size()) + result->num_init_rejected);
   result->derived =
       DeriveQuantities(result->calibration, result->uncertainty());
 }
