@@ -1,0 +1,118 @@
+// The bundled real recordings (data/nexus5), calibrated with the tool's
+// defaults through the library's one entry point, checked against what
+// physics and the phone's own data say must hold. benchmarks/RESULTS_real.md
+// lists what does not hold yet.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "fieldcal/estimator/pipeline.h"
+#include "fieldcal/io/recording.h"
+
+namespace fieldcal {
+namespace {
+
+// The local field the phone's data were recorded in (data/nexus5/README.md).
+constexpr double kFieldNorm = 47.06;
+constexpr double kGravityNorm = 9.80665;
+
+std::string Folder(const std::string& recording) {
+  return std::string(FIELDCAL_SOURCE_DIR) + "/data/nexus5/" + recording + "/";
+}
+
+// The tool's default calibration of one recording (as README command 1).
+CalibrationResult CalibrateDefault(const std::string& recording,
+                                   io::Recording* read) {
+  io::InputOptions input;
+  input.mag_path = Folder(recording) + "magnetometer.txt";
+  input.acc_path = Folder(recording) + "accelerometer.txt";
+  input.mag_columns = input.acc_columns = "1,2,3";
+  input.time_column = "0";
+  StatusOr<io::Recording> loaded = io::LoadRecording(input);
+  EXPECT_TRUE(loaded.ok()) << loaded.status().message();
+  if (!loaded.ok()) return CalibrationResult();
+  *read = std::move(*loaded);
+  CalibrationOptions options;
+  options.two_step.field_norm = kFieldNorm;
+  options.two_step.gravity_norm = kGravityNorm;
+  StatusOr<CalibrationResult> result = Calibrate(*read, options);
+  EXPECT_TRUE(result.ok()) << recording << ": " << result.status().message();
+  return result.ok() ? *result : CalibrationResult();
+}
+
+// Times at which the phone's own calibrated magnetometer stream reads a
+// field far from the local one (beyond 1.5x or below 0.5x): a disturbance
+// no calibration can explain.
+std::vector<double> DisturbedTimes(const std::string& recording) {
+  std::ifstream in(Folder(recording) + "magnetometer-calibrated.txt");
+  std::vector<double> times;
+  std::string line;
+  while (std::getline(in, line)) {
+    std::istringstream fields(line);
+    double t, x, y, z;
+    if (!(fields >> t >> x >> y >> z)) continue;
+    const double norm = std::sqrt(x * x + y * y + z * z);
+    if (norm > 1.5 * kFieldNorm || norm < 0.5 * kFieldNorm) times.push_back(t);
+  }
+  return times;
+}
+
+TEST(RealData, HandHeldCalibrationsFitTheField) {
+  for (const std::string recording :
+       {"calib_mag_Nexus5_d1", "calib_mag_Nexus5_d2"}) {
+    SCOPED_TRACE(recording);
+    io::Recording read;
+    const CalibrationResult result = CalibrateDefault(recording, &read);
+    ASSERT_TRUE(result.joint.has_value());
+    // An undisturbed hand-held recording: one field, nothing left out.
+    EXPECT_EQ(result.num_init_rejected, 0);
+    EXPECT_LE(result.diagnosis.consistency.field_norm_spread, 0.015);
+    EXPECT_NEAR(result.diagnosis.consistency.field_norm_mean, kFieldNorm,
+                0.01 * kFieldNorm);
+  }
+}
+
+// The accelerometer recordings: the phone held on its faces while the
+// magnetometer is disturbed for seconds at a time. Every reading the phone
+// itself sees far off the local field is one the robust start leaves out.
+TEST(RealData, DisturbedStretchesAreLeftOut) {
+  for (const std::string recording :
+       {"calib_acc_Nexus5_d1", "calib_acc_Nexus5_d2"}) {
+    SCOPED_TRACE(recording);
+    io::Recording read;
+    const CalibrationResult result = CalibrateDefault(recording, &read);
+    const std::vector<double> disturbed = DisturbedTimes(recording);
+    ASSERT_GT(disturbed.size(), 100u);  // the recordings are disturbed
+    ASSERT_TRUE(result.initialisation.robust);
+    const SelectedSamples& fit = result.selection.fit;
+    const std::vector<bool>& inlier = result.initialisation.mag_inlier;
+    int checked = 0;
+    for (size_t i = 0; i < fit.source.size(); ++i) {
+      const double t = read.time[fit.source[i]];
+      for (double d : disturbed) {
+        if (std::abs(t - d) < 1e-6) {
+          EXPECT_FALSE(inlier[i]) << "t " << t << " s";
+          ++checked;
+        }
+      }
+    }
+    EXPECT_EQ(checked, static_cast<int>(disturbed.size()));
+  }
+}
+
+TEST(RealData, WalkCalibratesByDefault) {
+  io::Recording read;
+  const CalibrationResult result =
+      CalibrateDefault("Thibaud_Nexus5_NoDist_AR", &read);
+  ASSERT_TRUE(result.joint.has_value());
+  EXPECT_EQ(result.num_init_rejected, 0);
+  EXPECT_LE(result.diagnosis.consistency.field_norm_spread, 0.02);
+  EXPECT_NE(result.diagnosis.verdict, Verdict::kPoor);
+}
+
+}  // namespace
+}  // namespace fieldcal
