@@ -16,6 +16,7 @@
 #include "fieldcal/estimator/parameters.h"
 #include "fieldcal/estimator/simulate.h"
 #include "fieldcal/residuals/latent_attitude.h"
+#include "tests/testing.h"
 
 namespace fieldcal {
 namespace {
@@ -28,12 +29,10 @@ constexpr double kSigma = 0.01;
 constexpr Gauge kGauges[] = {Gauge::kMagUpper, Gauge::kAccUpper,
                              Gauge::kMagSymmetric};
 
+using testing::Sim;
+
 Simulation NoiseFree(int samples, uint64_t seed) {
-  SimulationOptions options;
-  options.samples = samples;
-  options.seed = seed;
-  options.mag_noise = options.acc_noise = 0.0;
-  return Simulate(options);
+  return Simulate(Sim().Samples(samples).Seed(seed).NoiseFree());
 }
 
 // max |a - b| / max |b|.
@@ -165,10 +164,7 @@ TEST(CramerRaoBound, HalvesWhenEveryAttitudeIsRecordedTwice) {
 // n samples held at one pose carry what one sample with noise sigma/sqrt(n)
 // does: their mean is sufficient.
 TEST(CramerRaoBound, StaticPoseEqualsItsMeanSample) {
-  SimulationOptions options;
-  options.samples = 240;
-  options.static_poses = 24;
-  options.seed = 8;
+  const SimulationOptions options = Sim().Samples(240).StaticPoses(24).Seed(8);
   const Simulation sim = Simulate(options);
   std::vector<Eigen::Quaterniond> poses(options.static_poses);
   for (size_t i = 0; i < sim.pose.size(); ++i)

@@ -21,6 +21,7 @@ namespace fieldcal {
 namespace {
 
 using testing::kChiSquare22Quantile999;
+using testing::Sim;
 // Seeds per scenario: each run is judged on its own.
 constexpr int kSeeds = 3;
 constexpr uint64_t kFirstSeed = 1;
@@ -30,15 +31,9 @@ struct Scenario {
   SimulationOptions simulation;
 };
 
-SimulationOptions Options(int samples, double tilt_limit_deg, double angle_deg,
-                          int static_poses) {
-  SimulationOptions o;
-  o.samples = samples;
-  o.tilt_limit_deg = tilt_limit_deg;
-  o.angle_deg = angle_deg;
-  o.static_poses = static_poses;
-  return o;
-}
+// What each scenario changes one thing of: 300 samples at uniformly random
+// attitudes, the field 53.13 degrees from gravity.
+Sim Recording() { return Sim().Angle(53.13); }
 
 // What happened to one simulated recording.
 struct Outcome {
@@ -145,21 +140,20 @@ INSTANTIATE_TEST_SUITE_P(
     Degenerate, DegenerateTest,
     ::testing::Values(
         // Rotation about the vertical only: the readings lie on a circle.
-        Scenario{"PlanarAboutVertical", Options(300, 0.0, 53.13, 0)},
-        Scenario{"TiltUnderOneDegree", Options(300, 1.0, 53.13, 0)},
-        Scenario{"TiltUnderFiveDegrees", Options(300, 5.0, 53.13, 0)},
-        Scenario{"ThreeStaticPoses", Options(300, 180.0, 53.13, 3)},
-        Scenario{"SixStaticPoses", Options(300, 180.0, 53.13, 6)}),
+        Scenario{"PlanarAboutVertical", Recording().TiltLimit(0.0)},
+        Scenario{"TiltUnderOneDegree", Recording().TiltLimit(1.0)},
+        Scenario{"TiltUnderFiveDegrees", Recording().TiltLimit(5.0)},
+        Scenario{"ThreeStaticPoses", Recording().StaticPoses(3)},
+        Scenario{"SixStaticPoses", Recording().StaticPoses(6)}),
     ScenarioName);
 
 // Weak but determined: calibrated (or refused) honestly today.
 INSTANTIATE_TEST_SUITE_P(
     Weak, DegenerateTest,
     ::testing::Values(
-        Scenario{"FieldWithinFiveDegreesOfGravity",
-                 Options(300, 180.0, 5.0, 0)},
-        Scenario{"EightStaticPoses", Options(300, 180.0, 53.13, 8)},
-        Scenario{"TwelveStaticPoses", Options(300, 180.0, 53.13, 12)}),
+        Scenario{"FieldWithinFiveDegreesOfGravity", Recording().Angle(5.0)},
+        Scenario{"EightStaticPoses", Recording().StaticPoses(8)},
+        Scenario{"TwelveStaticPoses", Recording().StaticPoses(12)}),
     ScenarioName);
 
 // KNOWN BUGS (reported to the lead): the joint estimator returns a
@@ -178,16 +172,15 @@ INSTANTIATE_TEST_SUITE_P(
 INSTANTIATE_TEST_SUITE_P(
     DISABLED_ConfidentlyWrong, DegenerateTest,
     ::testing::Values(
-        Scenario{"FieldAlongGravity", Options(300, 180.0, 0.0, 0)},
-        Scenario{"FieldAgainstGravity", Options(300, 180.0, 180.0, 0)},
-        Scenario{"FieldWithinOneDegreeOfGravity", Options(300, 180.0, 1.0, 0)},
-        Scenario{"FieldWithinThreeDegreesOfGravity",
-                 Options(300, 180.0, 3.0, 0)},
+        Scenario{"FieldAlongGravity", Recording().Angle(0.0)},
+        Scenario{"FieldAgainstGravity", Recording().Angle(180.0)},
+        Scenario{"FieldWithinOneDegreeOfGravity", Recording().Angle(1.0)},
+        Scenario{"FieldWithinThreeDegreesOfGravity", Recording().Angle(3.0)},
         Scenario{"FieldWithinTwoDegreesAgainstGravity",
-                 Options(300, 180.0, 178.0, 0)},
-        Scenario{"TiltUnderTenDegrees", Options(300, 10.0, 53.13, 0)},
-        Scenario{"TiltUnderTwentyDegrees", Options(300, 20.0, 53.13, 0)},
-        Scenario{"TiltUnderThirtyDegrees", Options(300, 30.0, 53.13, 0)}),
+                 Recording().Angle(178.0)},
+        Scenario{"TiltUnderTenDegrees", Recording().TiltLimit(10.0)},
+        Scenario{"TiltUnderTwentyDegrees", Recording().TiltLimit(20.0)},
+        Scenario{"TiltUnderThirtyDegrees", Recording().TiltLimit(30.0)}),
     ScenarioName);
 
 }  // namespace

@@ -28,26 +28,33 @@ const Gauge kGauges[] = {Gauge::kMagUpper, Gauge::kAccUpper,
 using testing::kChiSquare22Quantile999;
 using testing::Nees;
 using testing::Perturbed;
+using testing::Sim;
 using testing::StackedJacobian;
 using testing::TwoStepAndJoint;
+
+// The readings' noise the batch-cost tests normalise by.
+const NoiseModel kBatchNoise{0.01, 0.02, 1.0, 1.0};
+
+// The blocks of `calibration` moved by Perturbed(calibration, size, seed).
+CalibrationBlocks PerturbedBlocks(const Calibration& calibration, double size,
+                                  uint64_t seed) {
+  return CalibrationBlocks::FromCalibration(Perturbed(calibration, size, seed));
+}
 
 // Central differences with an absolute step: ceres::GradientChecker's step
 // is relative to |x|, too small for the near-zero off-diagonal entries.
 TEST(SampleBatchCost, JacobianMatchesCentralDifferences) {
   constexpr double kStep = 1e-6;
-  SimulationOptions options;
-  options.samples = 20;
-  const Simulation sim = Simulate(options);
-  const NoiseModel noise{0.01, 0.02, 1.0, 1.0};
+  const Simulation sim = Simulate(Sim().Samples(20));
   ceres::CauchyLoss cauchy(1.0);
   for (Gauge gauge : kGauges) {
     for (const ceres::LossFunction* loss :
          {static_cast<const ceres::LossFunction*>(nullptr),
           static_cast<const ceres::LossFunction*>(&cauchy)}) {
-      const Calibration point = Perturbed(ToGauge(sim.truth, gauge), 0.01, 5);
-      CalibrationBlocks blocks = CalibrationBlocks::FromCalibration(point);
+      CalibrationBlocks blocks =
+          PerturbedBlocks(ToGauge(sim.truth, gauge), 0.01, 5);
       const SampleBatchCost cost(sim.mag, sim.acc, 3, 17, blocks.mag_form,
-                                 blocks.acc_form, noise, loss, nullptr);
+                                 blocks.acc_form, kBatchNoise, loss, nullptr);
       const std::vector<int> sizes = blocks.Sizes();
       std::vector<double*> x = blocks.Pointers();
       Eigen::VectorXd r, plus(cost.num_residuals()),
@@ -78,20 +85,16 @@ TEST(SampleBatchCost, JacobianMatchesCentralDifferences) {
 // parameters).
 TEST(CompressedCost, KeepsCostGradientAndNormalEquations) {
   constexpr double kTolerance = 1e-10;
-  SimulationOptions options;
-  options.samples = 40;
-  const Simulation sim = Simulate(options);
-  const NoiseModel noise{0.01, 0.02, 1.0, 1.0};
+  const Simulation sim = Simulate(Sim().Samples(40));
   ceres::CauchyLoss cauchy(1.0);
-  const Calibration point = Perturbed(sim.truth, 0.01, 7);
-  CalibrationBlocks blocks = CalibrationBlocks::FromCalibration(point);
+  CalibrationBlocks blocks = PerturbedBlocks(sim.truth, 0.01, 7);
   const std::vector<double*> x = blocks.Pointers();
   const std::vector<int> sizes = blocks.Sizes();
   for (const int end : {40, 5}) {
     const auto make = [&] {
       return std::make_unique<SampleBatchCost>(sim.mag, sim.acc, 0, end,
                                                blocks.mag_form, blocks.acc_form,
-                                               noise, &cauchy, nullptr);
+                                               kBatchNoise, &cauchy, nullptr);
     };
     const std::unique_ptr<SampleBatchCost> batch = make();
     const CompressedCost compressed(make());
@@ -118,12 +121,8 @@ TEST(CompressedCost, KeepsCostGradientAndNormalEquations) {
 // At the truth, each normalised residual has unit variance: the Sampson
 // normalisation is the residual's own first-order standard deviation.
 TEST(SampleBatchCost, NormalisedResidualsHaveUnitVariance) {
-  SimulationOptions options;
-  options.samples = 20000;
-  options.mag_noise = 0.003;
-  options.acc_noise = 0.006;
-  const Simulation sim = Simulate(options);
-  const NoiseModel noise{options.mag_noise, options.acc_noise, 1.0, 1.0};
+  const Simulation sim = Simulate(Sim().Samples(20000).Noise(0.003, 0.006));
+  const NoiseModel noise{sim.mag_noise, sim.acc_noise, 1.0, 1.0};
   const Eigen::Matrix<double, 3, Eigen::Dynamic> r =
       NormalizedResiduals(sim.mag, sim.acc, sim.truth, noise);
   for (int family = 0; family < 3; ++family) {
@@ -136,14 +135,12 @@ TEST(SampleBatchCost, NormalisedResidualsHaveUnitVariance) {
 // The covariance from the 22 x 22 information equals ceres::Covariance's.
 TEST(Covariance, MatchesCeresCovariance) {
   constexpr double kRelativeTolerance = 1e-8;
-  SimulationOptions options;
-  options.samples = 400;
-  const Simulation sim = Simulate(options);
+  const Simulation sim = Simulate(Sim().Samples(400));
   const NoiseModel noise{0.01, 0.01, 1.0, 1.0};
   ceres::HuberLoss huber(3.0);
   CalibrationBlocks blocks = CalibrationBlocks::FromCalibration(sim.truth);
   ceres::Problem problem;
-  for (int begin = 0; begin < options.samples; begin += 100) {
+  for (int begin = 0; begin < sim.mag.cols(); begin += 100) {
     problem.AddResidualBlock(
         new SampleBatchCost(sim.mag, sim.acc, begin, begin + 100,
                             blocks.mag_form, blocks.acc_form, noise, &huber,
@@ -179,10 +176,7 @@ TEST(Covariance, MatchesCeresCovariance) {
 TEST(Covariance, SecondOrderHoldsTheCurvedErrorOfTheMatrices) {
   constexpr int kSamples = 20000;
   constexpr double kWeak = 0.08, kTight = 1e-3, kOther = 1e-4;
-  SimulationOptions options;
-  options.random_truth = true;
-  options.seed = 5;
-  const Calibration truth = Simulate(options).truth;
+  const Calibration truth = Simulate(Sim().RandomTruth().Seed(5)).truth;
   const CalibrationBlocks blocks = CalibrationBlocks::FromCalibration(truth);
   const auto inverted = [](Calibration c) {
     c.mag.K = c.mag.K.inverse();
@@ -240,12 +234,24 @@ TEST(Covariance, SecondOrderHoldsTheCurvedErrorOfTheMatrices) {
   EXPECT_NEAR(nees_curved, 1.0, 0.1);
 }
 
+// The two-step and joint (with `loss`) estimates of a simulation and their
+// errors against its truth in the mag_upper gauge.
+struct Estimates {
+  JointResult joint;
+  Eigen::VectorXd joint_error, two_step_error;
+};
+
+// Either estimate failing is a fatal test failure.
+void Estimate(const Simulation& sim, LossType loss, Estimates* out) {
+  Calibration two_step;
+  ASSERT_NO_FATAL_FAILURE(TwoStepAndJoint(sim, loss, &two_step, &out->joint));
+  out->joint_error =
+      ParameterError(out->joint.calibration, sim.truth, Gauge::kMagUpper);
+  out->two_step_error = ParameterError(two_step, sim.truth, Gauge::kMagUpper);
+}
+
 TEST(Joint, NoiseFreeRoundTripInEveryGauge) {
-  SimulationOptions options;
-  options.mag_noise = options.acc_noise = 0.0;
-  options.random_truth = true;
-  options.seed = 11;
-  const Simulation sim = Simulate(options);
+  const Simulation sim = Simulate(Sim().NoiseFree().RandomTruth().Seed(11));
   for (Gauge gauge : kGauges) {
     JointOptions joint;
     joint.loss = LossType::kNone;
@@ -269,19 +275,12 @@ TEST(Joint, ErrorsAgreeWithReportedCovariance) {
   constexpr int kRuns = 40;
   double nees = 0.0, joint_squared = 0.0, two_step_squared = 0.0;
   for (int run = 0; run < kRuns; ++run) {
-    SimulationOptions options;
-    options.seed = 100 + run;
-    const Simulation sim = Simulate(options);
-    Calibration two_step;
-    JointResult result;
-    ASSERT_NO_FATAL_FAILURE(
-        TwoStepAndJoint(sim, LossType::kNone, &two_step, &result));
-    const Eigen::VectorXd error =
-        ParameterError(result.calibration, sim.truth, Gauge::kMagUpper);
-    nees += Nees(error, result.uncertainty) / error.size();
-    joint_squared += error.squaredNorm();
-    two_step_squared +=
-        ParameterError(two_step, sim.truth, Gauge::kMagUpper).squaredNorm();
+    const Simulation sim = Simulate(Sim().Seed(100 + run));
+    Estimates e;
+    ASSERT_NO_FATAL_FAILURE(Estimate(sim, LossType::kNone, &e));
+    nees += Nees(e.joint_error, e.joint.uncertainty) / e.joint_error.size();
+    joint_squared += e.joint_error.squaredNorm();
+    two_step_squared += e.two_step_error.squaredNorm();
   }
   nees /= kRuns;
   // The mean of 40 x 22 chi-square degrees of freedom has a standard
@@ -292,35 +291,22 @@ TEST(Joint, ErrorsAgreeWithReportedCovariance) {
 }
 
 TEST(Joint, CauchyLossResistsDisturbancesAndMotion) {
-  SimulationOptions options;
-  options.seed = 21;
-  options.samples = 500;
-  options.disturbance_fraction = 0.10;
-  options.motion_fraction = 0.05;
-  const Simulation sim = Simulate(options);
-  Calibration two_step;
-  JointResult result;
-  ASSERT_NO_FATAL_FAILURE(
-      TwoStepAndJoint(sim, LossType::kCauchy, &two_step, &result));
-  const Eigen::VectorXd error =
-      ParameterError(result.calibration, sim.truth, Gauge::kMagUpper);
-  EXPECT_LT(Nees(error, result.uncertainty), kChiSquare22Quantile999)
-      << error.transpose();
+  const Simulation sim =
+      Simulate(Sim().Seed(21).Samples(500).Outliers(0.10, 0.05));
+  Estimates e;
+  ASSERT_NO_FATAL_FAILURE(Estimate(sim, LossType::kCauchy, &e));
+  EXPECT_LT(Nees(e.joint_error, e.joint.uncertainty), kChiSquare22Quantile999)
+      << e.joint_error.transpose();
   // Most rejected samples are the disturbed ones.
   int true_outliers = 0;
-  for (int i : result.rejected) true_outliers += sim.outlier[i];
-  EXPECT_GT(true_outliers, 0.8 * result.rejected.size());
-  const Eigen::VectorXd two_step_error =
-      ParameterError(two_step, sim.truth, Gauge::kMagUpper);
-  EXPECT_LT(error.norm(), two_step_error.norm());
+  for (int i : e.joint.rejected) true_outliers += sim.outlier[i];
+  EXPECT_GT(true_outliers, 0.8 * e.joint.rejected.size());
+  EXPECT_LT(e.joint_error.norm(), e.two_step_error.norm());
 }
 
 TEST(Joint, UndeterminedParametersAreNamed) {
   // Six static poses: 18 constraints for 22 parameters.
-  SimulationOptions options;
-  options.static_poses = 6;
-  options.mag_noise = options.acc_noise = 0.0;
-  const Simulation sim = Simulate(options);
+  const Simulation sim = Simulate(Sim().StaticPoses(6).NoiseFree());
   JointOptions joint;
   joint.loss = LossType::kNone;
   joint.mag_noise = joint.acc_noise = 0.01;

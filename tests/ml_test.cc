@@ -22,6 +22,7 @@ namespace {
 constexpr double kNoiseFreeTolerance = 1e-9;
 using testing::kChiSquare22Quantile999;
 using testing::Nees;
+using testing::Sim;
 using testing::TwoStep;
 constexpr int kFree = 22;
 
@@ -29,6 +30,15 @@ constexpr int kFree = 22;
 Calibration Perturbed(const Calibration& truth, Gauge gauge, double size,
                       uint64_t seed) {
   return testing::Perturbed(ToGauge(truth, gauge), size, seed);
+}
+
+// The ML estimate with `ml` started from the two-step calibration of `sim`;
+// a failed two-step is returned as it is.
+StatusOr<MlResult> MlFromTwoStep(const Simulation& sim,
+                                 const MlOptions& ml = MlOptions()) {
+  StatusOr<Calibration> initial = TwoStep(sim);
+  if (!initial.ok()) return initial.status();
+  return CalibrateMl(sim.mag, sim.acc, *initial, ml);
 }
 
 // e^T C^-1 e of an estimate's error against its own covariance.
@@ -42,11 +52,7 @@ class NoiseFreeRoundTrip : public ::testing::TestWithParam<Gauge> {};
 
 TEST_P(NoiseFreeRoundTrip, RecoversTruth) {
   const Gauge gauge = GetParam();
-  SimulationOptions options;
-  options.mag_noise = options.acc_noise = 0.0;
-  options.random_truth = true;
-  options.seed = 21;
-  const Simulation sim = Simulate(options);
+  const Simulation sim = Simulate(Sim().NoiseFree().RandomTruth().Seed(21));
   MlOptions ml;
   ml.mag_noise = ml.acc_noise = 0.01;
   ml.correct_bias = false;  // it would remove the bias of noise 0.01
@@ -73,10 +79,7 @@ class RestrictedModelRoundTrip : public ::testing::TestWithParam<SensorModel> {
 };
 
 TEST_P(RestrictedModelRoundTrip, RecoversTruth) {
-  SimulationOptions options;
-  options.mag_noise = options.acc_noise = 0.0;
-  options.seed = 27;
-  Simulation sim = Simulate(options);
+  Simulation sim = Simulate(Sim().NoiseFree().Seed(27));
   Calibration& truth = sim.truth;
   truth.mag_model = GetParam();
   truth.gauge = Gauge::kMagFrame;
@@ -120,10 +123,7 @@ INSTANTIATE_TEST_SUITE_P(Models, RestrictedModelRoundTrip,
                                            SensorModel::kBias));
 
 TEST(CalibrateMl, NoiseFreeWithEstimatedNoise) {
-  SimulationOptions options;
-  options.mag_noise = options.acc_noise = 0.0;
-  options.seed = 22;
-  const Simulation sim = Simulate(options);
+  const Simulation sim = Simulate(Sim().NoiseFree().Seed(22));
   StatusOr<MlResult> result =
       CalibrateMl(sim.mag, sim.acc,
                   Perturbed(sim.truth, Gauge::kMagUpper, 1e-2, 2), MlOptions());
@@ -137,10 +137,7 @@ TEST(CalibrateMl, NoiseFreeWithEstimatedNoise) {
 }
 
 TEST(CalibrateMl, StaticPosesNoiseFree) {
-  SimulationOptions options;
-  options.mag_noise = options.acc_noise = 0.0;
-  options.static_poses = 20;
-  options.seed = 23;
+  const SimulationOptions options = Sim().NoiseFree().StaticPoses(20).Seed(23);
   const Simulation sim = Simulate(options);
   MlOptions ml;
   ml.mag_noise = ml.acc_noise = 0.01;
@@ -162,16 +159,11 @@ TEST(CalibrateMl, StaticPosesNoiseFree) {
 TEST(CalibrateMl, StaticPosesNoisy) {
   constexpr double kNoiseTolerance = 0.1;       // relative; ~3 sigma at N = 600
   constexpr double kCovarianceTolerance = 0.1;  // estimate vs truth, relative
-  SimulationOptions options;
-  options.samples = 600;
-  options.static_poses = 30;
-  options.seed = 24;
+  const SimulationOptions options = Sim().Samples(600).StaticPoses(30).Seed(24);
   const Simulation sim = Simulate(options);
-  StatusOr<Calibration> initial = TwoStep(sim);
-  ASSERT_TRUE(initial.ok()) << initial.status().message();
   MlOptions ml;
   ml.pose = &sim.pose;
-  StatusOr<MlResult> result = CalibrateMl(sim.mag, sim.acc, *initial, ml);
+  StatusOr<MlResult> result = MlFromTwoStep(sim, ml);
   ASSERT_TRUE(result.ok()) << result.status().message();
   EXPECT_NEAR(result->mag_noise / sim.mag_noise, 1.0, kNoiseTolerance);
   EXPECT_NEAR(result->acc_noise / sim.acc_noise, 1.0, kNoiseTolerance);
@@ -196,12 +188,8 @@ TEST(CalibrateMl, StaticPosesNoisy) {
 // would be 15-20 % off.
 TEST(CalibrateMl, EstimatesUnequalNoiseLevels) {
   constexpr double kNoiseTolerance = 0.06;  // relative; ~3 sigma at N = 1000
-  SimulationOptions options;
-  options.samples = 1000;
-  options.mag_noise = 0.02;
-  options.acc_noise = 0.005;
-  options.seed = 25;
-  const Simulation sim = Simulate(options);
+  const Simulation sim =
+      Simulate(Sim().Samples(1000).Noise(0.02, 0.005).Seed(25));
   StatusOr<MlResult> result =
       CalibrateMl(sim.mag, sim.acc,
                   Perturbed(sim.truth, Gauge::kMagUpper, 1e-3, 4), MlOptions());
@@ -220,17 +208,12 @@ class RejectsDisturbedSamples : public ::testing::TestWithParam<LossType> {};
 TEST_P(RejectsDisturbedSamples, WithinItsCovariance) {
   constexpr double kMinRecall = 0.9;        // outliers found
   constexpr double kMaxFalseAlarms = 0.03;  // clean samples rejected
-  SimulationOptions options;
-  options.samples = 500;
-  options.disturbance_fraction = 0.05;
-  options.motion_fraction = 0.05;
-  options.seed = 26;
+  const SimulationOptions options =
+      Sim().Samples(500).Outliers(0.05, 0.05).Seed(26);
   const Simulation sim = Simulate(options);
-  StatusOr<Calibration> initial = TwoStep(sim);
-  ASSERT_TRUE(initial.ok()) << initial.status().message();
   MlOptions ml;
   ml.loss = GetParam();
-  StatusOr<MlResult> result = CalibrateMl(sim.mag, sim.acc, *initial, ml);
+  StatusOr<MlResult> result = MlFromTwoStep(sim, ml);
   ASSERT_TRUE(result.ok()) << result.status().message();
   int outliers = 0, found = 0, false_alarms = 0;
   std::vector<bool> rejected(sim.outlier.size(), false);
@@ -255,9 +238,7 @@ INSTANTIATE_TEST_SUITE_P(Losses, RejectsDisturbedSamples,
 TEST(CalibrateMl, LeftOutReadingsDoNotEnter) {
   // A thousandth of the bound's stddev at N = 300 (about 1e-3).
   constexpr double kSolverTolerance = 1e-6;
-  SimulationOptions options;
-  options.seed = 28;
-  const Simulation sim = Simulate(options);
+  const Simulation sim = Simulate(Sim().Seed(28));
   MlOptions ml;
   ml.loss = LossType::kNone;
   ml.mag_noise = sim.mag_noise;
@@ -305,13 +286,8 @@ TEST(CalibrateMl, MonteCarloAtTheBound) {
   Eigen::ArrayXd bound_variance = Eigen::ArrayXd::Zero(kFree);
   double nees = 0.0;
   for (int run = 0; run < kRuns; ++run) {
-    SimulationOptions options;
-    options.seed = 1000 + run;
-    const Simulation sim = Simulate(options);
-    StatusOr<Calibration> initial = TwoStep(sim);
-    ASSERT_TRUE(initial.ok()) << initial.status().message();
-    StatusOr<MlResult> result =
-        CalibrateMl(sim.mag, sim.acc, *initial, MlOptions());
+    const Simulation sim = Simulate(Sim().Seed(1000 + run));
+    StatusOr<MlResult> result = MlFromTwoStep(sim);
     ASSERT_TRUE(result.ok())
         << "run " << run << ": " << result.status().message();
     StatusOr<Uncertainty> bound =
@@ -348,10 +324,7 @@ TEST(CalibrateMl, BiasCorrectionAtHighNoise) {
   Eigen::ArrayXd corrected = Eigen::ArrayXd::Zero(kFree);
   Eigen::ArrayXd uncorrected = Eigen::ArrayXd::Zero(kFree);
   for (int run = 0; run < kRuns; ++run) {
-    SimulationOptions options;
-    options.mag_noise = options.acc_noise = 0.1;
-    options.seed = 2000 + run;
-    const Simulation sim = Simulate(options);
+    const Simulation sim = Simulate(Sim().Noise(0.1, 0.1).Seed(2000 + run));
     StatusOr<Calibration> initial = TwoStep(sim);
     ASSERT_TRUE(initial.ok()) << initial.status().message();
     for (const bool correct : {true, false}) {

@@ -20,6 +20,7 @@ namespace {
 using testing::kChiSquare16Quantile999;
 using testing::kChiSquare22Quantile999;
 using testing::Nees;
+using testing::Sim;
 using testing::TwoStep;
 using testing::TwoStepAndJoint;
 using testing::TwoStepFor;
@@ -34,11 +35,7 @@ Calibration TruthWithAccModel(const Simulation& sim, SensorModel acc_model) {
 
 // Tilt within 20 degrees: the accelerometer sees gravity only near +z.
 Simulation TiltLimited(uint64_t seed) {
-  SimulationOptions options;
-  options.seed = seed;
-  options.samples = 600;
-  options.tilt_limit_deg = 20.0;
-  return Simulate(options);
+  return Simulate(Sim().Seed(seed).Samples(600).TiltLimit(20.0));
 }
 
 // NEES of an estimate with the accelerometer matrix held at the truth's.
@@ -186,33 +183,43 @@ ParameterPrior AccMatrixPrior(const Calibration& mean, double sigma) {
   return prior;
 }
 
+// The joint estimates of `sim` without a loss, started from its two-step:
+// from the data alone and with `prior`.
+void JointWithoutAndWithPrior(const Simulation& sim,
+                              const ParameterPrior& prior,
+                              JointResult* data_only, JointResult* with_prior) {
+  Calibration two_step;
+  ASSERT_NO_FATAL_FAILURE(
+      TwoStepAndJoint(sim, LossType::kNone, &two_step, data_only));
+  JointOptions joint;
+  joint.loss = LossType::kNone;
+  joint.prior = prior;
+  StatusOr<JointResult> result =
+      CalibrateJoint(sim.mag, sim.acc, two_step, joint);
+  ASSERT_TRUE(result.ok()) << result.status().message();
+  *with_prior = *result;
+}
+
 // Where the data is weak (tilt within 20 degrees) a tight prior decides the
 // accelerometer matrix, and the result is consistent with the truth.
 TEST(Models, PriorDecidesWhereTheDataIsWeak) {
   constexpr double kPriorSigma = 0.0005;
   const Simulation sim = TiltLimited(8);
-  Calibration two_step;
-  JointResult data_only;
-  ASSERT_NO_FATAL_FAILURE(
-      TwoStepAndJoint(sim, LossType::kNone, &two_step, &data_only));
-  JointOptions joint;
-  joint.loss = LossType::kNone;
-  joint.prior = AccMatrixPrior(sim.truth, kPriorSigma);
-  StatusOr<JointResult> with_prior =
-      CalibrateJoint(sim.mag, sim.acc, two_step, joint);
-  ASSERT_TRUE(with_prior.ok()) << with_prior.status().message();
+  JointResult data_only, with_prior;
+  ASSERT_NO_FATAL_FAILURE(JointWithoutAndWithPrior(
+      sim, AccMatrixPrior(sim.truth, kPriorSigma), &data_only, &with_prior));
 
-  const std::vector<std::string>& names = with_prior->uncertainty.names;
+  const std::vector<std::string>& names = with_prior.uncertainty.names;
   const Eigen::VectorXd before = data_only.uncertainty.Stddev();
-  const Eigen::VectorXd after = with_prior->uncertainty.Stddev();
+  const Eigen::VectorXd after = with_prior.uncertainty.Stddev();
   for (size_t i = 0; i < names.size(); ++i) {
     if (names[i].rfind("acc.K", 0) != 0) continue;
     EXPECT_LE(after[i], kPriorSigma * 1.0001) << names[i];
     EXPECT_GT(before[i], 2 * after[i]) << names[i] << ": data not weak";
   }
   const Eigen::VectorXd error =
-      ParameterError(with_prior->calibration, sim.truth, Gauge::kMagUpper);
-  EXPECT_LT(Nees(error, with_prior->uncertainty), kChiSquare22Quantile999)
+      ParameterError(with_prior.calibration, sim.truth, Gauge::kMagUpper);
+  EXPECT_LT(Nees(error, with_prior.uncertainty), kChiSquare22Quantile999)
       << error.transpose();
 }
 
@@ -221,23 +228,14 @@ TEST(Models, PriorDecidesWhereTheDataIsWeak) {
 TEST(Models, PriorBarelyMovesAWellDeterminedEstimate) {
   constexpr double kPriorSigma = 0.05;
   constexpr double kLargestShiftInSigmas = 0.1;
-  SimulationOptions options;
-  options.seed = 9;
-  const Simulation sim = Simulate(options);
-  Calibration two_step;
-  JointResult data_only;
-  ASSERT_NO_FATAL_FAILURE(
-      TwoStepAndJoint(sim, LossType::kNone, &two_step, &data_only));
-  JointOptions joint;
-  joint.loss = LossType::kNone;
+  const Simulation sim = Simulate(Sim().Seed(9));
   Calibration off_centre = sim.truth;
   off_centre.acc.K += Eigen::Matrix3d::Constant(kPriorSigma);
-  joint.prior = AccMatrixPrior(off_centre, kPriorSigma);
-  StatusOr<JointResult> with_prior =
-      CalibrateJoint(sim.mag, sim.acc, two_step, joint);
-  ASSERT_TRUE(with_prior.ok()) << with_prior.status().message();
+  JointResult data_only, with_prior;
+  ASSERT_NO_FATAL_FAILURE(JointWithoutAndWithPrior(
+      sim, AccMatrixPrior(off_centre, kPriorSigma), &data_only, &with_prior));
   const Eigen::VectorXd shift =
-      ParameterError(with_prior->calibration, data_only.calibration,
+      ParameterError(with_prior.calibration, data_only.calibration,
                      Gauge::kMagUpper)
           .cwiseQuotient(data_only.uncertainty.Stddev());
   EXPECT_LT(shift.cwiseAbs().maxCoeff(), kLargestShiftInSigmas)
@@ -262,9 +260,7 @@ TEST(Models, PriorInAnotherGaugeIsRefused) {
 // A hard-iron jump (a magnet fixed to the board) for 30 % of the recording:
 // the robust initialiser finds the majority ellipsoid and the jump's samples.
 TEST(RobustInit, RecoversTheMajorityAcrossAHardIronJump) {
-  SimulationOptions options;
-  options.seed = 12;
-  options.samples = 600;
+  const SimulationOptions options = Sim().Seed(12).Samples(600);
   Simulation sim = Simulate(options);
   const int jump_begin = 240, jump_end = 420;  // 30 %
   for (int i = jump_begin; i < jump_end; ++i) {
@@ -366,8 +362,7 @@ StatusOr<ModelChoice> ChooseBoth(const Simulation& sim,
 
 // Uniform attitudes determine everything: full models for both sensors.
 TEST(ModelChoice, UniformAttitudesChooseFullModels) {
-  SimulationOptions options;
-  options.seed = 3;
+  const SimulationOptions options = Sim().Seed(3);
   Calibration two_step;
   StatusOr<ModelChoice> choice =
       ChooseBoth(Simulate(options), ModelOptions(), &two_step);

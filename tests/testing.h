@@ -1,6 +1,6 @@
-// Helpers the tests share: the two-step options for a simulation, perturbed
-// starting points, NEES, chi-square quantiles, stacked Jacobians and
-// temporary directories.
+// Helpers the tests share: simulation options in one expression, the
+// two-step options for a simulation, perturbed starting points, NEES,
+// chi-square quantiles, stacked Jacobians and temporary directories.
 #pragma once
 
 #include <cstdint>
@@ -24,6 +24,33 @@ namespace fieldcal::testing {
 /// single run's NEES stays below when the covariance is right.
 constexpr double kChiSquare16Quantile999 = 39.25;
 constexpr double kChiSquare22Quantile999 = 48.27;
+
+/// Simulate's defaults with the named changes, set in one expression:
+/// `Simulate(Sim().Samples(500).Seed(21).Outliers(0.10, 0.05))`.
+struct Sim : SimulationOptions {
+  Sim& Samples(int n) { return Set(&Sim::samples, n); }
+  Sim& Seed(uint64_t s) { return Set(&Sim::seed, s); }
+  Sim& Noise(double mag, double acc) {
+    return Set(&Sim::mag_noise, mag).Set(&Sim::acc_noise, acc);
+  }
+  Sim& NoiseFree() { return Noise(0.0, 0.0); }
+  Sim& TiltLimit(double deg) { return Set(&Sim::tilt_limit_deg, deg); }
+  Sim& Angle(double deg) { return Set(&Sim::angle_deg, deg); }
+  Sim& StaticPoses(int n) { return Set(&Sim::static_poses, n); }
+  /// Magnetometer samples disturbed, accelerometer samples in motion.
+  Sim& Outliers(double disturbed, double moving) {
+    return Set(&Sim::disturbance_fraction, disturbed)
+        .Set(&Sim::motion_fraction, moving);
+  }
+  Sim& RandomTruth() { return Set(&Sim::random_truth, true); }
+
+ private:
+  template <typename T, typename V>
+  Sim& Set(T SimulationOptions::*field, V value) {
+    this->*field = value;
+    return *this;
+  }
+};
 
 /// The two-step options with the truth's norms, the result in `gauge`.
 TwoStepOptions TwoStepFor(const Calibration& truth,
