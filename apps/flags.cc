@@ -17,6 +17,10 @@ DEFINE_string(acc_columns, "ax,ay,az", "Accelerometer columns: header names "
               "or 0-based indices");
 DEFINE_string(time_column, "", "Time column (seconds), by name or 0-based "
               "index; required with --acc_input");
+DEFINE_double(acc_time_offset, 0.0, "Seconds added to the --acc_input file's "
+              "times before it is aligned to the magnetometer's (positive: "
+              "the accelerometer's readings were taken later than its clock "
+              "says, as when the magnetometer's stream lags)");
 DEFINE_bool(strict_time, false, "Refuse a file whose times do not increase "
             "(default: drop the fewest rows that leave them increasing, "
             "counted in the summary and the file)");
@@ -310,6 +314,7 @@ io::InputOptions InputOptionsFromFlags() {
   options.time_column = FLAGS_time_column;
   options.gyro_columns = FLAGS_gyro_columns;
   options.strict_time = FLAGS_strict_time;
+  options.acc_time_offset = FLAGS_acc_time_offset;
   return options;
 }
 

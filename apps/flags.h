@@ -18,6 +18,7 @@ DECLARE_string(mag_columns);
 DECLARE_string(acc_columns);
 DECLARE_string(time_column);
 DECLARE_bool(strict_time);
+DECLARE_double(acc_time_offset);
 DECLARE_string(output);
 DECLARE_string(method);
 DECLARE_string(gauge);
@@ -78,7 +79,8 @@ Status NoiseFromFlag(const char* name, double flag, double* noise);
 const std::vector<std::string>& SelectionFlagNames();
 
 /// The recording named by --input, --acc_input, --mag_columns,
-/// --acc_columns, --time_column, --strict_time and --gyro_columns.
+/// --acc_columns, --time_column, --strict_time, --acc_time_offset and
+/// --gyro_columns.
 io::InputOptions InputOptionsFromFlags();
 
 /// --select_static, --static_window, --static_threshold,

@@ -34,7 +34,7 @@ struct Subcommand {
 
 const std::vector<std::string> kInputFlags = {
     "input", "acc_input", "mag_columns", "acc_columns", "time_column",
-    "strict_time"};
+    "strict_time", "acc_time_offset"};
 
 // The flags naming files read and files written: no output may be one of
 // the command's inputs (or another of its outputs).

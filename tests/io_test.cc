@@ -269,6 +269,24 @@ TEST_F(TwoFileTest, NoOverlap) {
                " (0..5 s) and " + options_.acc_path + " (6..7.5 s)"});
 }
 
+// The accelerometer's clock moved by --acc_time_offset: its reading at
+// magnetometer time t is the one its file stamps t - offset.
+TEST_F(TwoFileTest, AccTimeOffsetShiftsTheAlignment) {
+  options_.acc_time_offset = 0.5;
+  const StatusOr<Recording> recording = LoadRecording(options_);
+  ASSERT_TRUE(recording.ok()) << recording.status().message();
+  ASSERT_EQ(recording->mag.cols(), 3);  // the span is now 1.5..4.5 s
+  for (int i = 0; i < 3; ++i) {
+    const double t = i + 2;
+    EXPECT_EQ(recording->time(i), t);
+    EXPECT_LT((recording->acc.col(i) - AccAt(t - 0.5)).norm(), kTolerance)
+        << "at t = " << t;
+  }
+  options_.acc_path = options_.mag_path;
+  ExpectError(LoadRecording(options_).status(), StatusCode::kInvalidInput,
+              {"--acc_time_offset", "--acc_input"});
+}
+
 TEST_F(TwoFileTest, RejectsNonIncreasingTimeWhenStrict) {
   options_.strict_time = true;
   options_.acc_path =

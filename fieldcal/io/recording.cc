@@ -231,16 +231,22 @@ StatusOr<Recording> LoadRecording(const InputOptions& options) {
                         " are separate files; pass --time_column (a name or "
                         "0-based index) to align them in time");
   }
+  if (!std::isfinite(options.acc_time_offset) ||
+      (one_file && options.acc_time_offset != 0.0)) {
+    return InvalidInput("--acc_time_offset must be finite and needs the "
+                        "accelerometer in a file of its own (--acc_input)");
+  }
   StatusOr<Table> acc_file = one_file ? Table() : ReadTable(options.acc_path);
   if (!acc_file.ok()) return acc_file.status();
   if (!one_file) {
     if (Status s = OrderInTime(options, &*acc_file, &order); !s.ok()) return s;
   }
   const Table& acc_table = one_file ? *mag_table : *acc_file;
-  const StatusOr<Stream> acc =
+  StatusOr<Stream> acc =
       ExtractStream(acc_table, options.acc_columns, "--acc_columns",
                     one_file ? "" : options.time_column);
   if (!acc.ok()) return acc.status();
+  for (double& t : acc->time) t += options.acc_time_offset;
   StatusOr<Recording> recording = one_file ? Pair(*mag, *acc) : Align(*mag, *acc);
   if (!recording.ok()) return recording;
   if (Status s = AddGyroscope(acc_table, options, &*recording); !s.ok()) {

@@ -28,6 +28,10 @@ struct InputOptions {
   std::string time_column;
   /// Gyroscope columns in the accelerometer's table; empty: none.
   std::string gyro_columns;
+  /// Seconds added to the accelerometer's times before the two files are
+  /// aligned (positive: its readings were taken later than its clock says,
+  /// as when the magnetometer's stream lags); two files only.
+  double acc_time_offset = 0.0;
   /// true: a row whose time is not after the one before is an error; false:
   /// the fewest rows are dropped that leave the times increasing.
   bool strict_time = false;
