@@ -72,7 +72,8 @@ StatusOr<Reference> LoadReference(const std::string& path, int* lost) {
       *table, FLAGS_reference_columns, 10, "--reference_columns");
   if (!columns.ok()) return columns.status();
   Reference r;
-  for (const std::vector<double>& row : table->rows) {
+  for (size_t i = 0; i < table->num_rows(); ++i) {
+    const double* row = table->row(i);
     Eigen::Matrix3d R;
     for (int k = 0; k < 9; ++k) R(k / 3, k % 3) = row[(*columns)[k + 1]];
     r.time.push_back(row[(*columns)[0]]);
@@ -255,7 +256,7 @@ int RunCompare() {
     StatusOr<std::vector<int>> columns = io::ResolveColumns(
         *table, FLAGS_peer_bias_columns, 3, "--peer_bias_columns");
     if (!columns.ok()) return Fail(columns.status());
-    const std::vector<double>& last = table->rows.back();
+    const double* last = table->row(table->num_rows() - 1);
     out["peer_hard_iron_final"] = {last[(*columns)[0]], last[(*columns)[1]],
                                    last[(*columns)[2]]};
     std::cout << "peer hard iron (last row): " << last[(*columns)[0]] << " "

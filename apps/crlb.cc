@@ -74,7 +74,7 @@ StatusOr<std::vector<Eigen::Quaterniond>> ReadAttitudes(
   }
   std::vector<Eigen::Quaterniond> attitudes;
   for (int line : recording.mag_lines) {
-    const std::vector<double>& row = table->rows[row_of_line.at(line)];
+    const double* row = table->row(row_of_line.at(line));
     Eigen::Quaterniond q(row[(*columns)[0]], row[(*columns)[1]],
                          row[(*columns)[2]], row[(*columns)[3]]);
     if (!(q.norm() > 0.5 && q.norm() < 2.0)) {

@@ -62,8 +62,8 @@ TEST_P(DelimiterTest, ReadsHeaderAndRows) {
   ASSERT_TRUE(table.ok()) << table.status().message();
   EXPECT_EQ(table->path, path);
   EXPECT_EQ(table->header, (std::vector<std::string>{"t", "mx"}));
-  EXPECT_EQ(table->rows,
-            (std::vector<std::vector<double>>{{0, 1.5}, {1, -2000}}));
+  EXPECT_EQ(table->width, 2u);
+  EXPECT_EQ(table->values, (std::vector<double>{0, 1.5, 1, -2000}));
   EXPECT_EQ(table->line_numbers, (std::vector<int>{2, 3}));
 }
 
@@ -76,8 +76,8 @@ TEST_F(IoTest, ReadsWithoutHeaderSkippingCommentsAndBlankLines) {
       "t.txt", "# recorded 2016\n\n  # x y z\n1 2 3\r\n   \r\n4 5 6\r\n"));
   ASSERT_TRUE(table.ok()) << table.status().message();
   EXPECT_TRUE(table->header.empty());
-  EXPECT_EQ(table->rows,
-            (std::vector<std::vector<double>>{{1, 2, 3}, {4, 5, 6}}));
+  EXPECT_EQ(table->width, 3u);
+  EXPECT_EQ(table->values, (std::vector<double>{1, 2, 3, 4, 5, 6}));
   EXPECT_EQ(table->line_numbers, (std::vector<int>{4, 6}));
 }
 
@@ -132,7 +132,7 @@ TEST_F(IoTest, RejectsNonFiniteValues) {
   }
   const StatusOr<Table> tiny = ReadTable(Write("tiny.txt", "1e-999 1\n"));
   ASSERT_TRUE(tiny.ok()) << tiny.status().message();
-  EXPECT_EQ(tiny->rows[0][0], 0.0);
+  EXPECT_EQ(tiny->values[0], 0.0);
 }
 
 TEST_F(IoTest, BinaryJunkGivesAnErrorNotACrash) {

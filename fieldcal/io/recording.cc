@@ -24,8 +24,8 @@ StatusOr<std::vector<double>> TimeColumn(const Table& table,
       ResolveColumns(table, spec, 1, "--time_column");
   if (!column.ok()) return column.status();
   std::vector<double> time;
-  for (const std::vector<double>& row : table.rows) {
-    time.push_back(row[(*column)[0]]);
+  for (size_t r = 0; r < table.num_rows(); ++r) {
+    time.push_back(table.row(r)[(*column)[0]]);
   }
   return time;
 }
@@ -38,10 +38,10 @@ StatusOr<Stream> ExtractStream(const Table& table, const std::string& xyz_spec,
   if (!xyz_columns.ok()) return xyz_columns.status();
   Stream stream;
   stream.table = &table;
-  stream.xyz.resize(3, table.rows.size());
-  for (size_t i = 0; i < table.rows.size(); ++i) {
+  stream.xyz.resize(3, table.num_rows());
+  for (size_t i = 0; i < table.num_rows(); ++i) {
     for (int axis = 0; axis < 3; ++axis) {
-      stream.xyz(axis, i) = table.rows[i][(*xyz_columns)[axis]];
+      stream.xyz(axis, i) = table.row(i)[(*xyz_columns)[axis]];
     }
   }
   if (time_spec.empty()) return stream;
@@ -126,11 +126,13 @@ Status OrderInTime(const InputOptions& options, Table* table,
   Table ordered;
   ordered.path = table->path;
   ordered.header = table->header;
+  ordered.width = table->width;
   for (size_t row : kept) {
-    ordered.rows.push_back(std::move(table->rows[row]));
+    ordered.values.insert(ordered.values.end(), table->row(row),
+                          table->row(row) + table->width);
     ordered.line_numbers.push_back(table->line_numbers[row]);
   }
-  const int dropped = static_cast<int>(table->rows.size() - kept.size());
+  const int dropped = static_cast<int>(table->num_rows() - kept.size());
   *table = std::move(ordered);
   recording->dropped_time_order += dropped;
   const std::string& first = increasing.message();

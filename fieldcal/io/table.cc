@@ -1,78 +1,135 @@
 #include "fieldcal/io/table.h"
 
 #include <algorithm>
-
 #include <cerrno>
 #include <charconv>
 #include <cmath>
+#include <cstdint>
+#include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
-#include <fstream>
-#include <sstream>
+#include <memory>
+#include <string_view>
 
 namespace fieldcal::io {
 namespace {
 
-constexpr char kSpaces[] = " \t\r\v\f";
 constexpr char kWhitespaceDelimiter = ' ';  // stands for runs of whitespace
-constexpr char kUtf8ByteOrderMark[] = "\xEF\xBB\xBF";
+constexpr std::string_view kUtf8ByteOrderMark = "\xEF\xBB\xBF";
 constexpr size_t kMaxQuotedField = 32;
+constexpr size_t kUnknownSizeBlock = 1 << 16;
 
-std::string Trim(const std::string& s) {
-  const size_t first = s.find_first_not_of(kSpaces);
-  if (first == std::string::npos) return "";
-  return s.substr(first, s.find_last_not_of(kSpaces) - first + 1);
+// The characters trimmed from lines and fields: " \t\r\v\f".
+bool IsSpace(char c) {
+  return c == ' ' || c == '\t' || c == '\r' || c == '\v' || c == '\f';
 }
 
-char DetectDelimiter(const std::string& line) {
+std::string_view Trim(std::string_view s) {
+  size_t first = 0, last = s.size();
+  while (first < last && IsSpace(s[first])) ++first;
+  while (last > first && IsSpace(s[last - 1])) --last;
+  return s.substr(first, last - first);
+}
+
+char DetectDelimiter(std::string_view line) {
   for (const char delimiter : {',', ';', '\t'}) {
-    if (line.find(delimiter) != std::string::npos) return delimiter;
+    if (line.find(delimiter) != std::string_view::npos) return delimiter;
   }
   return kWhitespaceDelimiter;
 }
 
-std::vector<std::string> SplitFields(const std::string& line, char delimiter) {
-  std::vector<std::string> fields;
+// The fields of `line` into `fields` (reused, so that no line allocates).
+void SplitFields(std::string_view line, char delimiter,
+                 std::vector<std::string_view>* fields) {
+  fields->clear();
+  const char* at = line.data();
+  const char* const end = at + line.size();
   if (delimiter == kWhitespaceDelimiter) {
-    size_t begin = line.find_first_not_of(kSpaces);
-    while (begin != std::string::npos) {
-      const size_t end = line.find_first_of(kSpaces, begin);
-      fields.push_back(line.substr(begin, end - begin));
-      begin = line.find_first_not_of(kSpaces, end);
+    while (true) {
+      while (at != end && IsSpace(*at)) ++at;
+      if (at == end) return;
+      const char* const begin = at;
+      while (at != end && !IsSpace(*at)) ++at;
+      fields->emplace_back(begin, at - begin);
     }
-    return fields;
   }
-  size_t begin = 0;
   while (true) {
-    const size_t end = line.find(delimiter, begin);
-    fields.push_back(Trim(line.substr(begin, end - begin)));
-    if (end == std::string::npos) return fields;
-    begin = end + 1;
+    const void* found = std::memchr(at, delimiter, end - at);
+    const char* const stop = found ? static_cast<const char*>(found) : end;
+    fields->push_back(Trim(std::string_view(at, stop - at)));
+    if (stop == end) return;
+    at = stop + 1;
   }
+}
+
+// strtod on a copy of `field`: the syntax ParseNumber keeps.
+bool ParseWithStrtod(std::string_view field, double* value) {
+  if (field.empty() || IsSpace(field[0])) return false;
+  const std::string copy(field);
+  char* end = nullptr;
+  *value = std::strtod(copy.c_str(), &end);
+  return end == copy.c_str() + copy.size();
+}
+
+// The end of the number that starts at `begin`, its value in `value`; nullptr
+// if from_chars reads none. from_chars reads strtod's syntax but for a leading
+// '+' (skipped here) and hex, and reports overflow and underflow rather than
+// giving strtod's value.
+const char* ReadNumber(const char* begin, const char* end, double* value) {
+  if (end - begin > 1 && begin[0] == '+' && begin[1] != '-') ++begin;
+  const auto [stop, error] = std::from_chars(begin, end, *value);
+  return error == std::errc() ? stop : nullptr;
 }
 
 // True if the whole of `field` is one number (strtod syntax, "C" locale: the
-// apps never call setlocale). NaN and infinities count as numbers here.
-bool ParseNumber(const std::string& field, double* value) {
-  if (field.empty() || std::strchr(kSpaces, field[0]) != nullptr) return false;
-  const char* begin = field.c_str();
-  char* end = nullptr;
-  *value = std::strtod(begin, &end);
-  return end == begin + field.size();
+// apps never call setlocale). NaN and infinities count as numbers here. What
+// ReadNumber does not read in full (hex, overflow, underflow, junk) goes to
+// strtod.
+bool ParseNumber(std::string_view field, double* value) {
+  const char* const end = field.data() + field.size();
+  if (ReadNumber(field.data(), end, value) == end) return true;
+  return ParseWithStrtod(field, value);
 }
 
-bool AllNumbers(const std::vector<std::string>& fields) {
+// The common line, `width` finite numbers ReadNumber reads, into `row`, read
+// without splitting it; false for any other line, which the caller then reads
+// field by field (so that it gives the same values and the same errors).
+bool ParsePlainRow(std::string_view line, char delimiter, size_t width,
+                   double* row) {
+  const char* at = line.data();
+  const char* const end = at + line.size();
+  const bool runs = delimiter == kWhitespaceDelimiter;
+  const auto pad = [&](char c) {
+    return IsSpace(c) && (runs || c != delimiter);
+  };
+  for (size_t i = 0; i < width; ++i) {
+    while (at != end && pad(*at)) ++at;
+    at = ReadNumber(at, end, &row[i]);
+    if (at == nullptr || !std::isfinite(row[i])) return false;
+    if (runs) {
+      if (at != end && !IsSpace(*at)) return false;
+      continue;
+    }
+    while (at != end && pad(*at)) ++at;
+    if (at == end) return i + 1 == width;
+    if (*at != delimiter || i + 1 == width) return false;
+    ++at;
+  }
+  return at == end;
+}
+
+bool AllNumbers(const std::vector<std::string_view>& fields) {
   double unused;
-  for (const std::string& field : fields) {
+  for (const std::string_view field : fields) {
     if (!ParseNumber(field, &unused)) return false;
   }
   return true;
 }
 
 // `field` fit for a one-line message: unprintable bytes as '?', truncated.
-std::string Quoted(const std::string& field) {
-  std::string shown = field.substr(0, kMaxQuotedField);
+std::string Quoted(std::string_view field) {
+  std::string shown(field.substr(0, kMaxQuotedField));
   for (char& c : shown) {
     if (c < 0x20 || c > 0x7e) c = '?';
   }
@@ -91,72 +148,121 @@ std::string Join(const std::vector<std::string>& names) {
   return joined;
 }
 
-}  // namespace
-
-StatusOr<Table> ReadTable(const std::string& path) {
+// The whole file, read in one block when its size is known.
+StatusOr<std::string> ReadContents(const std::string& path) {
   std::error_code ignored;
   if (std::filesystem::is_directory(path, ignored)) {
     return IoError(path + ": cannot open: is a directory");
   }
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return IoError(path + ": cannot open: " + std::strerror(errno));
-  std::ostringstream contents;
-  contents << in.rdbuf();
-  if (in.bad()) return IoError(path + ": cannot read");
-  return ParseTable(contents.str(), path);
+  const std::unique_ptr<std::FILE, int (*)(std::FILE*)> file(
+      std::fopen(path.c_str(), "rb"), &std::fclose);
+  if (!file) return IoError(path + ": cannot open: " + std::strerror(errno));
+  std::error_code unknown;
+  const std::uintmax_t size = std::filesystem::file_size(path, unknown);
+  // One byte more than the size, so that the first read ends short at EOF.
+  std::string contents(unknown ? kUnknownSizeBlock : size + 1, '\0');
+  size_t used = 0;
+  while (true) {
+    used += std::fread(&contents[used], 1, contents.size() - used, file.get());
+    if (used < contents.size()) break;  // end of file, or an error
+    contents.resize(2 * contents.size());
+  }
+  if (std::ferror(file.get())) return IoError(path + ": cannot read");
+  contents.resize(used);
+  return contents;
+}
+
+// The table, one line at a time.
+class TableParser {
+ public:
+  explicit TableParser(const std::string& path) { table_.path = path; }
+
+  Status AddLine(std::string_view line, int line_number);
+
+  StatusOr<Table> Finish() {
+    if (table_.width == 0) return InvalidInput(table_.path + ": file is empty");
+    if (table_.line_numbers.empty()) {
+      return InvalidInput(table_.path + ": header only, no data rows");
+    }
+    return std::move(table_);
+  }
+
+ private:
+  // A data line field by field: its values into `row`, or the error.
+  Status ParseFields(std::string_view content, int line_number, double* row);
+
+  Table table_;
+  char delimiter_ = 0;  // 0 until the first content line
+  std::vector<std::string_view> fields_;
+};
+
+Status TableParser::AddLine(std::string_view line, int line_number) {
+  const std::string_view content = Trim(line);
+  if (content.empty() || content[0] == '#') return Status::Ok();
+  if (delimiter_ == 0) delimiter_ = DetectDelimiter(content);
+  if (table_.width == 0) {
+    SplitFields(content, delimiter_, &fields_);
+    table_.width = fields_.size();
+    if (!AllNumbers(fields_)) {
+      table_.header.assign(fields_.begin(), fields_.end());
+      return Status::Ok();
+    }
+  }
+  std::vector<double>& values = table_.values;
+  values.resize(values.size() + table_.width);
+  double* const row = values.data() + values.size() - table_.width;
+  if (!ParsePlainRow(content, delimiter_, table_.width, row)) {
+    if (Status s = ParseFields(content, line_number, row); !s.ok()) return s;
+  }
+  table_.line_numbers.push_back(line_number);
+  return Status::Ok();
+}
+
+Status TableParser::ParseFields(std::string_view content, int line_number,
+                                double* row) {
+  SplitFields(content, delimiter_, &fields_);
+  const std::string& path = table_.path;
+  if (fields_.size() != table_.width) {
+    return InvalidInput(At(path, line_number) + "expected " +
+                        std::to_string(table_.width) + " fields, found " +
+                        std::to_string(fields_.size()));
+  }
+  for (size_t i = 0; i < table_.width; ++i) {
+    const auto field = [&] {
+      return At(path, line_number) + "field " + std::to_string(i + 1);
+    };
+    if (!ParseNumber(fields_[i], &row[i])) {
+      return InvalidInput(field() + " " + Quoted(fields_[i]) +
+                          " is not a number");
+    }
+    if (!std::isfinite(row[i])) {
+      return InvalidInput(field() + " is NaN or infinite");
+    }
+  }
+  return Status::Ok();
+}
+
+}  // namespace
+
+StatusOr<Table> ReadTable(const std::string& path) {
+  StatusOr<std::string> contents = ReadContents(path);
+  if (!contents.ok()) return contents.status();
+  return ParseTable(*contents, path);
 }
 
 StatusOr<Table> ParseTable(const std::string& contents,
                            const std::string& path) {
-  std::istringstream in(contents);
-  Table table;
-  table.path = path;
-  char delimiter = 0;  // 0 until the first content line
-  size_t width = 0;
-  std::string line;
-  for (int line_number = 1; std::getline(in, line); ++line_number) {
-    if (line_number == 1 && line.rfind(kUtf8ByteOrderMark, 0) == 0) {
-      line.erase(0, std::strlen(kUtf8ByteOrderMark));
-    }
-    if (!line.empty() && line.back() == '\r') line.pop_back();
-    const std::string content = Trim(line);
-    if (content.empty() || content[0] == '#') continue;
-
-    if (delimiter == 0) delimiter = DetectDelimiter(content);
-    std::vector<std::string> fields = SplitFields(content, delimiter);
-    if (width == 0) {
-      width = fields.size();
-      if (!AllNumbers(fields)) {
-        table.header = std::move(fields);
-        continue;
-      }
-    }
-    if (fields.size() != width) {
-      return InvalidInput(At(path, line_number) + "expected " +
-                          std::to_string(width) + " fields, found " +
-                          std::to_string(fields.size()));
-    }
-    std::vector<double> row(width);
-    for (size_t i = 0; i < width; ++i) {
-      const auto field = [&] {
-        return At(path, line_number) + "field " + std::to_string(i + 1);
-      };
-      if (!ParseNumber(fields[i], &row[i])) {
-        return InvalidInput(field() + " " + Quoted(fields[i]) +
-                            " is not a number");
-      }
-      if (!std::isfinite(row[i])) {
-        return InvalidInput(field() + " is NaN or infinite");
-      }
-    }
-    table.rows.push_back(std::move(row));
-    table.line_numbers.push_back(line_number);
+  const std::string_view text = contents;
+  TableParser parser(path);
+  size_t begin = text.substr(0, 3) == kUtf8ByteOrderMark ? 3 : 0;
+  for (int line_number = 1; begin < text.size(); ++line_number) {
+    const size_t end = std::min(text.find('\n', begin), text.size());
+    const Status added =
+        parser.AddLine(text.substr(begin, end - begin), line_number);
+    if (!added.ok()) return added;
+    begin = end + 1;
   }
-  if (width == 0) return InvalidInput(path + ": file is empty");
-  if (table.rows.empty()) {
-    return InvalidInput(path + ": header only, no data rows");
-  }
-  return table;
+  return parser.Finish();
 }
 
 StatusOr<std::vector<int>> ResolveColumns(const Table& table,
@@ -164,17 +270,18 @@ StatusOr<std::vector<int>> ResolveColumns(const Table& table,
                                           const std::string& flag) {
   const std::string source =
       (flag.empty() ? "column spec" : flag) + " '" + spec + "'";
-  const std::vector<std::string> entries = SplitFields(spec, ',');
+  std::vector<std::string_view> entries;
+  SplitFields(spec, ',', &entries);
   if (static_cast<int>(entries.size()) != count) {
     return InvalidInput(table.path + ": " + source + " gives " +
                         std::to_string(entries.size()) + " columns, expected " +
                         std::to_string(count));
   }
   const int width = static_cast<int>(
-      !table.header.empty() ? table.header.size()
-                            : (table.rows.empty() ? 0 : table.rows[0].size()));
+      table.header.empty() ? table.width : table.header.size());
   std::vector<int> columns;
-  for (const std::string& entry : entries) {
+  for (const std::string_view field : entries) {
+    const std::string entry(field);
     int index = 0;
     const char* end = entry.data() + entry.size();
     const auto [parsed_end, error] = std::from_chars(entry.data(), end, index);

@@ -10,10 +10,15 @@ namespace fieldcal::io {
 
 /// A numeric table read from a delimited text file.
 struct Table {
-  std::string path;                       ///< the file it was read from
-  std::vector<std::string> header;        ///< column names; empty if none
-  std::vector<std::vector<double>> rows;  ///< data rows, all the same width
-  std::vector<int> line_numbers;          ///< 1-based source line of each row
+  std::string path;                 ///< the file it was read from
+  std::vector<std::string> header;  ///< column names; empty if none
+  size_t width = 0;                 ///< values in each row
+  std::vector<double> values;       ///< the data rows, one after another
+  std::vector<int> line_numbers;    ///< 1-based source line of each row
+
+  size_t num_rows() const { return line_numbers.size(); }
+  /// The `width` values of row `r`.
+  const double* row(size_t r) const { return values.data() + r * width; }
 };
 
 /// Reads a table of finite numbers. The delimiter (comma, else semicolon,

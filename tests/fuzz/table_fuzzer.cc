@@ -23,16 +23,15 @@ void RequireOneLine(const Status& status) {
 }
 
 void CheckTable(const Table& table) {
-  Require(!table.rows.empty());
-  Require(table.rows.size() == table.line_numbers.size());
-  const size_t width = table.rows[0].size();
+  Require(table.num_rows() > 0);
+  const size_t width = table.width;
   Require(width > 0);
+  Require(table.values.size() == table.num_rows() * width);
   Require(table.header.empty() || table.header.size() == width);
-  for (size_t r = 0; r < table.rows.size(); ++r) {
-    Require(table.rows[r].size() == width);
-    Require(r == 0 || table.line_numbers[r] > table.line_numbers[r - 1]);
-    for (double value : table.rows[r]) Require(std::isfinite(value));
+  for (size_t r = 1; r < table.num_rows(); ++r) {
+    Require(table.line_numbers[r] > table.line_numbers[r - 1]);
   }
+  for (double value : table.values) Require(std::isfinite(value));
   // Column specs as the apps pass them, and the header's own names.
   std::string names;
   for (size_t i = 0; i < table.header.size() && i < 3; ++i) {
