@@ -32,6 +32,20 @@
 namespace fieldcal {
 namespace {
 
+// Under AddressSanitizer (the CI's second stage) the tool reserves terabytes
+// of shadow address space, which `ulimit -v` forbids, and its runtime must
+// be the first library loaded, which the ENOSPC shim's LD_PRELOAD breaks:
+// those tests run in the plain build only.
+#if defined(__SANITIZE_ADDRESS__)
+constexpr bool kAddressSanitizer = true;
+#else
+constexpr bool kAddressSanitizer = false;
+#endif
+#define SKIP_UNDER_ADDRESS_SANITIZER()                                     \
+  if (kAddressSanitizer) {                                                 \
+    GTEST_SKIP() << "AddressSanitizer: no ulimit -v, no LD_PRELOAD shim"; \
+  }
+
 namespace fs = std::filesystem;
 
 constexpr int kOk = 0;
@@ -396,6 +410,7 @@ TEST_F(SafetyTest, CancelledWriteLeavesNothing) {
 // A full disk, at write() and at fsync(): exit 5, "No space left", the
 // previous file intact, no temporary left.
 TEST_F(SafetyTest, FullDiskKeepsThePreviousFile) {
+  SKIP_UNDER_ADDRESS_SANITIZER();
   Simulate("rec.csv");
   const fs::path out = dir_ / "out";
   fs::create_directory(out);
@@ -417,6 +432,7 @@ TEST_F(SafetyTest, FullDiskKeepsThePreviousFile) {
 // The README's bundled calibration runs under ulimit -v 500000 despite the
 // allocator's address-space reservation.
 TEST_F(SafetyTest, BundledCalibrationRunsUnderAddressSpaceLimit) {
+  SKIP_UNDER_ADDRESS_SANITIZER();
   const std::string data =
       std::string(FIELDCAL_SOURCE_DIR) + "/data/nexus5/calib_mag_Nexus5_d1/";
   const Result r = RunFieldcal(
@@ -433,6 +449,7 @@ TEST_F(SafetyTest, BundledCalibrationRunsUnderAddressSpaceLimit) {
 // 10^5 samples: about 400 MB for the ml (the table read takes less than
 // 200 MB, the joint's limit).
 TEST_F(SafetyTest, RecordingTooLargeForMemoryIsRefused) {
+  SKIP_UNDER_ADDRESS_SANITIZER();
   Simulate("big.csv", 100000);
   const std::vector<std::string> args = {"calibrate", "--input", "big.csv",
                                          "--method", "ml", "--output",
@@ -446,6 +463,7 @@ TEST_F(SafetyTest, RecordingTooLargeForMemoryIsRefused) {
 // Under a cgroup v2 memory limit, where this process's cgroup lets it make
 // one (a container usually does not).
 TEST_F(SafetyTest, BundledCalibrationRunsUnderCgroupMemoryLimit) {
+  SKIP_UNDER_ADDRESS_SANITIZER();
   std::ifstream cgroup_file("/proc/self/cgroup");
   std::string line, own;
   while (std::getline(cgroup_file, line)) {
