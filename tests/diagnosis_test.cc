@@ -156,5 +156,27 @@ TEST(RankParameters, NamesTheLargestRelativeUncertaintyWithAdvice) {
       << ranked[1].advice;
 }
 
+// A sphere model's common scale is a gain like a matrix entry, relative to
+// the mean gain, not to the sphere's radius in raw units.
+TEST(RankParameters, SphereScaleIsRelativeToTheGain) {
+  Calibration c = DefaultTruth(48.0, 9.81, 1.0);
+  c.mag.K = 1.25 * Eigen::Matrix3d::Identity();
+  c.mag_model = SensorModel::kSphere;
+  c.gauge = Gauge::kMagFrame;
+  Uncertainty u;
+  u.names = CalibrationBlocks::FromCalibration(c).Names();
+  const int n = static_cast<int>(u.names.size());
+  u.covariance = 1e-12 * Eigen::MatrixXd::Identity(n, n);
+  int scale = -1;
+  for (int i = 0; i < n; ++i) {
+    if (u.names[i] == "mag.scale") scale = i;
+  }
+  ASSERT_GE(scale, 0);
+  u.covariance(scale, scale) = 0.025 * 0.025;  // 2 % of the gain
+  const std::vector<ParameterDetermination> ranked = RankParameters(c, u);
+  EXPECT_EQ(ranked[0].name, "mag.scale");
+  EXPECT_NEAR(ranked[0].relative_stddev, 0.02, 1e-9);
+}
+
 }  // namespace
 }  // namespace fieldcal

@@ -208,7 +208,10 @@ std::vector<ParameterDetermination> RankParameters(
     const double norm = mag ? calibration.field_norm : calibration.gravity_norm;
     double scale = 1.0;  // the angle, in radians
     if (mag || acc) {
-      scale = names[i][4] == 'K' ? gain : norm / gain;
+      // Matrix entries and a sphere's common scale are gains; biases are in
+      // raw units.
+      const bool is_gain = names[i][4] == 'K' || names[i].substr(4) == "scale";
+      scale = is_gain ? gain : norm / gain;
     }
     out.push_back({names[i], values[i], stddev[i], stddev[i] / scale,
                    ParameterAdvice(names[i])});
