@@ -118,14 +118,13 @@ void PrintRefinement(const CalibrationResult& result,
       << r.acc_noise << "\n";
   int iterations = 0, solves = 0;
   double seconds = 0.0;
-  for (const RefinementResult* stage :
-       {static_cast<const RefinementResult*>(result.joint ? &*result.joint : nullptr),
-        static_cast<const RefinementResult*>(result.ml ? &*result.ml : nullptr)}) {
-    if (stage == nullptr) continue;
-    iterations += stage->iterations;
-    solves += stage->solves;
-    seconds += stage->solve_seconds;
-  }
+  const auto add = [&](const RefinementResult& stage) {
+    iterations += stage.iterations;
+    solves += stage.solves;
+    seconds += stage.solve_seconds;
+  };
+  if (result.joint) add(*result.joint);
+  if (result.ml) add(*result.ml);
   out << "loss " << LossName(options.refinement.loss) << " at "
       << options.refinement.loss_scale << " sigma; solver: " << iterations
       << " iterations in " << solves << " solves, " << Format("%.3f s", seconds)

@@ -1,7 +1,5 @@
 #include "fieldcal/estimator/montecarlo.h"
 
-#include <time.h>
-
 #include <Eigen/Cholesky>
 #include <algorithm>
 #include <chrono>
