@@ -5,6 +5,8 @@
 
 #include <gtest/gtest.h>
 
+#include <Eigen/Geometry>
+
 #include <algorithm>
 #include <memory>
 #include <random>
@@ -288,6 +290,46 @@ TEST(Joint, ErrorsAgreeWithReportedCovariance) {
   EXPECT_GT(nees, 0.8);
   EXPECT_LT(nees, 1.25);
   EXPECT_LT(joint_squared, two_step_squared);
+}
+
+// Each accelerometer reading turned by a random 3 degrees about a random
+// axis: the norms hold, the field-gravity angle scatters beyond the noise
+// model. The dot products' spread is measured, and the covariance widened
+// for it; on the clean data it is not.
+TEST(Joint, CovarianceWidensForTheDotProductsMisfit) {
+  const Simulation clean = Simulate(Sim().Seed(7));
+  Simulation scattered = clean;
+  std::mt19937_64 rng(11);
+  std::normal_distribution<double> normal;
+  for (int i = 0; i < scattered.acc.cols(); ++i) {
+    const Eigen::Vector3d axis =
+        Eigen::Vector3d(normal(rng), normal(rng), normal(rng)).normalized();
+    const Eigen::Vector3d b = scattered.truth.acc.b;
+    scattered.acc.col(i) =
+        Eigen::AngleAxisd(3.0 / kRadToDeg, axis) * (scattered.acc.col(i) - b) +
+        b;
+  }
+  Calibration two_step;
+  JointResult fit[2];
+  ASSERT_NO_FATAL_FAILURE(
+      TwoStepAndJoint(clean, LossType::kNone, &two_step, &fit[0]));
+  ASSERT_NO_FATAL_FAILURE(
+      TwoStepAndJoint(scattered, LossType::kNone, &two_step, &fit[1]));
+  EXPECT_FALSE(fit[0].misfit.covariance_widened);
+  EXPECT_NEAR(fit[0].misfit.spread[kDotProduct], 1.0, 0.1);
+  EXPECT_TRUE(fit[1].misfit.covariance_widened);
+  EXPECT_GT(fit[1].misfit.spread[kDotProduct], 2.0);
+  // The norms are untouched, their noise estimated: spread 1.
+  EXPECT_NEAR(fit[1].misfit.spread[kFieldNorm], 1.0, 0.05);
+  EXPECT_NEAR(fit[1].misfit.spread[kGravityNorm], 1.0, 0.05);
+  // The angle, which only the dot products determine, is as uncertain as
+  // their spread says: its sigma scales with it.
+  const auto angle_sigma = [](const JointResult& r) {
+    return r.uncertainty.Stddev()[r.uncertainty.names.size() - 1];
+  };
+  ASSERT_EQ(fit[1].uncertainty.names.back(), "angle_rad");
+  EXPECT_GT(angle_sigma(fit[1]),
+            0.7 * fit[1].misfit.spread[kDotProduct] * angle_sigma(fit[0]));
 }
 
 TEST(Joint, CauchyLossResistsDisturbancesAndMotion) {

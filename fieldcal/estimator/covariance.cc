@@ -29,8 +29,41 @@ using RowMajorMatrix =
 // 64 x 128 = 8192 samples is one chunk, summed in the order of its blocks.
 constexpr int kResidualBlocksPerChunk = 64;
 
-// J^T J of the problem over the free blocks, in the blocks' parameter order:
-// each residual block's Jacobian evaluated and accumulated on its own, so
+
+// Names the parameters of the eigenvectors (of the unit-diagonal
+// information) whose eigenvalues are negligible.
+std::string DescribeUndetermined(
+    const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>& eig,
+    const std::vector<std::string>& names) {
+  const double largest = eig.eigenvalues().maxCoeff();
+  std::set<std::string> weak;
+  for (int k = 0; k < eig.eigenvalues().size(); ++k) {
+    if (eig.eigenvalues()[k] > kUndeterminedRatio * largest) break;
+    for (int i = 0; i < eig.eigenvectors().rows(); ++i) {
+      if (std::abs(eig.eigenvectors()(i, k)) > kNamedLoading) {
+        weak.insert(names[i]);
+      }
+    }
+  }
+  bool mag = false, acc = false;
+  std::ostringstream m;
+  m << "the data cannot determine";
+  for (const std::string& name : weak) {
+    m << " " << name;
+    mag |= name.rfind("mag", 0) == 0;
+    acc |= name.rfind("acc", 0) == 0 || name == "angle_rad";
+  }
+  m << ":";
+  if (mag) m << " rotate the board about all three axes so the magnetometer "
+                "sees the field from many directions;";
+  if (acc) m << " tilt the board through many attitudes, far from level, "
+                "so the accelerometer sees gravity from many directions;";
+  return m.str();
+}
+
+}  // namespace
+
+// Each residual block's Jacobian is evaluated and accumulated on its own, so
 // the full Jacobian is never stored. The residual blocks are summed in fixed
 // chunks (ParallelForChunks), the chunks' sums then added in chunk order: the
 // result is the same on any number of threads.
@@ -92,38 +125,13 @@ Eigen::MatrixXd Information(ceres::Problem* problem, CalibrationBlocks* blocks,
   return information.selfadjointView<Eigen::Lower>();
 }
 
-// Names the parameters of the eigenvectors (of the unit-diagonal
-// information) whose eigenvalues are negligible.
-std::string DescribeUndetermined(
-    const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>& eig,
-    const std::vector<std::string>& names) {
-  const double largest = eig.eigenvalues().maxCoeff();
-  std::set<std::string> weak;
-  for (int k = 0; k < eig.eigenvalues().size(); ++k) {
-    if (eig.eigenvalues()[k] > kUndeterminedRatio * largest) break;
-    for (int i = 0; i < eig.eigenvectors().rows(); ++i) {
-      if (std::abs(eig.eigenvectors()(i, k)) > kNamedLoading) {
-        weak.insert(names[i]);
-      }
-    }
-  }
-  bool mag = false, acc = false;
-  std::ostringstream m;
-  m << "the data cannot determine";
-  for (const std::string& name : weak) {
-    m << " " << name;
-    mag |= name.rfind("mag", 0) == 0;
-    acc |= name.rfind("acc", 0) == 0 || name == "angle_rad";
-  }
-  m << ":";
-  if (mag) m << " rotate the board about all three axes so the magnetometer "
-                "sees the field from many directions;";
-  if (acc) m << " tilt the board through many attitudes, far from level, "
-                "so the accelerometer sees gravity from many directions;";
-  return m.str();
+Uncertainty SandwichCovariance(const Uncertainty& weighted,
+                               const Eigen::MatrixXd& actual) {
+  Uncertainty out = weighted;
+  out.covariance = weighted.covariance * actual * weighted.covariance;
+  out.covariance = 0.5 * (out.covariance + out.covariance.transpose());
+  return out;
 }
-
-}  // namespace
 
 StatusOr<Uncertainty> CovarianceFromInformation(
     const Eigen::MatrixXd& information, std::vector<std::string> names) {

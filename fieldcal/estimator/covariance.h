@@ -31,6 +31,18 @@ StatusOr<Uncertainty> ComputeCovariance(ceres::Problem* problem,
                                         CalibrationBlocks* blocks,
                                         int num_threads);
 
+/// The information J^T J over the free blocks of such a problem, in the
+/// blocks' parameter order (ComputeCovariance inverts it).
+Eigen::MatrixXd Information(ceres::Problem* problem, CalibrationBlocks* blocks,
+                            int num_threads);
+
+/// The covariance of an estimate weighted with the information H whose
+/// inverse is `weighted`, when its residuals' actual information is
+/// `actual` (the residuals rescaled by their measured spread): the sandwich
+/// H^-1 actual H^-1, which is `weighted` when the noise model holds.
+Uncertainty SandwichCovariance(const Uncertainty& weighted,
+                               const Eigen::MatrixXd& actual);
+
 /// The inverse of an information matrix over the named parameters, or
 /// Degenerate naming the parameters of its undetermined directions.
 StatusOr<Uncertainty> CovarianceFromInformation(

@@ -215,6 +215,48 @@ Status SolveForNoise(const Samples3& mag, const Samples3& acc,
   return Status::Ok();
 }
 
+// Parameters fitted to the dot products alone: the rotation between the
+// sensors and the angle (the norms determine the rest).
+constexpr int kDotProductParameters = 4;
+
+// Each family's spread, and whether one is significantly above 1.
+ResidualMisfit MeasureMisfit(const Eigen::Matrix<double, 3, Eigen::Dynamic>& r,
+                             bool robust, const CalibrationBlocks& blocks) {
+  const int parameters[kNumFamilies] = {
+      FreeParameters(blocks, kMagMatrix, kMagBias),
+      FreeParameters(blocks, kAccMatrix, kAccBias),
+      std::min(kDotProductParameters, blocks.NumFree())};
+  ResidualMisfit misfit;
+  for (int f = 0; f < kNumFamilies; ++f) {
+    const Eigen::VectorXd row = r.row(f).transpose();
+    const int n = static_cast<int>(row.array().isFinite().count());
+    if (n == 0) continue;
+    misfit.spread[f] = ResidualScale(row, robust, parameters[f]);
+    const double chance = 1.0 + 3.0 * std::sqrt(2.0 / n);
+    misfit.covariance_widened |= misfit.spread[f] * misfit.spread[f] > chance;
+  }
+  return misfit;
+}
+
+// The covariance of the estimate when its residuals spread as `misfit`
+// says: the sandwich with each family's residuals scaled by its spread
+// (never below 1: a family tighter than its noise model is not trusted to
+// narrow the covariance). Leaves the problem built with `noise`.
+Uncertainty WidenForMisfit(const Uncertainty& weighted,
+                           const ResidualMisfit& misfit, NoiseModel noise,
+                           int num_threads, JointProblem* joint) {
+  const NoiseModel fitted = noise;
+  for (int f = 0; f < kNumFamilies; ++f) {
+    const double s = misfit.spread[f];
+    noise.family_scale[f] = std::isfinite(s) ? std::max(1.0, s) : 1.0;
+  }
+  joint->Build(noise);
+  const Eigen::MatrixXd actual =
+      Information(joint->problem(), joint->blocks(), num_threads);
+  joint->Build(fitted);
+  return SandwichCovariance(weighted, actual);
+}
+
 // Samples with a normalised residual beyond the loss scale (NaN, a reading
 // left out, compares false: not counted).
 std::vector<int> Rejected(const Samples3& mag, const Samples3& acc,
@@ -265,11 +307,18 @@ StatusOr<JointResult> CalibrateJoint(const Samples3& mag, const Samples3& acc,
   if (options.loss != LossType::kNone) {
     result.rejected = Rejected(mag, acc, joint, noise, options.loss_scale);
   }
+  result.misfit = MeasureMisfit(
+      UsedResiduals(mag, acc, result.calibration, noise, use),
+      options.loss != LossType::kNone, *joint.blocks());
   if (options.compute_covariance) {
     const auto covariance_start = std::chrono::steady_clock::now();
     StatusOr<Uncertainty> uncertainty = ComputeCovariance(
         joint.problem(), joint.blocks(), options.num_threads);
     if (!uncertainty.ok()) return uncertainty.status();
+    if (result.misfit.covariance_widened) {
+      *uncertainty = WidenForMisfit(*uncertainty, result.misfit, noise,
+                                    options.num_threads, &joint);
+    }
     result.uncertainty =
         SecondOrderUncertainty(*uncertainty, result.calibration);
     result.covariance_seconds = Seconds(covariance_start);

@@ -4,6 +4,8 @@
 // levels and the covariance.
 #pragma once
 
+#include <array>
+#include <cmath>
 #include <optional>
 #include <string>
 #include <vector>
@@ -31,6 +33,18 @@ struct JointOptions : RefinementOptions {
   std::optional<ParameterPrior> prior;
 };
 
+/// How far each residual family spreads beyond the noise model.
+struct ResidualMisfit {
+  /// Per family (field norm, gravity norm, dot product: ResidualFamily) the
+  /// RMS of its used normalised residuals (a robust loss: the MAD's sigma),
+  /// corrected for the parameters fitted to it: 1 where the noise model
+  /// holds; NaN for a family with no residual.
+  std::array<double, 3> spread{NAN, NAN, NAN};
+  /// Whether some family's spread exceeds 1 by more than chance allows (its
+  /// square beyond 1 + 3 sqrt(2 / n)), and the covariance was widened for it.
+  bool covariance_widened = false;
+};
+
 struct JointResult : RefinementResult {
   /// Ceres' cost at the solution with the final weights: half the sum of
   /// the robust loss of the normalised residuals, the prior's included.
@@ -38,6 +52,12 @@ struct JointResult : RefinementResult {
   /// Normalised residuals the fit used (observations; the prior's are not
   /// counted).
   int residuals = 0;
+  /// The residuals' spread against the noise model. Where it is
+  /// significant, the covariance is that of the estimate under the measured
+  /// spread (SandwichCovariance): the noise levels estimated from the norms
+  /// do not make the dot products, and the rotation between the sensors
+  /// that they determine, more certain than their scatter allows.
+  ResidualMisfit misfit;
 };
 
 /// Refines `initial` (e.g. the two-step result, any gauge) in

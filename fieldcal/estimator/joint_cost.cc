@@ -102,15 +102,15 @@ double ApplyLoss(const ceres::LossFunction* loss, double* r) {
   return factor;
 }
 
-// Stores residual row `row` after the loss, with its derivatives over the
-// sensors' slots (null: the residual does not depend on that sensor) and
-// theta.
-void StoreRow(const ceres::LossFunction* loss, const int* matrix_size,
-              double residual, const SensorGradient* mag,
-              const SensorGradient* acc, double angle, int row,
-              double* residuals, double** jacobians) {
-  const double factor = ApplyLoss(loss, &residual);
-  residuals[row] = residual;
+// Stores residual row `row` after the loss, times `scale`, with its
+// derivatives over the sensors' slots (null: the residual does not depend on
+// that sensor) and theta.
+void StoreRow(const ceres::LossFunction* loss, double scale,
+              const int* matrix_size, double residual,
+              const SensorGradient* mag, const SensorGradient* acc,
+              double angle, int row, double* residuals, double** jacobians) {
+  const double factor = scale * ApplyLoss(loss, &residual);
+  residuals[row] = scale * residual;
   if (jacobians == nullptr) return;
   const SensorGradient* sensor[2] = {mag, acc};
   for (int s = 0; s < 2; ++s) {
@@ -215,7 +215,7 @@ bool SampleBatchCost::EvaluateResiduals(double const* const* parameters,
       const bool used = Uses(static_cast<ResidualFamily>(f), begin_ + j);
       double value = used ? r(f, j) : 0.0;
       ApplyLoss(loss_, &value);
-      residuals[3 * j + f] = value;
+      residuals[3 * j + f] = noise_.family_scale[f] * value;
     }
   }
   return r.allFinite();
@@ -261,8 +261,8 @@ bool SampleBatchCost::Evaluate(double const* const* parameters,
     const auto store = [&](ResidualFamily family, double residual,
                            const SensorGradient* d_mag,
                            const SensorGradient* d_acc, double d_angle) {
-      StoreRow(loss_, matrix_size, residual, d_mag, d_acc, d_angle,
-               row + family, residuals, jacobians);
+      StoreRow(loss_, noise_.family_scale[family], matrix_size, residual,
+               d_mag, d_acc, d_angle, row + family, residuals, jacobians);
     };
     mag_stage.CalibratedVector(mag_.col(i), v_m, &dv_m);
     acc_stage.CalibratedVector(acc_.col(i), v_a, &dv_a);

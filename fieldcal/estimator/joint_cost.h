@@ -9,6 +9,7 @@
 // cost and the Jacobian is its exact derivative (no reweighting).
 #pragma once
 
+#include <array>
 #include <vector>
 
 #include <ceres/ceres.h>
@@ -19,15 +20,20 @@
 namespace fieldcal {
 
 /// What the residuals are normalised with.
+/// Residual families, the rows of NormalizedResiduals.
+enum ResidualFamily { kFieldNorm = 0, kGravityNorm = 1, kDotProduct = 2 };
+constexpr int kNumFamilies = 3;
+
 struct NoiseModel {
   double mag_sigma = 1.0;  ///< magnetometer raw-noise stddev, raw units
   double acc_sigma = 1.0;  ///< accelerometer raw-noise stddev, raw units
   double field_norm = 1.0;
   double gravity_norm = 1.0;
+  /// SampleBatchCost multiplies each family's residual (after the loss) by
+  /// this: 1 in every fit; the misfit covariance (joint.cc) sets it to the
+  /// families' measured spread.
+  std::array<double, kNumFamilies> family_scale{1.0, 1.0, 1.0};
 };
-
-/// Residual families, the rows of NormalizedResiduals.
-enum ResidualFamily { kFieldNorm = 0, kGravityNorm = 1, kDotProduct = 2 };
 
 /// Which samples' readings count, per sensor (an empty vector: all; else
 /// one flag per sample). A magnetometer reading left out (a disturbance)
