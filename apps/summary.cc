@@ -116,6 +116,14 @@ void PrintRefinement(const CalibrationResult& result,
   out << "\nnoise (" << (r.noise_estimated ? "estimated" : "given")
       << ", raw units): magnetometer " << r.mag_noise << ", accelerometer "
       << r.acc_noise << "\n";
+  if (result.joint && !result.ml && result.joint->misfit.covariance_widened) {
+    const ResidualMisfit& m = result.joint->misfit;
+    out << Format("misfit: residuals spread %.2f, %.2f", m.spread[0],
+                  m.spread[1])
+        << Format(", %.2f x their noise (field norm, gravity norm, dot "
+                  "product); the covariance is widened for it\n",
+                  m.spread[2]);
+  }
   int iterations = 0, solves = 0;
   double seconds = 0.0;
   const auto add = [&](const RefinementResult& stage) {

@@ -369,7 +369,8 @@ TEST(ModelChoice, UniformAttitudesChooseFullModels) {
   ASSERT_TRUE(choice.ok()) << choice.status().message();
   EXPECT_EQ(Chosen(*choice).mag_model, SensorModel::kFull) << Table(*choice);
   EXPECT_EQ(Chosen(*choice).acc_model, SensorModel::kFull) << Table(*choice);
-  EXPECT_EQ(choice->candidates.size(), 24u);
+  // 6 x 6 pairs less fixed/fixed and the two full pairs in another gauge.
+  EXPECT_EQ(choice->candidates.size(), 33u);
   EXPECT_NEAR(choice->mag_noise, options.mag_noise, 0.2 * options.mag_noise);
 }
 

@@ -24,9 +24,10 @@ std::string Folder(const std::string& recording) {
   return std::string(FIELDCAL_SOURCE_DIR) + "/data/nexus5/" + recording + "/";
 }
 
-// The tool's default calibration of one recording (as README command 1).
+// The tool's default calibration of one recording (as README command 1),
+// or with --model auto.
 CalibrationResult CalibrateDefault(const std::string& recording,
-                                   io::Recording* read) {
+                                   io::Recording* read, bool auto_models = false) {
   io::InputOptions input;
   input.mag_path = Folder(recording) + "magnetometer.txt";
   input.acc_path = Folder(recording) + "accelerometer.txt";
@@ -39,6 +40,7 @@ CalibrationResult CalibrateDefault(const std::string& recording,
   CalibrationOptions options;
   options.two_step.field_norm = kFieldNorm;
   options.two_step.gravity_norm = kGravityNorm;
+  options.choice.choose_mag = options.choice.choose_acc = auto_models;
   StatusOr<CalibrationResult> result = Calibrate(*read, options);
   EXPECT_TRUE(result.ok()) << recording << ": " << result.status().message();
   return result.ok() ? *result : CalibrationResult();
@@ -102,6 +104,51 @@ TEST(RealData, DisturbedStretchesAreLeftOut) {
     }
     EXPECT_EQ(checked, static_cast<int>(disturbed.size()));
   }
+}
+
+// The rotation between the sensors of the hand-held recordings rests on
+// 86 and 137 still samples: --model auto holds what those leave
+// undetermined and keeps the magnetometer's whole shape (never a diagonal
+// or sphere, whose field norm would spread), and the factory-calibrated
+// accelerometer's scales come out near 1.
+TEST(RealData, AutoModelsKeepTheSoftIron) {
+  for (const std::string recording :
+       {"calib_mag_Nexus5_d1", "calib_mag_Nexus5_d2"}) {
+    SCOPED_TRACE(recording);
+    io::Recording read;
+    const CalibrationResult result = CalibrateDefault(recording, &read, true);
+    ASSERT_TRUE(result.model_choice.has_value());
+    const SensorModel mag = result.model_choice->models.mag_model;
+    EXPECT_TRUE(mag == SensorModel::kFull || mag == SensorModel::kSymmetric)
+        << SensorModelName(mag);
+    EXPECT_LE(result.diagnosis.consistency.field_norm_spread, 0.015);
+    for (const DerivedQuantity& q : result.derived) {
+      if (q.name.rfind("acc.scale_", 0) == 0) {
+        EXPECT_NEAR(q.value, 1.0, 0.015) << q.name;
+      }
+    }
+  }
+}
+
+// On the accelerometer recordings the disturbed magnetometer and the
+// still accelerometer disagree on the field-gravity angle: the dot products
+// pull each sensor off its own norm far beyond chance, and the diagnosis
+// says the numbers and their uncertainties do not hold. The hand-held d2,
+// undisturbed, passes the same test.
+TEST(RealData, ConflictingSensorsAreReportedUnreliable) {
+  for (const std::string recording :
+       {"calib_acc_Nexus5_d1", "calib_acc_Nexus5_d2"}) {
+    SCOPED_TRACE(recording);
+    io::Recording read;
+    const CalibrationResult result = CalibrateDefault(recording, &read);
+    EXPECT_TRUE(result.diagnosis.mag_pull.significant)
+        << result.diagnosis.mag_pull.statistic;
+    EXPECT_EQ(result.diagnosis.verdict, Verdict::kPoor);
+  }
+  io::Recording read;
+  const CalibrationResult d2 = CalibrateDefault("calib_mag_Nexus5_d2", &read);
+  EXPECT_FALSE(d2.diagnosis.mag_pull.significant);
+  EXPECT_FALSE(d2.diagnosis.acc_pull.significant);
 }
 
 TEST(RealData, WalkCalibratesByDefault) {

@@ -5,7 +5,9 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <utility>
 
+#include "fieldcal/estimator/linear.h"
 #include "fieldcal/estimator/parameters.h"
 #include "fieldcal/estimator/sample_selection.h"
 
@@ -300,6 +302,31 @@ ResidualRms ComputeResidualRms(const Samples3& mag, const Samples3& acc,
   return rms;
 }
 
+NormPull MeasureNormPull(const Samples3& raw, const std::vector<bool>& used,
+                         const SensorCalibration& sensor, double norm) {
+  Samples3 kept(3, raw.cols());
+  int n = 0;
+  for (int i = 0; i < raw.cols(); ++i) {
+    if (used.empty() || used[i]) kept.col(n++) = raw.col(i);
+  }
+  kept.conservativeResize(3, n);
+  NormPull pull;
+  if (n <= 2 * pull.dof) return pull;
+  StatusOr<SensorCalibration> alone = FitEllipsoid(kept, norm);
+  if (!alone.ok()) return pull;
+  const auto rss = [&](const SensorCalibration& s) {
+    return (s.Apply(kept).colwise().norm().array() / norm - 1.0)
+        .square()
+        .sum();
+  };
+  const double own = rss(*alone);
+  const double variance = own / (n - pull.dof);
+  if (!(variance > 0)) return pull;
+  pull.statistic = (rss(sensor) - own) / variance;
+  pull.significant = pull.statistic > kNormPullThreshold;
+  return pull;
+}
+
 Diagnosis Diagnose(const Samples3& mag, const Samples3& acc,
                    const std::vector<bool>& acc_used,
                    const Calibration& calibration,
@@ -322,7 +349,30 @@ Diagnosis Diagnose(const Samples3& mag, const Samples3& acc,
   d.acc_coverage = ComputeCoverage(still_acc, options);
   d.consistency = ComputeConsistency(v_m, v_a, mag_used, acc_used);
   d.outlier_fraction = d.samples > 0 ? double(num_rejected) / d.samples : 0.0;
+  d.mag_pull =
+      MeasureNormPull(mag, mag_used, calibration.mag, calibration.field_norm);
+  d.acc_pull = MeasureNormPull(acc, acc_used, calibration.acc,
+                               calibration.gravity_norm);
 
+  for (const auto& [sensor, pull] :
+       {std::pair{"magnetometer", d.mag_pull}, {"accelerometer", d.acc_pull}}) {
+    if (!pull.significant) continue;
+    d.AddConcern(
+        Verdict::kPoor,
+        std::string("the ") + sensor +
+            "'s calibration fits its own norm worse than its ellipsoid fit "
+            "does, beyond chance (" +
+            Printf("norm pull %.3g on 9 degrees of freedom; %.3g at 0.1 %%",
+                   pull.statistic, kNormPullThreshold) +
+            "): the dot products pull it (a disturbed magnetometer, "
+            "unsynchronised sensors, motion in the still samples) or its "
+            "model holds what the data contradict. Its parameters, the "
+            "rotation between the sensors and the angle carry errors their "
+            "uncertainties do not include",
+        "record away from magnetic disturbances, holding the board still "
+        "where gravity is used; or let --model auto choose what the data "
+        "determine");
+  }
   if (d.acc_samples < options.usable_acc_samples) {
     d.AddConcern(Verdict::kPoor,
                  "only " + std::to_string(d.acc_samples) +

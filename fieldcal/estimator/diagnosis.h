@@ -127,7 +127,28 @@ struct ResidualRms {
 ResidualRms ComputeResidualRms(const Samples3& mag, const Samples3& acc,
                                const Calibration& calibration);
 
+/// Whether the other sensor (through the dot products) pulls a sensor's
+/// calibration away from what its own norm says: the increase of its
+/// relative norm residuals' sum of squares over its own ellipsoid fit on the
+/// same readings, in units of that fit's residual variance. With the model
+/// right it is at most a chi-square on the 9 parameters of the sensor's
+/// shape and bias; `significant` above its 0.1 % point.
+/// The 0.1 % point of a chi-square on 9 degrees of freedom.
+constexpr double kNormPullThreshold = 27.88;
+
+struct NormPull {
+  double statistic = NAN;  ///< NaN: not measured (too few readings, no fit)
+  int dof = 9;
+  bool significant = false;
+};
+
+/// NormPull of `sensor` on the columns of `raw` flagged used (empty: all).
+NormPull MeasureNormPull(const Samples3& raw, const std::vector<bool>& used,
+                         const SensorCalibration& sensor, double norm);
+
 struct Diagnosis {
+  NormPull mag_pull;
+  NormPull acc_pull;
   Coverage mag_coverage;
   Coverage acc_coverage;  ///< of the samples with accelerometer residuals
   /// Weakest first; empty without a covariance.

@@ -162,6 +162,12 @@ ModelCandidate FitCandidate(const Samples3& mag, const Samples3& acc,
       RankParameters(fit->calibration, fit->uncertainty);
   c.weakest = ranked.front().name;
   c.weakest_relative_stddev = ranked.front().relative_stddev;
+  c.mag_pull = MeasureNormPull(mag, joint.mag_used, fit->calibration.mag,
+                               fit->calibration.field_norm)
+                   .statistic;
+  c.acc_pull = MeasureNormPull(acc, joint.acc_used, fit->calibration.acc,
+                               fit->calibration.gravity_norm)
+                   .statistic;
   c.determined = c.weakest_relative_stddev <= choice.max_relative_stddev;
   if (!c.determined) {
     std::ostringstream m;
@@ -171,6 +177,59 @@ ModelCandidate FitCandidate(const Samples3& mag, const Samples3& acc,
   }
   *fitted = std::move(*fit);
   return c;
+}
+
+// A pair whose restriction a sensor's own norm rejects is no candidate: its
+// NormPull beyond the richest fitted pair's by more than chance. (Both
+// pulls are measured against the same ellipsoid fit, so the difference is
+// the restriction's own.)
+void RejectPulledCandidates(std::vector<ModelCandidate>* candidates) {
+  const ModelCandidate* richest = nullptr;
+  for (const ModelCandidate& c : *candidates) {
+    if (c.fitted) {
+      richest = &c;
+      break;
+    }
+  }
+  if (richest == nullptr) return;
+  for (ModelCandidate& c : *candidates) {
+    if (!c.determined) continue;
+    const double excess = std::max(c.mag_pull - richest->mag_pull,
+                                   c.acc_pull - richest->acc_pull);
+    if (excess > kNormPullThreshold) {
+      c.determined = false;
+      std::ostringstream m;
+      m << "a sensor's own norm rejects the restriction (its norm-pull "
+           "statistic exceeds the richest pair's by "
+        << excess << ", " << kNormPullThreshold << " by chance)";
+      c.note = m.str();
+    }
+  }
+}
+
+// A pair with a symmetric model holds the rotation between the sensors; it
+// is a candidate only when the same shapes with the rotation free (the
+// symmetric model made full) are not determined: the rotation is held only
+// where the data leave it undetermined.
+void RejectNeedlessAlignment(std::vector<ModelCandidate>* candidates) {
+  const auto freed = [](SensorModel m) {
+    return m == SensorModel::kSymmetric ? SensorModel::kFull : m;
+  };
+  for (ModelCandidate& c : *candidates) {
+    if (!c.determined || (c.mag_model != SensorModel::kSymmetric &&
+                          c.acc_model != SensorModel::kSymmetric)) {
+      continue;
+    }
+    for (const ModelCandidate& other : *candidates) {
+      if (other.mag_model == freed(c.mag_model) &&
+          other.acc_model == freed(c.acc_model) && other.determined) {
+        c.determined = false;
+        c.note = "the rotation between the sensors is determined (" +
+                 ModelPairName(other.mag_model, other.acc_model) +
+                 "): not held";
+      }
+    }
+  }
 }
 
 }  // namespace
@@ -196,6 +255,10 @@ StatusOr<ModelChoice> ChooseModels(const Samples3& mag, const Samples3& acc,
   for (SensorModel m : ladder(choice.choose_mag, models.mag_model)) {
     for (SensorModel a : ladder(choice.choose_acc, models.acc_model)) {
       if (m == SensorModel::kFixed && a == SensorModel::kFixed) continue;
+      const bool another_gauge =
+          (m == SensorModel::kSymmetric && a == SensorModel::kFull) ||
+          (m == SensorModel::kFull && a == SensorModel::kSymmetric);
+      if (another_gauge) continue;
       ModelOptions pair = models;
       pair.mag_model = m;
       pair.acc_model = a;
@@ -216,6 +279,8 @@ StatusOr<ModelChoice> ChooseModels(const Samples3& mag, const Samples3& acc,
   out.max_relative_stddev = choice.max_relative_stddev;
   out.mag_noise = weighed.mag_noise;
   out.acc_noise = weighed.acc_noise;
+  RejectPulledCandidates(&out.candidates);
+  RejectNeedlessAlignment(&out.candidates);
   for (size_t k = 0; k < out.candidates.size(); ++k) {
     const ModelCandidate& c = out.candidates[k];
     if (c.determined &&

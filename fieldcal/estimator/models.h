@@ -3,6 +3,7 @@
 // its parameters, are held or limited.
 #pragma once
 
+#include <cmath>
 #include <optional>
 #include <string>
 #include <vector>
@@ -42,12 +43,14 @@ StatusOr<Calibration> InitializeModels(const Calibration& two_step,
                                        const std::vector<bool>& acc_used,
                                        const ModelOptions& options);
 
-/// The models ChooseModels tries for a sensor, richest first. `symmetric` is
-/// not among them: with the other sensor full it is the full model in
-/// another gauge.
+/// The models ChooseModels tries for a sensor, richest first. `symmetric`
+/// paired with `full` is the full pair in another gauge and is skipped;
+/// paired with a restricted model (or `symmetric`) it is the sensor's whole
+/// shape with no rotation between the two sensors' frames: the pair that
+/// holds the alignment where the dot products cannot determine it.
 constexpr SensorModel kModelLadder[] = {
-    SensorModel::kFull, SensorModel::kDiagonal, SensorModel::kSphere,
-    SensorModel::kBias, SensorModel::kFixed};
+    SensorModel::kFull,   SensorModel::kSymmetric, SensorModel::kDiagonal,
+    SensorModel::kSphere, SensorModel::kBias,      SensorModel::kFixed};
 
 struct ModelChoiceOptions {
   bool choose_mag = false;  ///< false: ModelOptions::mag_model is kept
@@ -71,6 +74,9 @@ struct ModelCandidate {
   bool determined = false;  ///< a covariance, every parameter within bound
   std::string weakest;      ///< least determined parameter
   double weakest_relative_stddev = 0.0;
+  /// Each sensor's NormPull (diagnosis.h) under this pair.
+  double mag_pull = NAN;
+  double acc_pull = NAN;
   std::string note;  ///< why not tried, fitted or determined; "" otherwise
 };
 
@@ -92,8 +98,13 @@ struct ModelChoice {
 /// Chooses per sensor (those `choice` leaves to it) the model the data
 /// determines best: every pair of the ladders' models is fitted by the joint
 /// estimator from `two_step`, all at one reference noise; a pair is a
-/// candidate when its covariance exists and no parameter's relative
-/// uncertainty exceeds the bound, and the candidate of least BIC wins.
+/// candidate when its covariance exists, no parameter's relative
+/// uncertainty exceeds the bound, and neither sensor's own norm rejects it
+/// (its NormPull beyond the richest fitted pair's by more than
+/// kNormPullThreshold: a diagonal model of a magnetometer with soft iron,
+/// say); a pair that holds the rotation between the sensors (a symmetric
+/// model) only where the same shapes with the rotation free are not
+/// determined; the candidate of least BIC wins.
 /// Degenerate when no pair is determined. `joint` as for CalibrateJoint
 /// (its prior must be empty).
 StatusOr<ModelChoice> ChooseModels(const Samples3& mag, const Samples3& acc,

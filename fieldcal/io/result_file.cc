@@ -78,6 +78,12 @@ nlohmann::json SolverToJson(const CalibrationResult& result) {
   return out;
 }
 
+nlohmann::json PullToJson(const NormPull& pull) {
+  return {{"statistic", pull.statistic},
+          {"dof", pull.dof},
+          {"significant", pull.significant}};
+}
+
 }  // namespace
 
 nlohmann::json DiagnosisToJson(const Diagnosis& d) {
@@ -103,6 +109,8 @@ nlohmann::json DiagnosisToJson(const Diagnosis& d) {
             {"gravity_norm_spread", c.gravity_norm_spread},
             {"angle_mean_deg", c.angle_mean_deg},
             {"angle_spread_deg", c.angle_spread_deg}}},
+          {"norm_pull",
+           {{"mag", PullToJson(d.mag_pull)}, {"acc", PullToJson(d.acc_pull)}}},
           {"outlier_fraction", d.outlier_fraction},
           {"samples", d.samples},
           {"acc_samples", d.acc_samples}};
@@ -133,6 +141,17 @@ nlohmann::json ResultToJson(const CalibrationResult& result,
   }
   if (const Uncertainty* uncertainty = result.uncertainty()) {
     out["uncertainty"] = UncertaintyToJson(*uncertainty);
+    // A sensor's norm pulled beyond chance: errors the covariance omits.
+    out["uncertainty"]["reliable"] =
+        !(result.diagnosis.mag_pull.significant ||
+          result.diagnosis.acc_pull.significant);
+  }
+  if (result.joint && !result.ml) {
+    const ResidualMisfit& m = result.joint->misfit;
+    out["misfit"] = {{"field_norm", m.spread[0]},
+                     {"gravity_norm", m.spread[1]},
+                     {"dot_product", m.spread[2]},
+                     {"covariance_widened", m.covariance_widened}};
   }
   if (const RefinementResult* r = result.refinement()) {
     out["noise"] = {{"mag", r->mag_noise},
