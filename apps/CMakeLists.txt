@@ -12,6 +12,7 @@ add_executable(fieldcal
   apply.cc
   simulate.cc
   crlb.cc
+  export.cc
   montecarlo.cc)
 target_link_libraries(fieldcal PRIVATE fieldcal::io fieldcal::plot gflags)
 install(TARGETS fieldcal RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

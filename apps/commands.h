@@ -30,6 +30,7 @@ int RunReport();
 int RunCompare();
 int RunSimulate();
 int RunCrlb();
+int RunExport();
 /// `montecarlo` (not RunMonteCarlo: that is the library's harness).
 int RunMonteCarloCommand();
 

@@ -27,7 +27,8 @@ DEFINE_bool(strict_time, false, "Refuse a file whose times do not increase "
 
 // calibrate (some shared by crlb, simulate and montecarlo).
 DEFINE_string(output, "", "Output file (calibrate: the calibration JSON; "
-              "none: only the summary is printed)");
+              "none: only the summary is printed; export: none or '-' is "
+              "standard output)");
 DEFINE_string(method, "joint", "Estimator: two_step (the linear seed-paper "
               "method), joint (Ceres refinement of all 22 parameters) or ml "
               "(latent-attitude maximum likelihood, started from joint)");
@@ -73,6 +74,15 @@ DEFINE_string(robust_init, "auto", "Robust initialisation of the ellipsoid: "
 // apply and report.
 DEFINE_string(calibration, "", "Calibration file (JSON) written by "
               "'fieldcal calibrate'");
+
+// export.
+DEFINE_string(format, "", "export: the target format: ardupilot, px4, "
+              "motioncal, c_header, ros_yaml, matlab");
+DEFINE_string(mag_units, "uT", "export: units of the calibration's "
+              "magnetometer readings and field_norm: uT, nT, gauss, mgauss "
+              "(converted for ardupilot, px4, motioncal, ros_yaml)");
+DEFINE_string(acc_units, "m/s2", "export: units of the calibration's "
+              "accelerometer readings and gravity_norm: m/s2, g");
 
 // compare.
 DEFINE_string(calibrations, "", "compare: comma-separated calibration files");

@@ -1,6 +1,6 @@
 // The tool's flags: every flag is defined in flags.cc and read only there,
 // where the options are built, or in the subcommand whose own options they
-// are (apply, compare, crlb, montecarlo, simulate).
+// are (apply, compare, crlb, export, montecarlo, simulate).
 #pragma once
 
 #include <string>
@@ -39,6 +39,9 @@ DECLARE_string(prior);
 DECLARE_string(robust_init);
 DECLARE_string(calibration);
 DECLARE_string(calibrations);
+DECLARE_string(format);
+DECLARE_string(mag_units);
+DECLARE_string(acc_units);
 DECLARE_string(peer_input);
 DECLARE_string(peer_columns);
 DECLARE_string(peer_bias_columns);

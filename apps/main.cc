@@ -67,6 +67,12 @@ const std::vector<Subcommand>& Subcommands() {
        "apply a calibration file to a recording: calibrated vectors, norms "
        "and field-gravity angle per sample",
        RunApply, Concat(kInputFlags, {"calibration", "output"})},
+      {"export",
+       "write a calibration in a firmware's or tool's own format "
+       "(ArduPilot, PX4, Adafruit/MotionCal, C header, ROS YAML, MATLAB), "
+       "saying what the format cannot hold and what that costs",
+       RunExport,
+       {"calibration", "format", "output", "mag_units", "acc_units"}},
       {"compare",
        "compare calibrations of one recording (and the raw readings, a "
        "peer's calibrated stream): field-norm spread, angle spread on still "
