@@ -270,6 +270,10 @@ class InputLibrary {
     Add("cal_bad_gauge.json", edited([](json* j) { (*j)["gauge"] = "foo"; }));
     Add("cal_negative_norm.json",
         edited([](json* j) { (*j)["gravity_norm"] = -9.8; }));
+    Add("cal_text_norm.json",
+        edited([](json* j) { (*j)["field_norm"] = "47.06"; }));
+    Add("cal_bad_uncertainty.json",
+        edited([](json* j) { (*j)["uncertainty"]["names"] = 3; }));
     fs::create_directory(dir_ / "taken");  // a directory where a file should go
   }
 
@@ -368,6 +372,13 @@ std::vector<std::string> Compare(const std::string& calibrations,
                                  std::vector<std::string> extra = {}) {
   return Joined({"compare", "--calibrations", calibrations, "--input", input,
                  "--output", "out.json"},
+                extra);
+}
+std::vector<std::string> Export(const std::string& calibration,
+                                const std::string& format,
+                                std::vector<std::string> extra = {}) {
+  return Joined({"export", "--calibration", calibration, "--format", format,
+                 "--output", "out.txt"},
                 extra);
 }
 std::vector<std::string> Simulate(std::vector<std::string> extra = {}) {
@@ -796,6 +807,73 @@ std::vector<CliCase> Cases() {
        Apply("good.csv", "good.csv"),
        kBadInput,
        {"good.csv", "not valid JSON"}},
+      // export.
+      {"ExportMissingCalibration",
+       Export("missing.json", "c_header"),
+       kIoError,
+       {"missing.json", "cannot open"}},
+      {"ExportCalibrationNotAnObject",
+       Export("cal_array.json", "c_header"),
+       kBadInput,
+       {"cal_array.json", "JSON object"}},
+      {"ExportCalibrationMissingSensor",
+       Export("cal_no_mag.json", "matlab"),
+       kBadInput,
+       {"cal_no_mag.json", "missing key 'magnetometer'"}},
+      {"ExportCalibrationNullEntry",
+       Export("cal_null_entry.json", "ros_yaml"),
+       kBadInput,
+       {"accelerometer.K", "non-numeric"}},
+      {"ExportCalibrationTextNorm",
+       Export("cal_text_norm.json", "c_header"),
+       kBadInput,
+       {"cal_text_norm.json", "'field_norm' is not a finite number"}},
+      {"ExportCalibrationBadUncertainty",
+       Export("cal_bad_uncertainty.json", "c_header"),
+       kBadInput,
+       {"cal_bad_uncertainty.json", "'uncertainty' needs 'names'"}},
+      {"ExportRecordingAsCalibration",
+       Export("good.csv", "c_header"),
+       kBadInput,
+       {"good.csv", "not valid JSON"}},
+      {"ExportUnknownFormat",
+       Export("cal.json", "betaflight"),
+       kBadInput,
+       {"unknown --format 'betaflight'", "ardupilot"}},
+      {"ExportNoFormat",
+       {"export", "--calibration", "cal.json", "--output", "out.txt"},
+       kBadInput,
+       {"--format"}},
+      {"ExportUnknownUnits",
+       Export("cal.json", "px4", {"--mag_units", "tesla"}),
+       kBadInput,
+       {"--mag_units 'tesla'"}},
+      // A simulated calibration is normalised (field 1): no physical units.
+      {"ExportNormalisedCalibrationToFirmware",
+       Export("cal.json", "ardupilot"),
+       kBadInput,
+       {"cal.json", "field_norm 1", "not an Earth field", "ardupilot"}},
+      {"ExportUnwritableOutput",
+       Export("cal.json", "c_header", {"--output", kUnwritable}),
+       kIoError,
+       {kUnwritable, "cannot write"}},
+      {"ExportOutputIsADirectory",
+       Export("cal.json", "c_header", {"--output", "taken"}),
+       kIoError,
+       {"taken: cannot write"}},
+      {"ExportOutputIsTheCalibration",
+       Export("cal.json", "c_header", {"--output", "./cal.json"}),
+       kBadInput,
+       {"refusing to overwrite"}},
+      {"ExportFlagOfAnotherSubcommand",
+       Export("cal.json", "c_header", {"--input", "good.csv"}),
+       kUsage,
+       {"--input is not a flag of 'export'"}},
+      {"ExportCHeader", Export("cal.json", "c_header"), kOk, {"out.txt"}},
+      {"ExportMatlabToStandardOutput",
+       {"export", "--calibration", "cal.json", "--format", "matlab"},
+       kOk,
+       {}},
       // apply: the recording.
       {"ApplyMissingInput",
        Apply("cal.json", "missing.csv"),
@@ -1226,6 +1304,66 @@ TEST_F(CliPipeline, SimulateCalibrateApply) {
   ASSERT_EQ(applied.size(), 401u);
   EXPECT_EQ(applied[0],
             "t,mx,my,mz,ax,ay,az,field_norm,gravity_norm,angle_deg");
+}
+
+// The C header's constants applied to the recording are `fieldcal apply`'s
+// vectors (to 1e-9 of the norm: apply writes 10 digits); standard output
+// gets the same bytes as the file.
+TEST_F(CliPipeline, ExportedCHeaderGivesApplysVectors) {
+  Succeed({"apply", "--calibration", "cal.json", "--input", "good.csv",
+           "--output", "applied.csv"});
+  Succeed({"export", "--calibration", "cal.json", "--format", "c_header",
+           "--output", "cal.h"});
+  const std::string header = ReadFile(dir_ / "cal.h");
+  const ProcessResult to_stdout = Succeed(
+      {"export", "--calibration", "cal.json", "--format", "c_header"});
+  EXPECT_EQ(to_stdout.out, header);
+  EXPECT_NE(to_stdout.err.find("export c_header: exact"), std::string::npos)
+      << to_stdout.err;
+  // The numbers of one constant, up to its ';'.
+  const auto numbers = [&](const std::string& name) {
+    const size_t at = header.find(name + " =");
+    EXPECT_NE(at, std::string::npos) << name;
+    std::vector<double> out;
+    std::string text = header.substr(at + name.size() + 2);
+    text = text.substr(0, text.find(';'));
+    for (char& c : text) {
+      if (c == '{' || c == '}' || c == ',') c = ' ';
+    }
+    std::istringstream in(text);
+    for (double x; in >> x;) out.push_back(x);
+    return out;
+  };
+  const std::vector<double> Km = numbers("FIELDCAL_MAG_K[3][3]");
+  const std::vector<double> bm = numbers("FIELDCAL_MAG_B[3]");
+  const std::vector<double> Ka = numbers("FIELDCAL_ACC_K[3][3]");
+  const std::vector<double> ba = numbers("FIELDCAL_ACC_B[3]");
+  ASSERT_EQ(Km.size() + bm.size() + Ka.size() + ba.size(), 24u);
+  const std::vector<std::string> raw = Split(ReadFile(dir_ / "good.csv"), '\n');
+  const std::vector<std::string> applied =
+      Split(ReadFile(dir_ / "applied.csv"), '\n');
+  ASSERT_EQ(raw.size(), applied.size());
+  for (size_t row = 1; row < raw.size(); ++row) {
+    if (raw[row].empty()) continue;
+    const std::vector<std::string> u = Split(raw[row], ',');
+    const std::vector<std::string> v = Split(applied[row], ',');
+    for (int sensor = 0; sensor < 2; ++sensor) {
+      const std::vector<double>& K = sensor ? Ka : Km;
+      const std::vector<double>& b = sensor ? ba : bm;
+      double error = 0.0, norm = 0.0;
+      for (int i = 0; i < 3; ++i) {
+        double x = 0.0;
+        for (int j = 0; j < 3; ++j) {
+          x += K[3 * i + j] * (std::stod(u[1 + 3 * sensor + j]) - b[j]);
+        }
+        const double want = std::stod(v[3 * sensor + i]);
+        error += (x - want) * (x - want);
+        norm += want * want;
+      }
+      ASSERT_LE(std::sqrt(error), 1e-9 * std::sqrt(norm))
+          << "row " << row << " sensor " << sensor;
+    }
+  }
 }
 
 // A row whose time goes back is dropped (not the file refused), counted in

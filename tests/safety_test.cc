@@ -204,6 +204,7 @@ const std::vector<FileFlags>& AllFileFlags() {
       {"report", {"input", "calibration"}, {"output"}},
       {"simulate", {}, {"output", "truth_output"}},
       {"crlb", {"input", "truth"}, {"output"}},
+      {"export", {"calibration"}, {"output"}},
       {"montecarlo", {}, {"output", "markdown"}},
   };
   return kFlags;
@@ -427,6 +428,25 @@ TEST_F(SafetyTest, FullDiskKeepsThePreviousFile) {
     EXPECT_EQ(ReadFile(out / "cal.json"), "previous\n") << at;
     EXPECT_EQ(Listing(out), std::set<std::string>{"cal.json"}) << at;
   }
+}
+
+// An export onto a full disk: exit 5, the previous file intact.
+TEST_F(SafetyTest, FullDiskKeepsThePreviousExport) {
+  SKIP_UNDER_ADDRESS_SANITIZER();
+  Simulate("rec.csv");
+  const fs::path out = dir_ / "out";
+  fs::create_directory(out);
+  WriteFile(out / "cal.h", "previous\n");
+  const std::vector<std::string> args = {"export", "--calibration",
+                                         "truth.json", "--format", "c_header",
+                                         "--output", "out/cal.h"};
+  const Launch launch = {{std::string("LD_PRELOAD=") + ENOSPC_SHIM,
+                          "FIELDCAL_ENOSPC_DIR=" + out.string(),
+                          "FIELDCAL_ENOSPC_AT=write"}};
+  ExpectFailure(RunFieldcal(dir_, args, launch), kIoError,
+                "No space left on device", Show(args));
+  EXPECT_EQ(ReadFile(out / "cal.h"), "previous\n");
+  EXPECT_EQ(Listing(out), std::set<std::string>{"cal.h"});
 }
 
 // The README's bundled calibration runs under ulimit -v 500000 despite the
