@@ -10,6 +10,18 @@
 
 namespace fieldcal::apps {
 
+namespace {
+
+// The file's uncertainty.reliable (calibrate writes it), or null.
+const nlohmann::json* Reliability(const nlohmann::json& file) {
+  if (!file.is_object() || !file.contains("uncertainty")) return nullptr;
+  const nlohmann::json& u = file.at("uncertainty");
+  if (!u.is_object() || !u.contains("reliable")) return nullptr;
+  return &u.at("reliable");
+}
+
+}  // namespace
+
 int RunExport() {
   if (FLAGS_calibration.empty() || FLAGS_format.empty()) {
     return Fail(InvalidInput("export needs --calibration and --format (" +
@@ -31,6 +43,15 @@ int RunExport() {
   }
   StatusOr<nlohmann::json> file = io::ReadJsonFile(FLAGS_calibration);
   if (!file.ok()) return Fail(file.status());
+  if (const nlohmann::json* reliable = Reliability(*file);
+      reliable != nullptr && *reliable == false) {
+    return Fail(InvalidInput(
+        FLAGS_calibration +
+        ": its diagnosis marks the uncertainty unreliable (diagnosis."
+        "norm_pull: a sensor is pulled off its own norm beyond chance); an "
+        "export would carry numbers the data contradict: recalibrate away "
+        "from magnetic disturbances, or with --model auto"));
+  }
   StatusOr<Calibration> calibration =
       io::CalibrationFromJson(*file, FLAGS_calibration);
   if (!calibration.ok()) return Fail(calibration.status());

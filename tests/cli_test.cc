@@ -274,6 +274,8 @@ class InputLibrary {
         edited([](json* j) { (*j)["field_norm"] = "47.06"; }));
     Add("cal_bad_uncertainty.json",
         edited([](json* j) { (*j)["uncertainty"]["names"] = 3; }));
+    Add("cal_unreliable.json",
+        edited([](json* j) { (*j)["uncertainty"]["reliable"] = false; }));
     fs::create_directory(dir_ / "taken");  // a directory where a file should go
   }
 
@@ -832,6 +834,10 @@ std::vector<CliCase> Cases() {
        Export("cal_bad_uncertainty.json", "c_header"),
        kBadInput,
        {"cal_bad_uncertainty.json", "'uncertainty' needs 'names'"}},
+      {"ExportUnreliableCalibration",
+       Export("cal_unreliable.json", "c_header"),
+       kBadInput,
+       {"cal_unreliable.json", "unreliable", "norm_pull"}},
       {"ExportRecordingAsCalibration",
        Export("good.csv", "c_header"),
        kBadInput,

@@ -492,6 +492,9 @@ TEST(Export, BundledRecordingRoundTrip) {
   CalibrationOptions options;
   options.two_step.field_norm = kFieldNorm;
   options.two_step.gravity_norm = kGravityNorm;
+  // --model auto: the default full accelerometer is undetermined on this
+  // hand-held recording (acc.K01 to 6.6 %), which export refuses.
+  options.choice.choose_mag = options.choice.choose_acc = true;
   StatusOr<CalibrationResult> result = Calibrate(*recording, options);
   ASSERT_TRUE(result.ok()) << result.status().message();
   const nlohmann::json file = io::ResultToJson(*result, options);
