@@ -151,6 +151,11 @@ void PrintSummary(const CalibrationResult& result,
   out << "\nsamples: " << selection.num_still << " still in "
       << selection.intervals.size() << " intervals, "
       << selection.num_saturated << " with clipped readings\n";
+  if (result.first_num_still) {
+    out << "  (judged through the first fit's accelerometer; its raw norms "
+           "found "
+        << *result.first_num_still << " still, and the fit was redone)\n";
+  }
   if (!selection.note.empty()) out << selection.note << "\n";
   out << "\n";
   PrintParameters(result, out);

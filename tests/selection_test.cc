@@ -6,6 +6,10 @@
 
 #include <random>
 
+#include "fieldcal/estimator/pipeline.h"
+#include "fieldcal/estimator/simulate.h"
+#include "tests/testing.h"
+
 namespace fieldcal {
 namespace {
 
@@ -227,6 +231,62 @@ TEST(SelectSamples, AveragesIntervalsIntoPoses) {
   EXPECT_DOUBLE_EQ(averaged.mag(0, 1), (1.0 + 2.0 + 4.0) / 3.0);
   EXPECT_DOUBLE_EQ(averaged.acc(2, 1), 10.0 + (1.0 + 2.0 + 4.0) / 3.0);
   EXPECT_EQ(averaged.num_acc_used(), 1);
+}
+
+// The still samples of a simulation of static poses calibrated by default,
+// and how many of the truly still and of the jolted (sim.outlier) ones it
+// kept.
+struct Kept {
+  int first = 0;  ///< still samples of the first (raw) selection
+  int still = 0, kept = 0, jolts = 0, jolts_kept = 0;
+};
+Kept CalibrateAndCount(const Simulation& sim) {
+  fieldcal::Recording recording;
+  recording.mag = sim.mag;
+  recording.acc = sim.acc;
+  CalibrationOptions options;
+  options.two_step.field_norm = options.two_step.gravity_norm = 1.0;
+  StatusOr<CalibrationResult> result = Calibrate(recording, options);
+  EXPECT_TRUE(result.ok()) << result.status().message();
+  Kept k;
+  if (!result.ok()) return k;
+  k.first = result->first_num_still.value_or(result->selection.num_still);
+  // The simulation jumps from pose to pose: a sample whose 11-sample window
+  // (the detector's without times) spans two poses cannot be seen still.
+  const int n = static_cast<int>(sim.pose.size());
+  for (int i = 5; i + 5 < n; ++i) {
+    const bool selected = result->selection.still[i];
+    if (sim.outlier[i]) {
+      ++k.jolts;
+      k.jolts_kept += selected;
+    } else if (sim.pose[i - 5] == sim.pose[i + 5]) {
+      ++k.still;
+      k.kept += selected;
+    }
+  }
+  return k;
+}
+
+// 30 poses held on purpose with an accelerometer whose scales are off by up
+// to 20 %: the raw norm test fails most poses; judged again through the
+// first fit's accelerometer nearly every still sample is kept. With a jolt
+// in each pose no jolt is let in.
+TEST(Reselection, KeepsStillPosesOfAnUncalibratedAccelerometer) {
+  SimulationOptions options =
+      testing::Sim().Samples(1500).StaticPoses(30).Seed(5);
+  options.acc_scale_error = Eigen::Vector3d(0.20, -0.15, 0.10);
+  Simulation sim = Simulate(options);
+  const Kept held = CalibrateAndCount(sim);
+  EXPECT_LT(held.first, 0.8 * held.still) << held.first << " of " << held.still;
+  EXPECT_GE(held.kept, 0.95 * held.still) << held.kept << " of " << held.still;
+
+  for (int i = 25; i < sim.acc.cols(); i += 50) {
+    sim.acc.col(i) += Eigen::Vector3d(0.3, -0.2, 0.25);
+    sim.outlier[i] = true;
+  }
+  const Kept jolted = CalibrateAndCount(sim);
+  EXPECT_EQ(jolted.jolts, 30);
+  EXPECT_EQ(jolted.jolts_kept, 0);
 }
 
 }  // namespace

@@ -8,6 +8,7 @@
 #include <utility>
 
 #include "fieldcal/estimator/parameters.h"
+#include "fieldcal/estimator/robust.h"
 #include "fieldcal/estimator/timing.h"
 
 namespace fieldcal {
@@ -190,6 +191,67 @@ Status Refine(const CalibrationOptions& options, CalibrationResult* result) {
   return Status::Ok();
 }
 
+// The two-step (robustly started, models chosen) and, unless the method is
+// two_step, the refinements, on result->selection.
+Status Fit(const Recording& recording, const CalibrationOptions& options,
+           CalibrationResult* result) {
+  if (Status s = StartRefinement(recording, options, result); !s.ok()) {
+    return s;
+  }
+  result->calibration = result->start;
+  if (options.method == Method::kTwoStep) return Status::Ok();
+  return Refine(options, result);
+}
+
+// Whether the fitted accelerometer is one to judge stillness through: its
+// own norm does not reject it (the dot products have not pulled it), and it
+// moves the readings' norms relative to gravity by more than half the still
+// test's norm threshold (median over the recording), as an uncalibrated
+// accelerometer's scale errors do. A factory-calibrated one does not, and
+// its raw norms are the better judge.
+bool CorrectsTheNorms(const Recording& recording,
+                      const CalibrationOptions& options,
+                      const CalibrationResult& result) {
+  const SelectedSamples& fit = result.selection.fit;
+  const Calibration& c = result.calibration;
+  const NormPull pull =
+      MeasureNormPull(fit.acc, fit.acc_used, c.acc, c.gravity_norm);
+  if (!(pull.statistic <= kNormPullThreshold)) return false;
+  const Eigen::VectorXd raw = recording.acc.colwise().norm().transpose();
+  const Eigen::VectorXd calibrated =
+      c.acc.Apply(recording.acc).colwise().norm().transpose() /
+      c.gravity_norm;
+  const Eigen::VectorXd change = (calibrated - raw / Median(raw)).cwiseAbs();
+  return Median(change) > 0.5 * options.selection.detector.norm_threshold;
+}
+
+// The still test judges raw norms against gravity, so an uncalibrated
+// accelerometer's scale errors fail still poses. Where the first fit's
+// accelerometer corrects the norms, the test is run again through it; where
+// that changes the still samples the fit is redone on them (once). A second
+// fit that fails leaves the first.
+void Reselect(const Recording& recording, const CalibrationOptions& options,
+              CalibrationResult* result) {
+  if (!options.selection.select_static || result->refinement() == nullptr ||
+      !CorrectsTheNorms(recording, options, *result)) {
+    return;
+  }
+  SelectionOptions again = options.selection;
+  again.acc_calibration = result->calibration.acc;
+  CalibrationResult redo;
+  redo.method = result->method;
+  redo.timings = result->timings;
+  {
+    StageTimer timer("reselection", &redo.timings);
+    StatusOr<SampleSelection> second = SelectFromRecording(recording, again);
+    if (!second.ok() || second->still == result->selection.still) return;
+    redo.selection = std::move(*second);
+  }
+  if (!Fit(recording, options, &redo).ok()) return;
+  redo.first_num_still = result->selection.num_still;
+  *result = std::move(redo);
+}
+
 // Rejected samples in the recording's numbering, and where they lie.
 void LocateRejections(const Recording& recording, CalibrationResult* result) {
   const SelectedSamples& fit = result->selection.fit;
@@ -329,13 +391,8 @@ StatusOr<CalibrationResult> Calibrate(const Recording& recording,
         *baseline;
     result.initialisation.mag_inlier.assign(fit.mag.cols(), true);
   } else {
-    if (Status s = StartRefinement(recording, options, &result); !s.ok()) {
-      return s;
-    }
-    result.calibration = result.start;
-    if (options.method != Method::kTwoStep) {
-      if (Status s = Refine(options, &result); !s.ok()) return s;
-    }
+    if (Status s = Fit(recording, options, &result); !s.ok()) return s;
+    Reselect(recording, options, &result);
   }
   LocateRejections(recording, &result);
   if (options.summarize) Summarize(&result);

@@ -1,7 +1,9 @@
 // The whole calibration of a recording, in one call: the entry point of the
 // tool's `calibrate`, the Monte Carlo harness and the benchmarks.
 //
-//   recording -> sample selection (still samples, clipped readings)
+//   recording -> sample selection (still samples, clipped readings; run
+//   again through the first fit's accelerometer, and the fit redone, when
+//   that changes them)
 //             -> two-step, robustly started (linear.h)
 //             -> model choice (models.h, when asked)
 //             -> the two-step moved into the models' frame
@@ -102,6 +104,10 @@ struct CalibrationResult {
   Diagnosis diagnosis;
   std::vector<DerivedQuantity> derived;
   std::vector<StageTime> timings;  ///< in the order run
+  /// Set when the still test, run again through the first fit's
+  /// accelerometer, changed the still samples and the fit was redone on
+  /// them (`selection` is then the second): the first selection's count.
+  std::optional<int> first_num_still;
 
   /// The estimate's refinement (the ML's or the joint's); null for two_step
   /// and the baselines.

@@ -85,8 +85,13 @@ StatusOr<SampleSelection> SelectFromRecording(const Recording& recording,
   SampleSelection s;
   DetectClipped(recording, stream, options.saturation_repeats, &s);
 
+  Samples3 calibrated;
+  if (options.acc_calibration) {
+    calibrated = options.acc_calibration->Apply(stream.acc);
+  }
+  const Samples3& judged = options.acc_calibration ? calibrated : stream.acc;
   StatusOr<StaticDetection> detection =
-      DetectStatic(stream.acc, stream.time,
+      DetectStatic(judged, stream.time,
                    stream.gyro.size() ? &stream.gyro : nullptr,
                    options.detector);
   if (!detection.ok()) return detection.status();

@@ -3,6 +3,7 @@
 // of the pipeline, the report and compare, so they agree on "still".
 #pragma once
 
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -26,6 +27,11 @@ struct SelectionOptions {
   /// A reading is clipped when its axis' extreme value repeats at least this
   /// often (0: no saturation test).
   int saturation_repeats = 5;
+  /// When set, the still test judges the accelerometer's readings through
+  /// this calibration (their norms then in output units, so an uncalibrated
+  /// accelerometer's scale errors do not fail the norm test): the
+  /// pipeline's second selection.
+  std::optional<SensorCalibration> acc_calibration;
 
   /// InvalidInput for a value out of range (the detector checks its own).
   Status Check() const;

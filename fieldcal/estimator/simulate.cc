@@ -88,6 +88,11 @@ Simulation Simulate(const SimulationOptions& options) {
     sim.truth.mag.b *= options.mag_bias_norm / sim.truth.mag.b.norm();
   }
   if (options.random_truth) RandomizeTruth(&sim.truth, &rng);
+  // u - b = diag(1 + e) K^-1 v: K times diag(1 + e)^-1.
+  sim.truth.acc.K = sim.truth.acc.K *
+                    (Eigen::Vector3d::Ones() + options.acc_scale_error)
+                        .cwiseInverse()
+                        .asDiagonal();
   sim.mag_noise = options.mag_noise;
   sim.acc_noise = options.acc_noise;
   const Eigen::Vector3d h_w = WorldField(sim.truth);

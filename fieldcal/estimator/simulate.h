@@ -38,6 +38,9 @@ struct SimulationOptions {
   /// true: random matrices and biases near the defaults (from `seed`)
   /// instead of the default truth.
   bool random_truth = false;
+  /// Per-axis scale errors added to the truth's accelerometer: raw axis i
+  /// reads (1 + e_i) times what it did (0.2: 20 % too much).
+  Eigen::Vector3d acc_scale_error = Eigen::Vector3d::Zero();
 };
 
 struct Simulation {

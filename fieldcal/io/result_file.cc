@@ -130,6 +130,9 @@ nlohmann::json ResultToJson(const CalibrationResult& result,
       {"init_rejected", result.num_init_rejected},
       {"rejected_ranges", RangesToJson(result.rejected_ranges)},
       {"init_rejected_ranges", RangesToJson(result.init_rejected_ranges)}};
+  if (result.first_num_still) {
+    out["samples"]["still_by_raw_norms"] = *result.first_num_still;
+  }
   if (result.model_choice) {
     out["model_choice"] = ChoiceToJson(*result.model_choice);
   }
