@@ -27,15 +27,6 @@ std::string RejectedCsv(const io::Recording& recording,
   return out.str();
 }
 
-// What the reader left out, beside the selection's counts.
-void AddReadingNotes(const io::Recording& recording, nlohmann::json* samples) {
-  (*samples)["dropped_outside_overlap"] = recording.dropped_outside_overlap;
-  (*samples)["dropped_time_order"] = recording.dropped_time_order;
-  if (!recording.time_order_note.empty()) {
-    (*samples)["time_order_note"] = recording.time_order_note;
-  }
-}
-
 // Refuses a recording whose calibration would not fit in memory, before
 // the estimate allocates it.
 Status CheckMemory(const io::Recording& recording, Method method) {
@@ -72,7 +63,7 @@ int RunCalibrate() {
   std::vector<io::OutputFile> outputs;  // written together at the end
   if (!FLAGS_output.empty()) {
     nlohmann::json file = io::ResultToJson(*result, *options);
-    AddReadingNotes(*recording, &file["samples"]);
+    io::AddReadingNotes(*recording, &file);
     outputs.push_back({FLAGS_output, file.dump(2) + "\n"});
   }
   if (!FLAGS_rejected_output.empty() && result->refinement()) {

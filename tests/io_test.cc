@@ -5,6 +5,7 @@
 #include <fstream>
 #include <initializer_list>
 #include <iterator>
+#include <limits>
 #include <random>
 #include <string>
 #include <vector>
@@ -332,6 +333,58 @@ TEST_F(TwoFileTest, ColumnErrorsNameTheirFile) {
   options_.acc_columns = "ax,ay,aq";
   ExpectError(LoadRecording(options_).status(), StatusCode::kInvalidInput,
               {options_.acc_path + ": no column named 'aq'"});
+}
+
+// Streams handed in from memory (the Python module) pair as the files do,
+// and times that the reader would have put in order are refused, naming the
+// stream and the reading.
+TEST_F(TwoFileTest, StreamsFromMemoryPairAsTheFilesDo) {
+  StatusOr<Streams> read = ReadStreams(options_);
+  ASSERT_TRUE(read.ok()) << read.status().message();
+  Streams streams;
+  streams.mag.name = "mag";
+  streams.mag.xyz = read->mag.xyz;
+  streams.mag.time = read->mag.time;
+  streams.mag.lines = {0, 1, 2, 3, 4, 5};
+  streams.acc.name = "acc";
+  streams.acc.xyz = read->acc.xyz;
+  streams.acc.time = read->acc.time;
+  streams.acc.lines = {0, 1, 2, 3, 4, 5};
+  const StatusOr<Recording> from_file = LoadRecording(options_);
+  const StatusOr<Recording> from_memory = PairStreams(streams);
+  ASSERT_TRUE(from_memory.ok()) << from_memory.status().message();
+  EXPECT_EQ(from_memory->mag, from_file->mag);
+  EXPECT_EQ(from_memory->acc, from_file->acc);
+  EXPECT_EQ(from_memory->time, from_file->time);
+  EXPECT_EQ(from_memory->inertial.acc, from_file->inertial.acc);
+  EXPECT_EQ(from_memory->dropped_outside_overlap, 2);
+  EXPECT_EQ(from_memory->mag_lines, (std::vector<int>{1, 2, 3, 4}));
+
+  Streams repeated = streams;
+  repeated.acc.time[3] = repeated.acc.time[2];
+  ExpectError(PairStreams(repeated).status(), StatusCode::kInvalidInput,
+              {"acc: time 2.25 s (reading 3) is not after 2.25 s",
+               "strictly increasing"});
+  Streams infinite = streams;
+  infinite.mag.time[5] = std::numeric_limits<double>::infinity();
+  ExpectError(PairStreams(infinite).status(), StatusCode::kInvalidInput,
+              {"mag: the time of reading 5 is not finite"});
+  Streams short_times = streams;
+  short_times.mag.time.conservativeResize(4);
+  ExpectError(PairStreams(short_times).status(), StatusCode::kInvalidInput,
+              {"mag: 4 times for 6 readings"});
+  // Without accelerometer times the rows pair as they are: equal counts.
+  Streams rows = streams;
+  rows.acc.time.resize(0);
+  rows.acc.xyz.conservativeResize(3, 5);
+  ExpectError(PairStreams(rows).status(), StatusCode::kInvalidInput,
+              {"mag has 6 readings and acc 5", "row by row"});
+  rows.acc.xyz = rows.mag.xyz;
+  const StatusOr<Recording> paired = PairStreams(rows);
+  ASSERT_TRUE(paired.ok()) << paired.status().message();
+  EXPECT_EQ(paired->acc, streams.mag.xyz);
+  EXPECT_EQ(paired->time, streams.mag.time);
+  EXPECT_EQ(paired->inertial.acc.size(), 0);
 }
 
 TEST(RealData, LoadsNexus5Pair) {

@@ -10,13 +10,6 @@
 namespace fieldcal::io {
 namespace {
 
-// One sensor's readings from one table.
-struct Stream {
-  const Table* table = nullptr;
-  Samples3 xyz;
-  std::vector<double> time;  ///< seconds; empty if no time column
-};
-
 // The table's time column, in seconds.
 StatusOr<std::vector<double>> TimeColumn(const Table& table,
                                          const std::string& spec) {
@@ -37,7 +30,8 @@ StatusOr<Stream> ExtractStream(const Table& table, const std::string& xyz_spec,
       ResolveColumns(table, xyz_spec, 3, xyz_flag);
   if (!xyz_columns.ok()) return xyz_columns.status();
   Stream stream;
-  stream.table = &table;
+  stream.name = table.path;
+  stream.lines = table.line_numbers;
   stream.xyz.resize(3, table.num_rows());
   for (size_t i = 0; i < table.num_rows(); ++i) {
     for (int axis = 0; axis < 3; ++axis) {
@@ -47,13 +41,8 @@ StatusOr<Stream> ExtractStream(const Table& table, const std::string& xyz_spec,
   if (time_spec.empty()) return stream;
   StatusOr<std::vector<double>> time = TimeColumn(table, time_spec);
   if (!time.ok()) return time.status();
-  stream.time = std::move(*time);
+  stream.time = Eigen::Map<const Eigen::VectorXd>(time->data(), time->size());
   return stream;
-}
-
-Eigen::VectorXd TimeVector(const Stream& stream) {
-  return Eigen::Map<const Eigen::VectorXd>(stream.time.data(),
-                                           stream.time.size());
 }
 
 // Shortest text that reads back as `seconds`.
@@ -64,8 +53,8 @@ std::string FormatSeconds(double seconds) {
 }
 
 std::string Span(const Stream& stream) {
-  return stream.table->path + " (" + FormatSeconds(stream.time.front()) + ".." +
-         FormatSeconds(stream.time.back()) + " s)";
+  return stream.name + " (" + FormatSeconds(stream.time[0]) + ".." +
+         FormatSeconds(stream.time[stream.time.size() - 1]) + " s)";
 }
 
 // InvalidInput naming the first row whose time is not after the one before.
@@ -78,6 +67,31 @@ Status CheckIncreasing(const Table& table, const std::vector<double>& time) {
                           " s is not after " + FormatSeconds(time[i - 1]) +
                           " s on line " + std::to_string(lines[i - 1]) +
                           "; times must be strictly increasing");
+    }
+  }
+  return Status::Ok();
+}
+
+// InvalidInput unless the stream has a time per reading, finite and
+// strictly increasing (or no times); readings counted from 0.
+Status CheckStreamTimes(const Stream& stream) {
+  const Eigen::VectorXd& time = stream.time;
+  if (time.size() == 0) return Status::Ok();
+  if (time.size() != stream.xyz.cols()) {
+    return InvalidInput(stream.name + ": " + std::to_string(time.size()) +
+                        " times for " + std::to_string(stream.xyz.cols()) +
+                        " readings");
+  }
+  for (Eigen::Index i = 0; i < time.size(); ++i) {
+    if (!std::isfinite(time[i])) {
+      return InvalidInput(stream.name + ": the time of reading " +
+                          std::to_string(i) + " is not finite");
+    }
+    if (i > 0 && !(time[i] > time[i - 1])) {
+      return InvalidInput(stream.name + ": time " + FormatSeconds(time[i]) +
+                          " s (reading " + std::to_string(i) +
+                          ") is not after " + FormatSeconds(time[i - 1]) +
+                          " s; times must be strictly increasing");
     }
   }
   return Status::Ok();
@@ -145,8 +159,8 @@ Status OrderInTime(const InputOptions& options, Table* table,
 
 // The stream's reading at time t, linear between samples; t within its span.
 Eigen::Vector3d Interpolate(const Stream& stream, double t) {
-  const std::vector<double>& time = stream.time;
-  const size_t after =
+  const Eigen::VectorXd& time = stream.time;
+  const Eigen::Index after =
       std::upper_bound(time.begin(), time.end(), t) - time.begin();
   if (after == time.size()) return stream.xyz.col(after - 1);
   double offset = t - time[after - 1], span = time[after] - time[after - 1];
@@ -158,22 +172,34 @@ Eigen::Vector3d Interpolate(const Stream& stream, double t) {
   return (1 - w) * stream.xyz.col(after - 1) + w * stream.xyz.col(after);
 }
 
-// Both sensors from the rows of one table.
-Recording Pair(const Stream& mag, const Stream& acc) {
+// Both sensors from the same rows.
+StatusOr<Recording> Pair(Stream mag, Stream acc) {
+  if (acc.xyz.cols() != mag.xyz.cols()) {
+    return InvalidInput(mag.name + " has " + std::to_string(mag.xyz.cols()) +
+                        " readings and " + acc.name + " " +
+                        std::to_string(acc.xyz.cols()) +
+                        "; without accelerometer times they pair row by row");
+  }
   Recording recording;
-  recording.mag = mag.xyz;
-  recording.acc = acc.xyz;
-  recording.time = TimeVector(mag);
-  recording.mag_lines = mag.table->line_numbers;
+  recording.mag = std::move(mag.xyz);
+  recording.acc = std::move(acc.xyz);
+  recording.time = std::move(mag.time);
+  recording.mag_lines = std::move(mag.lines);
   return recording;
 }
 
 // The accelerometer interpolated to each magnetometer time within its span.
-StatusOr<Recording> Align(const Stream& mag, const Stream& acc) {
+StatusOr<Recording> Align(const Stream& mag, Stream acc) {
+  if (mag.time.size() == 0) {
+    return InvalidInput(mag.name + " has no times to align " + acc.name +
+                        " to");
+  }
+  const Eigen::Index n = mag.time.size();
+  const double first = acc.time[0], last = acc.time[acc.time.size() - 1];
   Recording recording;
   std::vector<int> kept;
-  for (size_t i = 0; i < mag.time.size(); ++i) {
-    if (mag.time[i] < acc.time.front() || mag.time[i] > acc.time.back()) {
+  for (Eigen::Index i = 0; i < n; ++i) {
+    if (mag.time[i] < first || mag.time[i] > last) {
       ++recording.dropped_outside_overlap;
     } else {
       kept.push_back(i);
@@ -191,41 +217,25 @@ StatusOr<Recording> Align(const Stream& mag, const Stream& acc) {
     recording.mag.col(k) = mag.xyz.col(kept[k]);
     recording.acc.col(k) = Interpolate(acc, t);
     recording.time(k) = t;
-    recording.mag_lines.push_back(mag.table->line_numbers[kept[k]]);
+    recording.mag_lines.push_back(mag.lines[kept[k]]);
   }
-  recording.inertial.acc = acc.xyz;
-  recording.inertial.time = TimeVector(acc);
+  recording.inertial.acc = std::move(acc.xyz);
+  recording.inertial.time = std::move(acc.time);
   return recording;
-}
-
-// The gyroscope of the accelerometer's table, at the table's rate, into
-// `inertial` (whose accelerometer is the table's, already set for a table of
-// its own).
-Status AddGyroscope(const Table& table, const InputOptions& options,
-                    Recording* recording) {
-  if (options.gyro_columns.empty()) return Status::Ok();
-  StatusOr<Stream> gyro =
-      ExtractStream(table, options.gyro_columns, "--gyro_columns", "");
-  if (!gyro.ok()) return gyro.status();
-  InertialStream& inertial = recording->inertial;
-  if (inertial.acc.size() == 0) {
-    inertial.acc = recording->acc;
-    inertial.time = recording->time;
-  }
-  inertial.gyro = std::move(gyro->xyz);
-  return Status::Ok();
 }
 
 }  // namespace
 
-StatusOr<Recording> LoadRecording(const InputOptions& options) {
-  Recording order;  // what ordering the tables in time dropped
+StatusOr<Streams> ReadStreams(const InputOptions& options) {
+  Streams streams;
   StatusOr<Table> mag_table = ReadTable(options.mag_path);
   if (!mag_table.ok()) return mag_table.status();
+  Recording order;  // what ordering the tables in time dropped
   if (Status s = OrderInTime(options, &*mag_table, &order); !s.ok()) return s;
-  const StatusOr<Stream> mag = ExtractStream(
-      *mag_table, options.mag_columns, "--mag_columns", options.time_column);
+  StatusOr<Stream> mag = ExtractStream(*mag_table, options.mag_columns,
+                                       "--mag_columns", options.time_column);
   if (!mag.ok()) return mag.status();
+  streams.mag = std::move(*mag);
   const bool one_file =
       options.acc_path.empty() || options.acc_path == options.mag_path;
   if (!one_file && options.time_column.empty()) {
@@ -248,15 +258,54 @@ StatusOr<Recording> LoadRecording(const InputOptions& options) {
       ExtractStream(acc_table, options.acc_columns, "--acc_columns",
                     one_file ? "" : options.time_column);
   if (!acc.ok()) return acc.status();
-  for (double& t : acc->time) t += options.acc_time_offset;
-  StatusOr<Recording> recording = one_file ? Pair(*mag, *acc) : Align(*mag, *acc);
-  if (!recording.ok()) return recording;
-  if (Status s = AddGyroscope(acc_table, options, &*recording); !s.ok()) {
-    return s;
+  streams.acc = std::move(*acc);
+  streams.acc.time.array() += options.acc_time_offset;
+  if (!options.gyro_columns.empty()) {
+    StatusOr<Stream> gyro =
+        ExtractStream(acc_table, options.gyro_columns, "--gyro_columns", "");
+    if (!gyro.ok()) return gyro.status();
+    streams.gyro = std::move(gyro->xyz);
   }
-  recording->dropped_time_order = order.dropped_time_order;
-  recording->time_order_note = order.time_order_note;
+  streams.dropped_time_order = order.dropped_time_order;
+  streams.time_order_note = order.time_order_note;
+  return streams;
+}
+
+StatusOr<Recording> PairStreams(Streams streams) {
+  for (const Stream* stream : {&streams.mag, &streams.acc}) {
+    if (Status s = CheckStreamTimes(*stream); !s.ok()) return s;
+  }
+  const bool own_times = streams.acc.time.size() > 0;
+  const Eigen::Index inertial_count =
+      own_times ? streams.acc.xyz.cols() : streams.mag.xyz.cols();
+  if (streams.gyro.size() != 0 && streams.gyro.cols() != inertial_count) {
+    return InvalidInput(streams.acc.name + ": " +
+                        std::to_string(streams.gyro.cols()) +
+                        " gyroscope readings for " +
+                        std::to_string(inertial_count) +
+                        " accelerometer readings");
+  }
+  StatusOr<Recording> recording =
+      own_times ? Align(streams.mag, std::move(streams.acc))
+                : Pair(std::move(streams.mag), std::move(streams.acc));
+  if (!recording.ok()) return recording;
+  if (streams.gyro.size() != 0) {
+    InertialStream& inertial = recording->inertial;
+    if (inertial.acc.size() == 0) {
+      inertial.acc = recording->acc;
+      inertial.time = recording->time;
+    }
+    inertial.gyro = std::move(streams.gyro);
+  }
+  recording->dropped_time_order = streams.dropped_time_order;
+  recording->time_order_note = std::move(streams.time_order_note);
   return recording;
+}
+
+StatusOr<Recording> LoadRecording(const InputOptions& options) {
+  StatusOr<Streams> streams = ReadStreams(options);
+  if (!streams.ok()) return streams.status();
+  return PairStreams(std::move(*streams));
 }
 
 }  // namespace fieldcal::io

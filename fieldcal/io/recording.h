@@ -49,7 +49,44 @@ struct Recording : fieldcal::Recording {
   std::string time_order_note;
 };
 
-/// Reads the recording. From one file, both sensors come from the same rows.
+/// One sensor's readings in time order, as read from a table or handed in
+/// by a caller (the Python module).
+struct Stream {
+  std::string name;        ///< names the source in messages (the file's path)
+  Samples3 xyz;            ///< one reading per column
+  Eigen::VectorXd time;    ///< seconds; empty: none
+  /// Where each reading is in its source: a file's 1-based line (the
+  /// Python module: the array's 0-based row).
+  std::vector<int> lines;
+};
+
+/// Both sensors' readings before they are paired. With `acc.time` empty the
+/// accelerometer's readings are the magnetometer's rows' (one table);
+/// otherwise they are a stream of their own, at their own times.
+struct Streams {
+  Stream mag;
+  Stream acc;
+  Samples3 gyro;  ///< the accelerometer's table's gyroscope; empty: none
+  /// What ReadStreams dropped to keep the times increasing (as in
+  /// Recording).
+  int dropped_time_order = 0;
+  std::string time_order_note;
+};
+
+/// What LoadRecording reads: each table's rows in time order (see below),
+/// the accelerometer's times shifted by acc_time_offset.
+StatusOr<Streams> ReadStreams(const InputOptions& options);
+
+/// The recording of two streams, as LoadRecording makes it: the rows paired
+/// as they are (`acc.time` empty: as many accelerometer as magnetometer
+/// readings), or the accelerometer interpolated linearly to each
+/// magnetometer time within its span, the magnetometer readings outside it
+/// dropped and counted. Times must be finite and strictly increasing, as
+/// many as the readings: InvalidInput naming the stream and the reading.
+StatusOr<Recording> PairStreams(Streams streams);
+
+/// Reads the recording (ReadStreams, then PairStreams). From one file, both
+/// sensors come from the same rows.
 /// From two, each needs a time column; the accelerometer
 /// is interpolated linearly to each magnetometer time, and magnetometer
 /// samples outside the accelerometer's time span are dropped. The

@@ -151,4 +151,13 @@ nlohmann::json ResultToJson(const CalibrationResult& result,
   return out;
 }
 
+void AddReadingNotes(const Recording& recording, nlohmann::json* file) {
+  nlohmann::json& samples = (*file)["samples"];
+  samples["dropped_outside_overlap"] = recording.dropped_outside_overlap;
+  samples["dropped_time_order"] = recording.dropped_time_order;
+  if (!recording.time_order_note.empty()) {
+    samples["time_order_note"] = recording.time_order_note;
+  }
+}
+
 }  // namespace fieldcal::io
