@@ -1,9 +1,8 @@
 #include "apps/flags.h"
 
-#include <algorithm>
 #include <cmath>
-#include <thread>
 
+#include "fieldcal/estimator/parallel.h"
 #include "fieldcal/io/calibration_file.h"
 
 // Input: the recording (every subcommand that reads one).
@@ -220,13 +219,7 @@ Status ModelsFromFlags(CalibrationOptions* o) {
 
 // --robust_init.
 Status StartFromFlags(CalibrationOptions* o) {
-  if (FLAGS_robust_init == "auto") {
-    o->robust.mode = RobustInit::kAuto;
-  } else if (FLAGS_robust_init == "always") {
-    o->robust.mode = RobustInit::kAlways;
-  } else if (FLAGS_robust_init == "never") {
-    o->robust.mode = RobustInit::kNever;
-  } else {
+  if (!ParseRobustInit(FLAGS_robust_init, &o->robust.mode)) {
     return InvalidInput("unknown --robust_init '" + FLAGS_robust_init +
                         "' (auto, always, never)");
   }
@@ -363,11 +356,6 @@ StatusOr<CalibrationOptions> CalibrationOptionsFromFlags() {
     if (Status s = PriorFromFlags(&o); !s.ok()) return s;
   }
   return o;
-}
-
-int ThreadCount(int flag) {
-  const int cores = std::max(1u, std::thread::hardware_concurrency());
-  return flag > 0 ? std::min(flag, kThreadsPerCore * cores) : cores;
 }
 
 }  // namespace fieldcal::apps

@@ -97,10 +97,4 @@ StatusOr<SampleSelection> SelectFromFlags(const io::Recording& recording);
 /// flag for a bad value.
 StatusOr<CalibrationOptions> CalibrationOptionsFromFlags();
 
-/// The most threads per core --num_threads gives.
-constexpr int kThreadsPerCore = 4;
-
-/// --num_threads: 0 means all cores; at most kThreadsPerCore per core.
-int ThreadCount(int flag);
-
 }  // namespace fieldcal::apps

@@ -34,30 +34,7 @@ Status ParseSimulationOptions(SimulationOptions* o) {
   o->disturbance_fraction = FLAGS_disturbance_fraction;
   o->motion_fraction = FLAGS_motion_fraction;
   o->random_truth = FLAGS_random_truth;
-  if (o->samples < 1 || o->samples > 100000000) {
-    return InvalidInput("--samples must be between 1 and 1e8");
-  }
-  if (!(o->field_norm > 0) || !(o->gravity_norm > 0) ||
-      !std::isfinite(o->field_norm) || !std::isfinite(o->gravity_norm)) {
-    return InvalidInput("--field_norm and --gravity_norm must be positive "
-                        "and finite");
-  }
-  if (!(o->angle_deg >= 0 && o->angle_deg <= 180)) {
-    return InvalidInput("--angle_deg must be within [0, 180]");
-  }
-  if (!(o->tilt_limit_deg >= 0 && o->tilt_limit_deg <= 180)) {
-    return InvalidInput("--tilt_limit_deg must be within [0, 180]");
-  }
-  if (o->static_poses < 0) return InvalidInput("--static_poses must be >= 0");
-  for (double f : {o->disturbance_fraction, o->motion_fraction}) {
-    if (!(f >= 0 && f <= 1)) {
-      return InvalidInput("outlier fractions must be within [0, 1]");
-    }
-  }
-  if (!std::isfinite(o->mag_noise) || !std::isfinite(o->acc_noise)) {
-    return InvalidInput("noise levels must be finite");
-  }
-  return Status::Ok();
+  return o->Check();
 }
 
 std::string SimulationCsv(const Simulation& sim) {
@@ -90,11 +67,8 @@ int RunSimulate() {
   }
   std::vector<io::OutputFile> outputs = {{FLAGS_output, SimulationCsv(sim)}};
   if (!FLAGS_truth_output.empty()) {
-    nlohmann::json truth = io::CalibrationToJson(sim.truth);
-    truth["method"] = "truth";
-    truth["noise"] = {{"mag", sim.mag_noise}, {"acc", sim.acc_noise}};
-    truth["samples"] = {{"used", options.samples}, {"rejected", 0}};
-    outputs.push_back({FLAGS_truth_output, truth.dump(2) + "\n"});
+    outputs.push_back(
+        {FLAGS_truth_output, io::TruthToJson(sim).dump(2) + "\n"});
   }
   if (Status s = WriteOutputs(outputs); !s.ok()) return Fail(s);
   return 0;

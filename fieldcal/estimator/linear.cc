@@ -302,6 +302,19 @@ StatusOr<SensorCalibration> ConsensusEllipsoid(
 
 }  // namespace
 
+bool ParseRobustInit(const std::string& name, RobustInit* mode) {
+  if (name == "auto") {
+    *mode = RobustInit::kAuto;
+  } else if (name == "always") {
+    *mode = RobustInit::kAlways;
+  } else if (name == "never") {
+    *mode = RobustInit::kNever;
+  } else {
+    return false;
+  }
+  return true;
+}
+
 StatusOr<RobustTwoStep> CalibrateTwoStepRobust(
     const Samples3& mag, const Samples3& acc,
     const std::vector<bool>& acc_used, const TwoStepOptions& options,

@@ -42,6 +42,8 @@ enum class RobustInit {
   kAlways,
   kNever,
 };
+/// "auto", "always", "never"; false if unknown.
+bool ParseRobustInit(const std::string& name, RobustInit* mode);
 
 struct RobustTwoStepOptions {
   RobustInit mode = RobustInit::kAuto;

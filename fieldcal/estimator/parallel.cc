@@ -9,6 +9,11 @@
 
 namespace fieldcal {
 
+int ThreadCount(int requested) {
+  const int cores = std::max(1u, std::thread::hardware_concurrency());
+  return requested > 0 ? std::min(requested, kThreadsPerCore * cores) : cores;
+}
+
 void ParallelFor(int count, int num_threads,
                  const std::function<void(int)>& body,
                  const std::function<void(int)>& after) {

@@ -15,6 +15,13 @@ void ParallelFor(int count, int num_threads,
                  const std::function<void(int)>& body,
                  const std::function<void(int)>& after = nullptr);
 
+/// The most threads per core ThreadCount gives.
+constexpr int kThreadsPerCore = 4;
+
+/// A requested thread count (--num_threads): 0 means all cores; at most
+/// kThreadsPerCore per core.
+int ThreadCount(int requested);
+
 /// Indices per chunk of ParallelForChunks.
 constexpr int kIndicesPerChunk = 16384;
 

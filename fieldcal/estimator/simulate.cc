@@ -5,6 +5,33 @@
 
 namespace fieldcal {
 
+Status SimulationOptions::Check() const {
+  if (samples < 1 || samples > 100000000) {
+    return InvalidInput("--samples must be between 1 and 1e8");
+  }
+  if (!(field_norm > 0) || !(gravity_norm > 0) || !std::isfinite(field_norm) ||
+      !std::isfinite(gravity_norm)) {
+    return InvalidInput("--field_norm and --gravity_norm must be positive "
+                        "and finite");
+  }
+  if (!(angle_deg >= 0 && angle_deg <= 180)) {
+    return InvalidInput("--angle_deg must be within [0, 180]");
+  }
+  if (!(tilt_limit_deg >= 0 && tilt_limit_deg <= 180)) {
+    return InvalidInput("--tilt_limit_deg must be within [0, 180]");
+  }
+  if (static_poses < 0) return InvalidInput("--static_poses must be >= 0");
+  for (double f : {disturbance_fraction, motion_fraction}) {
+    if (!(f >= 0 && f <= 1)) {
+      return InvalidInput("outlier fractions must be within [0, 1]");
+    }
+  }
+  if (!std::isfinite(mag_noise) || !std::isfinite(acc_noise)) {
+    return InvalidInput("noise levels must be finite");
+  }
+  return Status::Ok();
+}
+
 Calibration DefaultTruth(double field_norm, double gravity_norm,
                          double angle_rad) {
   Calibration truth;

@@ -12,6 +12,7 @@
 #include <Eigen/Geometry>
 
 #include "fieldcal/estimator/calibration.h"
+#include "fieldcal/estimator/status.h"
 
 namespace fieldcal {
 
@@ -38,6 +39,11 @@ struct SimulationOptions {
   /// true: random matrices and biases near the defaults (from `seed`)
   /// instead of the default truth.
   bool random_truth = false;
+
+  /// InvalidInput naming the first option out of range (samples 1..1e8,
+  /// positive finite norms and noise, angles in degrees within [0, 180],
+  /// fractions within [0, 1]).
+  Status Check() const;
 };
 
 struct Simulation {

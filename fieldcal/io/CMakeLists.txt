@@ -5,7 +5,8 @@ add_library(fieldcal_io
   recording.cc
   atomic_file.cc
   calibration_file.cc
-  result_file.cc)
+  result_file.cc
+  montecarlo_file.cc)
 add_library(fieldcal::io ALIAS fieldcal_io)
 target_include_directories(fieldcal_io PUBLIC
   $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}>

@@ -95,6 +95,15 @@ json CalibrationToJson(const Calibration& c) {
           {"angle_deg", c.angle_rad * kRadToDeg}};
 }
 
+json TruthToJson(const Simulation& simulation) {
+  json truth = CalibrationToJson(simulation.truth);
+  truth["method"] = "truth";
+  truth["noise"] = {{"mag", simulation.mag_noise},
+                    {"acc", simulation.acc_noise}};
+  truth["samples"] = {{"used", simulation.mag.cols()}, {"rejected", 0}};
+  return truth;
+}
+
 json UncertaintyToJson(const Uncertainty& u) {
   const Eigen::VectorXd stddev = u.Stddev();
   return {{"names", u.names},

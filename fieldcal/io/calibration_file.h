@@ -10,12 +10,16 @@
 #include "fieldcal/estimator/calibration.h"
 #include "fieldcal/estimator/covariance.h"
 #include "fieldcal/estimator/joint.h"
+#include "fieldcal/estimator/simulate.h"
 #include "fieldcal/estimator/status.h"
 
 namespace fieldcal::io {
 
 /// The calibration's own keys: method-independent part of the file.
 nlohmann::json CalibrationToJson(const Calibration& calibration);
+/// The simulator's truth file (`simulate --truth_output`): the truth's
+/// keys, "method": "truth", the noise levels and the sample count.
+nlohmann::json TruthToJson(const Simulation& simulation);
 /// {"names": [...], "covariance": [[...]], "stddev": [...]}.
 nlohmann::json UncertaintyToJson(const Uncertainty& uncertainty);
 
