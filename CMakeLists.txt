@@ -28,6 +28,38 @@ add_subdirectory(fieldcal/io)
 add_subdirectory(fieldcal/plot)
 add_subdirectory(apps)
 
+# The Python module (python/, docs/DESIGN.md §9), with pybind11. On by default
+# when pybind11 and Python's development files are found; with
+# -DFIELDCAL_BUILD_PYTHON=ON they are required, with OFF not looked for.
+# Debian's interpreter by default: python3-numpy, python3-pybind11 and
+# python3-pytest are installed for it (a pyenv or virtualenv python3 on PATH
+# would otherwise be found first); -DPython3_EXECUTABLE=... chooses another.
+if(NOT DEFINED FIELDCAL_BUILD_PYTHON OR FIELDCAL_BUILD_PYTHON)
+  if(NOT Python3_EXECUTABLE AND EXISTS /usr/bin/python3)
+    set(Python3_EXECUTABLE /usr/bin/python3 CACHE FILEPATH
+        "The Python interpreter the module is built for")
+  endif()
+  if(FIELDCAL_BUILD_PYTHON)
+    set(_fieldcal_python_required REQUIRED)
+  endif()
+  find_package(Python3 COMPONENTS Interpreter Development.Module
+               ${_fieldcal_python_required})
+  if(Python3_FOUND)
+    find_package(pybind11 2.6 CONFIG ${_fieldcal_python_required})
+  endif()
+  if(NOT DEFINED FIELDCAL_BUILD_PYTHON)
+    if(Python3_FOUND AND pybind11_FOUND)
+      set(_fieldcal_python_found ON)
+    else()
+      set(_fieldcal_python_found OFF)
+      message(STATUS "fieldcal: no pybind11 or Python development files: "
+                     "the Python module is not built")
+    endif()
+  endif()
+endif()
+option(FIELDCAL_BUILD_PYTHON "Build the Python module (pybind11)"
+       ${_fieldcal_python_found})
+
 if(FIELDCAL_BUILD_TESTS)
   enable_testing()
   find_package(GTest REQUIRED)
@@ -37,6 +69,9 @@ endif()
 if(FIELDCAL_BUILD_BENCHMARKS)
   find_package(benchmark REQUIRED)
   add_subdirectory(benchmarks)
+endif()
+if(FIELDCAL_BUILD_PYTHON)
+  add_subdirectory(python)  # after enable_testing(): it registers a test
 endif()
 
 # Installation: the libraries, their headers under include/fieldcal/ (included

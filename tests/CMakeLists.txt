@@ -30,6 +30,11 @@ if(FIELDCAL_BUILD_FUZZERS)
   add_subdirectory(fuzz)
 endif()
 
-# The installed package, used from a project of its own (tests/install).
+# The installed package, used from a project of its own (tests/install), and
+# the installed Python module imported, when it is built.
+if(FIELDCAL_BUILD_PYTHON)
+  set(_fieldcal_installed_python ${Python3_EXECUTABLE} ${FIELDCAL_PYTHON_INSTALL_DIR})
+endif()
 add_test(NAME install_consumer
-         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/install/run.sh ${PROJECT_BINARY_DIR})
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/install/run.sh ${PROJECT_BINARY_DIR}
+                 ${_fieldcal_installed_python})
