@@ -12,6 +12,7 @@
 #include <Eigen/Geometry>
 
 #include "fieldcal/estimator/calibration.h"
+#include "fieldcal/estimator/status.h"
 
 namespace fieldcal {
 
@@ -41,6 +42,11 @@ struct SimulationOptions {
   /// Per-axis scale errors added to the truth's accelerometer: raw axis i
   /// reads (1 + e_i) times what it did (0.2: 20 % too much).
   Eigen::Vector3d acc_scale_error = Eigen::Vector3d::Zero();
+
+  /// InvalidInput naming the first option out of range (samples 1..1e8,
+  /// positive finite norms and noise, angles in degrees within [0, 180],
+  /// fractions within [0, 1]).
+  Status Check() const;
 };
 
 struct Simulation {

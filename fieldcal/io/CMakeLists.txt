@@ -6,7 +6,8 @@ add_library(fieldcal_io
   atomic_file.cc
   calibration_file.cc
   result_file.cc
-  export.cc)
+  export.cc
+  montecarlo_file.cc)
 add_library(fieldcal::io ALIAS fieldcal_io)
 target_include_directories(fieldcal_io PUBLIC
   $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}>
