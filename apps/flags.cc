@@ -58,6 +58,10 @@ DEFINE_string(mag_model, "full", "Magnetometer parameters estimated: full, "
 DEFINE_string(acc_model, "full", "Accelerometer parameters estimated: full, "
               "symmetric, diagonal, sphere, bias (K held), fixed (nothing), "
               "or auto (the richest the data determines)");
+DEFINE_string(alignment, "full", "The rotation between the two sensors' "
+              "frames: full (estimated) or fixed (taken as aligned: a full "
+              "model becomes symmetric, and --model auto tries no full "
+              "model)");
 DEFINE_string(model, "", "auto: --mag_model auto --acc_model auto, except "
               "for a sensor whose model is given");
 DEFINE_string(mag_calibration, "", "Calibration file whose magnetometer K, b "
@@ -195,7 +199,8 @@ Status ReadGiven(const std::string& path, bool magnetometer, SensorModel model,
   return Status::Ok();
 }
 
-// --model, --mag_model, --acc_model, --mag_calibration, --acc_calibration.
+// --model, --mag_model, --acc_model, --alignment, --mag_calibration,
+// --acc_calibration.
 Status ModelsFromFlags(CalibrationOptions* o) {
   if (FLAGS_model != "" && FLAGS_model != "auto") {
     return InvalidInput("unknown --model '" + FLAGS_model + "' (auto)");
@@ -217,6 +222,17 @@ Status ModelsFromFlags(CalibrationOptions* o) {
       !parse(o->choice.choose_acc, FLAGS_acc_model, &m.acc_model)) {
     return InvalidInput("unknown --mag_model or --acc_model (full, symmetric, "
                         "diagonal, sphere, bias, fixed, auto)");
+  }
+  if (FLAGS_alignment != "full" && FLAGS_alignment != "fixed") {
+    return InvalidInput("unknown --alignment '" + FLAGS_alignment +
+                        "' (full, fixed)");
+  }
+  if (FLAGS_alignment == "fixed") {
+    // Symmetric in the common frame: the sensor's shape, no rotation.
+    for (SensorModel* model : {&m.mag_model, &m.acc_model}) {
+      if (*model == SensorModel::kFull) *model = SensorModel::kSymmetric;
+    }
+    o->choice.hold_alignment = true;
   }
   if (Status s = ReadGiven(FLAGS_mag_calibration, true, m.mag_model,
                            o->choice.choose_mag, &m.mag_given);

@@ -33,6 +33,7 @@ DECLARE_int32(num_threads);
 DECLARE_string(mag_model);
 DECLARE_string(acc_model);
 DECLARE_string(model);
+DECLARE_string(alignment);
 DECLARE_string(mag_calibration);
 DECLARE_string(acc_calibration);
 DECLARE_string(prior);

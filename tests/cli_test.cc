@@ -1312,6 +1312,34 @@ TEST_F(CliPipeline, SimulateCalibrateApply) {
             "t,mx,my,mz,ax,ay,az,field_norm,gravity_norm,angle_deg");
 }
 
+// --alignment fixed: each full model becomes symmetric (the shape without a
+// rotation), so the rotation between the sensors is held at none; with
+// --model auto no full model is tried.
+TEST_F(CliPipeline, AlignmentFixedHoldsTheRotation) {
+  Succeed({"simulate", "--output", "sim.csv", "--truth_output", "t.json",
+           "--samples", "400", "--seed", "11"});
+  for (const std::vector<std::string>& models :
+       {std::vector<std::string>{}, {"--model", "auto"}}) {
+    std::vector<std::string> args = {"calibrate", "--input", "sim.csv",
+                                      "--alignment", "fixed", "--output",
+                                      "c.json"};
+    args.insert(args.end(), models.begin(), models.end());
+    Succeed(args);
+    const json c = json::parse(ReadFile(dir_ / "c.json"));
+    EXPECT_NE(c["mag_model"], "full") << Show(args);
+    EXPECT_NE(c["acc_model"], "full") << Show(args);
+    for (const char* axis : {"x", "y", "z"}) {
+      const json& m = c["derived"][std::string("misalignment_") + axis + "_deg"];
+      EXPECT_NEAR(m["value"].get<double>(), 0.0, 1e-9) << Show(args);
+    }
+  }
+  const ProcessResult wrong = RunFieldcal(
+      dir_, {"calibrate", "--input", "sim.csv", "--alignment", "sideways"});
+  EXPECT_EQ(wrong.exit_code, kBadInput);
+  EXPECT_NE(wrong.err.find("unknown --alignment 'sideways'"), std::string::npos)
+      << wrong.err;
+}
+
 // The C header's constants applied to the recording are `fieldcal apply`'s
 // vectors (to 1e-9 of the norm: apply writes 10 digits); standard output
 // gets the same bytes as the file.

@@ -255,6 +255,10 @@ StatusOr<ModelChoice> ChooseModels(const Samples3& mag, const Samples3& acc,
   for (SensorModel m : ladder(choice.choose_mag, models.mag_model)) {
     for (SensorModel a : ladder(choice.choose_acc, models.acc_model)) {
       if (m == SensorModel::kFixed && a == SensorModel::kFixed) continue;
+      if (choice.hold_alignment &&
+          (m == SensorModel::kFull || a == SensorModel::kFull)) {
+        continue;
+      }
       const bool another_gauge =
           (m == SensorModel::kSymmetric && a == SensorModel::kFull) ||
           (m == SensorModel::kFull && a == SensorModel::kSymmetric);

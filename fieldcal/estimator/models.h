@@ -55,6 +55,9 @@ constexpr SensorModel kModelLadder[] = {
 struct ModelChoiceOptions {
   bool choose_mag = false;  ///< false: ModelOptions::mag_model is kept
   bool choose_acc = false;  ///< false: ModelOptions::acc_model is kept
+  /// true: no `full` model is tried, so the rotation between the sensors
+  /// is held (the sensors' frames taken as aligned).
+  bool hold_alignment = false;
   /// A fit is determined when every free parameter's one-sigma uncertainty
   /// relative to its scale (RankParameters) is at most this. Default 0.01,
   /// what the diagnosis calls good: at 5 % an accelerometer bias known to

@@ -43,7 +43,8 @@ struct StaticDetectorOptions {
   /// let through enough to pull an accelerometer scale 8 sigma off), loose
   /// enough for a factory-calibrated accelerometer. The raw norm of an
   /// uncalibrated one varies with attitude by its scale and bias errors:
-  /// raise it to 0.1 there.
+  /// the pipeline then judges again through its first fit
+  /// (SelectionOptions::acc_calibration).
   double norm_threshold = 0.05;
   /// Largest mean angular-rate magnitude over the window, gyroscope units
   /// (rad/s for SI data). Default 0.1 rad/s (about 6 deg/s). Used only when
