@@ -23,7 +23,9 @@ int RunApply() {
   StatusOr<io::Recording> recording = io::LoadRecording(InputOptionsFromFlags());
   if (!recording.ok()) return Fail(recording.status());
 
-  if (Status s = CheckFiniteReadings(*calibration, *recording); !s.ok()) {
+  if (Status s =
+          io::CheckFiniteReadings(*calibration, *recording, FLAGS_input);
+      !s.ok()) {
     return Fail(s);
   }
   const Samples3 v_m = calibration->mag.Apply(recording->mag);

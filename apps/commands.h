@@ -4,7 +4,6 @@
 
 #include <string>
 
-#include "fieldcal/io/recording.h"
 #include "fieldcal/estimator/status.h"
 
 namespace fieldcal::apps {
@@ -18,11 +17,6 @@ constexpr int kExitIoError = 5;     ///< a file that cannot be read or written
 
 /// Prints "fieldcal: <message>" on stderr; returns the status's exit code.
 int Fail(const Status& status);
-
-/// Bad input naming the first --input line whose raw or calibrated (by `c`)
-/// reading has no finite norm (a raw value too large), else ok.
-Status CheckFiniteReadings(const Calibration& c,
-                           const io::Recording& recording);
 
 int RunCalibrate();
 int RunApply();

@@ -206,7 +206,8 @@ int RunCompare() {
 
   std::vector<Method> methods;
   Calibration identity;
-  if (Status s = CheckFiniteReadings(identity, *recording); !s.ok()) {
+  if (Status s = io::CheckFiniteReadings(identity, *recording, FLAGS_input);
+      !s.ok()) {
     return Fail(s);
   }
   methods.push_back({"raw", identity, recording->mag});
@@ -226,7 +227,10 @@ int RunCompare() {
     if (!file.ok()) return Fail(file.status());
     StatusOr<Calibration> c = io::CalibrationFromJson(*file, path);
     if (!c.ok()) return Fail(c.status());
-    if (Status s = CheckFiniteReadings(*c, *recording); !s.ok()) return Fail(s);
+    if (Status s = io::CheckFiniteReadings(*c, *recording, FLAGS_input);
+        !s.ok()) {
+      return Fail(s);
+    }
     methods.push_back({path, *c, recording->mag});
   }
   std::optional<Reference> reference;

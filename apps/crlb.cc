@@ -115,7 +115,8 @@ int RunCrlb() {
   if (!attitudes.ok()) return Fail(attitudes.status());
   const bool recorded = !attitudes->empty();
   if (!recorded) {
-    if (Status s = CheckFiniteReadings(*truth, *recording); !s.ok()) {
+    if (Status s = io::CheckFiniteReadings(*truth, *recording, FLAGS_input);
+        !s.ok()) {
       return Fail(s);
     }
     *attitudes = TriadAttitudes(*truth, recording->mag, recording->acc);

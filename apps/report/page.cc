@@ -4,14 +4,36 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <optional>
 
-#include "fieldcal/plot/svg.h"
+#include "fieldcal/estimator/calibration.h"
+#include "fieldcal/estimator/covariance.h"
 #include "fieldcal/estimator/derived.h"
+#include "fieldcal/estimator/diagnosis.h"
 #include "fieldcal/estimator/joint_cost.h"
 #include "fieldcal/estimator/parameters.h"
+#include "fieldcal/estimator/robust.h"
+#include "fieldcal/io/calibration_file.h"
+#include "fieldcal/plot/svg.h"
 
 namespace fieldcal::apps::report {
 namespace {
+
+// Everything the page shows.
+struct ReportInput {
+  std::string calibration_path;
+  std::string input_path;
+  nlohmann::json file;  // the calibration file as read
+  Calibration calibration;
+  std::optional<Uncertainty> uncertainty;
+  // Raw-noise stddev per axis used to normalise the residuals.
+  double mag_noise = 0.0;
+  double acc_noise = 0.0;
+  bool noise_from_file = false;  // else estimated here from the residuals
+  const io::Recording* recording = nullptr;
+  const SampleSelection* selection = nullptr;
+  Diagnosis diagnosis;
+};
 
 // Points drawn per scatter plot and per time series, at most: enough to
 // see the shape, small enough for a light page.
@@ -351,8 +373,6 @@ const char* const kStyle =
     ".usable{background:#ffe0b2}.poor{background:#ffcdd2}"
     "p,li{font-size:13px}";
 
-}  // namespace
-
 std::string RenderReport(const ReportInput& in) {
   const SelectedSamples& fit = in.selection->fit;
   const std::string method =
@@ -393,6 +413,87 @@ std::string RenderReport(const ReportInput& in) {
           CoverageMap(in.diagnosis.acc_coverage, "accelerometer") + "</div>");
   page += Section("parameters", "Parameters", ParameterTable(in));
   return page + "</body></html>\n";
+}
+
+// MadSigma of the values; 1 when there are none.
+double RobustScale(const std::vector<double>& values) {
+  if (values.empty()) return 1.0;
+  return MadSigma(Eigen::Map<const Eigen::VectorXd>(
+      values.data(), static_cast<Eigen::Index>(values.size())));
+}
+
+// Noise levels from the file, else from the residuals (the normalised
+// residual with unit sigma is in raw units).
+void SetNoise(const SelectedSamples& fit, ReportInput* in) {
+  const nlohmann::json& file = in->file;
+  if (file.contains("noise") && file["noise"].is_object() &&
+      file["noise"].value("mag", 0.0) > 0 &&
+      file["noise"].value("acc", 0.0) > 0) {
+    in->mag_noise = file["noise"]["mag"].get<double>();
+    in->acc_noise = file["noise"]["acc"].get<double>();
+    in->noise_from_file = true;
+    return;
+  }
+  const NoiseModel unit{1.0, 1.0, in->calibration.field_norm,
+                        in->calibration.gravity_norm};
+  const Eigen::Matrix<double, 3, Eigen::Dynamic> r =
+      NormalizedResiduals(fit.mag, fit.acc, in->calibration, unit);
+  std::vector<double> field, gravity;
+  for (int i = 0; i < r.cols(); ++i) {
+    field.push_back(r(kFieldNorm, i));
+    if (fit.acc_used[i]) gravity.push_back(r(kGravityNorm, i));
+  }
+  in->mag_noise = std::max(1e-12, RobustScale(field));
+  in->acc_noise = std::max(1e-12, RobustScale(gravity));
+}
+
+}  // namespace
+
+StatusOr<std::string> BuildReport(const nlohmann::json& file,
+                                  const std::string& calibration_path,
+                                  const io::Recording& recording,
+                                  const std::string& input_path,
+                                  const SelectionOptions& selection_options) {
+  StatusOr<Calibration> calibration =
+      io::CalibrationFromJson(file, calibration_path);
+  if (!calibration.ok()) return calibration.status();
+  StatusOr<std::optional<Uncertainty>> uncertainty =
+      io::UncertaintyFromJson(file, calibration_path);
+  if (!uncertainty.ok()) return uncertainty.status();
+  // The page plots the raw readings as well as the calibrated ones.
+  if (Status s = io::CheckFiniteReadings(*calibration, recording, input_path);
+      !s.ok()) {
+    return s;
+  }
+  StatusOr<SampleSelection> selection =
+      SelectFromRecording(recording, selection_options);
+  if (!selection.ok()) return selection.status();
+  const SelectedSamples& fit = selection->fit;
+  if (fit.mag.cols() == 0) return InvalidInput(input_path + ": no samples");
+
+  ReportInput in;
+  in.calibration_path = calibration_path;
+  in.input_path = input_path;
+  in.file = file;
+  in.calibration = *calibration;
+  in.uncertainty = *uncertainty;
+  if (in.uncertainty &&
+      in.uncertainty->names !=
+          CalibrationBlocks::FromCalibration(in.calibration).Names()) {
+    in.uncertainty.reset();  // another gauge's parameters: not shown
+  }
+  in.recording = &recording;
+  in.selection = &*selection;
+  SetNoise(fit, &in);
+  int rejected = 0;
+  if (in.file.contains("samples") && in.file["samples"].is_object()) {
+    rejected = in.file["samples"].value("rejected", 0) +
+               in.file["samples"].value("init_rejected", 0);
+  }
+  in.diagnosis =
+      DiagnoseFit(*selection, {}, in.calibration,
+                  in.uncertainty ? &*in.uncertainty : nullptr, rejected);
+  return RenderReport(in);
 }
 
 }  // namespace fieldcal::apps::report

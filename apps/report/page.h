@@ -4,37 +4,27 @@
 #pragma once
 
 #include <nlohmann/json.hpp>
-#include <optional>
 #include <string>
 
-#include "fieldcal/io/recording.h"
 #include "fieldcal/estimator/sample_selection.h"
-#include "fieldcal/estimator/calibration.h"
-#include "fieldcal/estimator/covariance.h"
-#include "fieldcal/estimator/diagnosis.h"
+#include "fieldcal/estimator/status.h"
+#include "fieldcal/io/recording.h"
 
 namespace fieldcal::apps::report {
-
-/// Everything the page shows.
-struct ReportInput {
-  std::string calibration_path;
-  std::string input_path;
-  nlohmann::json file;  ///< the calibration file as read
-  Calibration calibration;
-  std::optional<Uncertainty> uncertainty;
-  /// Raw-noise stddev per axis used to normalise the residuals.
-  double mag_noise = 0.0;
-  double acc_noise = 0.0;
-  bool noise_from_file = false;  ///< else estimated here from the residuals
-  const io::Recording* recording = nullptr;
-  const SampleSelection* selection = nullptr;
-  Diagnosis diagnosis;
-};
 
 /// Section ids, in page order (the test checks each is present).
 inline constexpr const char* kSectionIds[] = {
     "diagnosis", "points", "residuals", "time", "coverage", "parameters"};
 
-std::string RenderReport(const ReportInput& input);
+/// The page for the calibration file `file` (as parsed, read from
+/// `calibration_path`) on `recording` (read from `input_path`), its samples
+/// selected by `selection`. InvalidInput naming the file for a calibration
+/// file or a recording the page cannot show; the paths are also shown on the
+/// page.
+StatusOr<std::string> BuildReport(const nlohmann::json& file,
+                                  const std::string& calibration_path,
+                                  const io::Recording& recording,
+                                  const std::string& input_path,
+                                  const SelectionOptions& selection);
 
 }  // namespace fieldcal::apps::report

@@ -259,4 +259,20 @@ StatusOr<Recording> LoadRecording(const InputOptions& options) {
   return recording;
 }
 
+Status CheckFiniteReadings(const Calibration& c, const Recording& recording,
+                           const std::string& path) {
+  const Samples3 v_m = c.mag.Apply(recording.mag);
+  const Samples3 v_a = c.acc.Apply(recording.acc);
+  for (int i = 0; i < v_m.cols(); ++i) {
+    if (!std::isfinite(recording.mag.col(i).norm()) ||
+        !std::isfinite(recording.acc.col(i).norm()) ||
+        !std::isfinite(v_m.col(i).norm()) || !std::isfinite(v_a.col(i).norm())) {
+      return InvalidInput(
+          path + ":" + std::to_string(recording.mag_lines[i]) +
+          ": the calibrated reading overflows (raw values too large)");
+    }
+  }
+  return Status::Ok();
+}
+
 }  // namespace fieldcal::io

@@ -60,4 +60,10 @@ struct Recording : fieldcal::Recording {
 /// `strict_time` they are an error naming the line.
 StatusOr<Recording> LoadRecording(const InputOptions& options);
 
+/// InvalidInput naming the first line of `path`, the magnetometer file the
+/// recording was read from, whose raw or calibrated (by `c`) reading has no
+/// finite norm (a raw value too large), else ok.
+Status CheckFiniteReadings(const Calibration& c, const Recording& recording,
+                           const std::string& path);
+
 }  // namespace fieldcal::io
