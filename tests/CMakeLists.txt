@@ -13,7 +13,7 @@ fieldcal_add_test(models_test models_test.cc)
 fieldcal_add_test(montecarlo_test montecarlo_test.cc LIBS nlohmann_json::nlohmann_json)
 fieldcal_add_test(selection_test selection_test.cc)
 fieldcal_add_test(diagnosis_test diagnosis_test.cc)
-fieldcal_add_test(report_test report_test.cc LIBS fieldcal::io)
+fieldcal_add_test(report_test report_test.cc LIBS fieldcal_report)
 fieldcal_add_test(attitude_test attitude_test.cc)
 fieldcal_add_test(real_data_test real_data_test.cc LIBS fieldcal::io)
 

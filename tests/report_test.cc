@@ -1,20 +1,33 @@
 // fieldcal report: simulate, calibrate, report; the page is self-contained
 // and has every section; headless Chromium renders it (skipped when
-// Chromium is not installed).
+// Chromium is not installed). The page built in memory from what a file may
+// hold (bad optional keys, extreme residuals and times), and the plots of
+// extreme ranges.
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <sstream>
 #include <string>
 
 #include "apps/report/page.h"
+#include "fieldcal/estimator/simulate.h"
+#include "fieldcal/io/calibration_file.h"
+#include "fieldcal/plot/svg.h"
+#include "tests/report_page.h"
+#include "tests/testing.h"
 
 namespace fieldcal {
 namespace {
+
+using apps::report::Plot;
+using apps::report::Range;
+using apps::report::RangeOf;
 
 namespace fs = std::filesystem;
 
@@ -72,11 +85,8 @@ fs::path* ReportTest::dir_ = nullptr;
 TEST_F(ReportTest, PageHasEverySectionAndNeedsNothingElse) {
   const std::string html = Read(*dir_ / "report.html");
   ASSERT_FALSE(html.empty());
-  for (const char* id : apps::report::kSectionIds) {
-    EXPECT_NE(html.find("<section id=\"" + std::string(id) + "\">"),
-              std::string::npos)
-        << "missing section " << id;
-  }
+  EXPECT_TRUE(testing::HasEverySection(html));
+  EXPECT_TRUE(testing::PlotsAreFinite(html));
   EXPECT_NE(html.find("<svg"), std::string::npos);
   EXPECT_NE(html.find("verdict: "), std::string::npos);
   // Self-contained: no scripts, nothing loaded from anywhere.
@@ -114,6 +124,138 @@ TEST_F(ReportTest, ChromiumRendersThePage) {
   EXPECT_EQ(bytes.substr(1, 3), "PNG");
   EXPECT_GT(fs::file_size(png), kMinScreenshotBytes)
       << "the screenshot is nearly empty";
+}
+
+// The page of a simulated recording (200 samples in 5 still poses, 100 per
+// second) under its truth, built in memory.
+class BuildReportTest : public ::testing::Test {
+ protected:
+  BuildReportTest() {
+    const Simulation sim =
+        Simulate(testing::Sim().Samples(kSamples).StaticPoses(5));
+    recording_.mag = sim.mag;
+    recording_.acc = sim.acc;
+    recording_.time = 0.01 * Eigen::VectorXd::LinSpaced(kSamples, 0,
+                                                        kSamples - 1);
+    for (int i = 0; i < kSamples; ++i) recording_.mag_lines.push_back(i + 2);
+    file_ = io::CalibrationToJson(sim.truth);
+  }
+
+  StatusOr<std::string> Build() const {
+    return apps::report::BuildReport(file_, "cal.json", recording_, "rec.csv",
+                                     SelectionOptions());
+  }
+
+  // Build() fails with bad input naming `text`.
+  void ExpectBadInput(const std::string& text) const {
+    const StatusOr<std::string> page = Build();
+    ASSERT_FALSE(page.ok()) << file_.dump();
+    EXPECT_EQ(page.status().code(), StatusCode::kInvalidInput);
+    EXPECT_NE(page.status().message().find(text), std::string::npos)
+        << page.status().message();
+  }
+
+  static constexpr int kSamples = 200;
+  io::Recording recording_;
+  nlohmann::json file_;
+};
+
+// The page's own checks hold on a plain case, so that the cases below test
+// what they change.
+TEST_F(BuildReportTest, PageOfTheTruth) {
+  const StatusOr<std::string> page = Build();
+  ASSERT_TRUE(page.ok()) << page.status().message();
+  EXPECT_TRUE(testing::HasEverySection(*page));
+  EXPECT_TRUE(testing::PlotsAreFinite(*page));
+  EXPECT_NE(page->find("estimated here, robustly"), std::string::npos);
+}
+
+// The noise levels: used when both are positive numbers; of another type
+// they threw out of nlohmann::json (an abort through the tool).
+TEST_F(BuildReportTest, NoiseLevelsMustBePositiveNumbers) {
+  file_["noise"] = {{"mag", 0.02}, {"acc", 0.03}};
+  const StatusOr<std::string> page = Build();
+  ASSERT_TRUE(page.ok()) << page.status().message();
+  EXPECT_NE(page->find("from the calibration file"), std::string::npos);
+  file_["noise"] = {{"mag", "0.02"}, {"acc", 0.03}};
+  ExpectBadInput("cal.json: 'noise.mag' is not a finite number");
+  file_["noise"] = {{"mag", 0.02}, {"acc", nullptr}};
+  ExpectBadInput("cal.json: 'noise.acc' is not a finite number");
+  file_["noise"] = {{"mag", 0.0}, {"acc", 0.03}};
+  ExpectBadInput("cal.json: noise.mag and noise.acc must be positive");
+}
+
+// The rejected counts (the outlier share): whole numbers from 0 to INT_MAX
+// whose sum is an int. A string threw, 1e300 was cast to int and INT_MAX + 1
+// overflowed.
+TEST_F(BuildReportTest, RejectedCountsMustBeCounts) {
+  file_["samples"] = {{"rejected", 20}, {"init_rejected", 10}};
+  const StatusOr<std::string> page = Build();
+  ASSERT_TRUE(page.ok()) << page.status().message();
+  EXPECT_NE(page->find("15.0 %"), std::string::npos);  // 30 of 200
+  for (const nlohmann::json& bad :
+       {nlohmann::json("3"), nlohmann::json(1e300), nlohmann::json(2.5),
+        nlohmann::json(-1)}) {
+    file_["samples"] = {{"rejected", bad}};
+    ExpectBadInput("cal.json: 'samples.rejected' is not");
+  }
+  file_["samples"] = {{"rejected", std::numeric_limits<int>::max()},
+                      {"init_rejected", 1}};
+  ExpectBadInput("add up beyond a count");
+}
+
+// Noise levels of 1e-300 make every residual about 1e300 sigmas: each is
+// counted beyond the histogram (its bin was cast to int, undefined).
+TEST_F(BuildReportTest, HugeResidualsAreCountedBeyondTheHistogram) {
+  file_["noise"] = {{"mag", 1e-300}, {"acc", 1e-300}};
+  const StatusOr<std::string> page = Build();
+  ASSERT_TRUE(page.ok()) << page.status().message();
+  EXPECT_NE(page->find("200 samples, 200 beyond 5"), std::string::npos);
+  EXPECT_TRUE(testing::PlotsAreFinite(*page));
+}
+
+// Times a whole double range apart, and 10^20 s apart by its resolution
+// (one step of 16384 s): the time plots drew NaN positions, and their tick
+// loop never ended.
+TEST_F(BuildReportTest, ExtremeTimesDrawFinitePlots) {
+  for (int i = 0; i < kSamples; ++i) {
+    recording_.time[i] = 1.7e308 * (2.0 * i / (kSamples - 1) - 1);
+  }
+  StatusOr<std::string> page = Build();
+  ASSERT_TRUE(page.ok()) << page.status().message();
+  EXPECT_TRUE(testing::PlotsAreFinite(*page));
+  for (int i = 0; i < kSamples; ++i) recording_.time[i] = 1e20 + 16384.0 * i;
+  page = Build();
+  ASSERT_TRUE(page.ok()) << page.status().message();
+  EXPECT_TRUE(testing::PlotsAreFinite(*page));
+}
+
+// A range two representable doubles wide at 10^20: ticks as far apart as
+// those doubles, so the tick loop (v += step) stood still.
+TEST(PlotTest, NarrowRangeEndsItsTicks) {
+  const double a = 1e20, b = std::nextafter(a, 2 * a);
+  Plot plot(360, 260, {a, b}, {0, 1});
+  plot.Points({{a, 0.5}, {b, 0.5}}, "#000");
+  const std::string svg = plot.Svg();
+  EXPECT_TRUE(testing::PlotsAreFinite(svg));
+  EXPECT_NE(svg.find("<circle"), std::string::npos);
+}
+
+// Ranges beyond the largest double (a margin added to 1.7e308), NaN and
+// inverted: finite positions, with equal aspect too.
+TEST(PlotTest, UnboundedRangesDrawFinitePositions) {
+  const Range huge = RangeOf({-1.7e308, 1.7e308});
+  for (const Range& range :
+       {huge, Range{NAN, 1.0}, Range{5.0, -5.0}, Range{-INFINITY, INFINITY}}) {
+    for (bool equal_aspect : {false, true}) {
+      Plot plot(360, 320, range, huge, equal_aspect);
+      plot.Points({{1.7e308, -1.7e308}, {0, 0}}, "#000");
+      plot.Line({{-1.7e308, 0}, {1.7e308, 1}}, "#000");
+      plot.Rect(-1e308, -1e308, 1e308, 1e308, "#fff");
+      EXPECT_TRUE(testing::PlotsAreFinite(plot.Svg()))
+          << range.min << ".." << range.max << " " << equal_aspect;
+    }
+  }
 }
 
 }  // namespace

@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <optional>
 
 #include "fieldcal/estimator/calibration.h"
@@ -153,12 +154,12 @@ std::string Histogram(const std::vector<double>& values,
   int beyond = 0;
   for (double v : values) {
     if (!std::isfinite(v)) continue;
-    const int b =
-        static_cast<int>(std::floor((v + kHistogramLimit) / kBinWidth));
+    // The bin as a double: a residual of 1e300 sigmas has no int bin.
+    const double b = std::floor((v + kHistogramLimit) / kBinWidth);
     if (b < 0 || b >= bins) {
       ++beyond;
     } else {
-      ++counts[b];
+      ++counts[static_cast<int>(b)];
     }
   }
   const double n = std::max<size_t>(1, values.size());
@@ -422,17 +423,43 @@ double RobustScale(const std::vector<double>& values) {
       values.data(), static_cast<Eigen::Index>(values.size())));
 }
 
-// Noise levels from the file, else from the residuals (the normalised
-// residual with unit sigma is in raw units).
-void SetNoise(const SelectedSamples& fit, ReportInput* in) {
-  const nlohmann::json& file = in->file;
-  if (file.contains("noise") && file["noise"].is_object() &&
-      file["noise"].value("mag", 0.0) > 0 &&
-      file["noise"].value("acc", 0.0) > 0) {
-    in->mag_noise = file["noise"]["mag"].get<double>();
-    in->acc_noise = file["noise"]["acc"].get<double>();
+// The number at file.group.key; nullopt when the file has none there.
+// InvalidInput naming the key when it is not a finite number.
+StatusOr<std::optional<double>> OptionalNumber(const nlohmann::json& file,
+                                               const std::string& group,
+                                               const std::string& key,
+                                               const std::string& path) {
+  if (!file.contains(group) || !file.at(group).is_object() ||
+      !file.at(group).contains(key)) {
+    return std::optional<double>();
+  }
+  const nlohmann::json& value = file.at(group).at(key);
+  if (!value.is_number() || !std::isfinite(value.get<double>())) {
+    return InvalidInput(path + ": '" + group + "." + key +
+                        "' is not a finite number");
+  }
+  return std::optional<double>(value.get<double>());
+}
+
+// Noise levels from the file (noise.mag and noise.acc, both positive), else
+// from the residuals (the normalised residual with unit sigma is in raw
+// units).
+Status SetNoise(const SelectedSamples& fit, ReportInput* in) {
+  StatusOr<std::optional<double>> mag =
+      OptionalNumber(in->file, "noise", "mag", in->calibration_path);
+  if (!mag.ok()) return mag.status();
+  StatusOr<std::optional<double>> acc =
+      OptionalNumber(in->file, "noise", "acc", in->calibration_path);
+  if (!acc.ok()) return acc.status();
+  if (mag->has_value() && acc->has_value()) {
+    if (!(**mag > 0) || !(**acc > 0)) {
+      return InvalidInput(in->calibration_path +
+                          ": noise.mag and noise.acc must be positive");
+    }
+    in->mag_noise = **mag;
+    in->acc_noise = **acc;
     in->noise_from_file = true;
-    return;
+    return Status::Ok();
   }
   const NoiseModel unit{1.0, 1.0, in->calibration.field_norm,
                         in->calibration.gravity_norm};
@@ -445,6 +472,31 @@ void SetNoise(const SelectedSamples& fit, ReportInput* in) {
   }
   in->mag_noise = std::max(1e-12, RobustScale(field));
   in->acc_noise = std::max(1e-12, RobustScale(gravity));
+  return Status::Ok();
+}
+
+// The file's samples.rejected plus samples.init_rejected (0 for one it
+// lacks). InvalidInput unless each is a whole number from 0 to INT_MAX and
+// so is their sum.
+StatusOr<int> RejectedCount(const nlohmann::json& file,
+                            const std::string& path) {
+  double total = 0;
+  for (const std::string key : {"rejected", "init_rejected"}) {
+    StatusOr<std::optional<double>> count =
+        OptionalNumber(file, "samples", key, path);
+    if (!count.ok()) return count.status();
+    const double n = count->value_or(0.0);
+    if (!(n >= 0 && n <= std::numeric_limits<int>::max()) ||
+        n != std::floor(n)) {
+      return InvalidInput(path + ": 'samples." + key + "' is not a count");
+    }
+    total += n;
+  }
+  if (total > std::numeric_limits<int>::max()) {
+    return InvalidInput(path + ": 'samples.rejected' and "
+                               "'samples.init_rejected' add up beyond a count");
+  }
+  return static_cast<int>(total);
 }
 
 }  // namespace
@@ -484,15 +536,12 @@ StatusOr<std::string> BuildReport(const nlohmann::json& file,
   }
   in.recording = &recording;
   in.selection = &*selection;
-  SetNoise(fit, &in);
-  int rejected = 0;
-  if (in.file.contains("samples") && in.file["samples"].is_object()) {
-    rejected = in.file["samples"].value("rejected", 0) +
-               in.file["samples"].value("init_rejected", 0);
-  }
+  if (Status s = SetNoise(fit, &in); !s.ok()) return s;
+  const StatusOr<int> rejected = RejectedCount(file, calibration_path);
+  if (!rejected.ok()) return rejected.status();
   in.diagnosis =
       DiagnoseFit(*selection, {}, in.calibration,
-                  in.uncertainty ? &*in.uncertainty : nullptr, rejected);
+                  in.uncertainty ? &*in.uncertainty : nullptr, *rejected);
   return RenderReport(in);
 }
 

@@ -11,6 +11,28 @@ namespace {
 
 // Frame margins in pixels: left for the y ticks, bottom for the x ticks.
 constexpr double kLeft = 52, kRight = 10, kTop = 22, kBottom = 34;
+// The largest coordinate a frame shows, far beyond any reading or time, so
+// that spans, centres and pixel positions computed from one stay finite; its
+// inverse is the narrowest frame.
+constexpr double kLargest = 1e300;
+// Pixel positions this far outside the frame are drawn there (clipped).
+constexpr double kFarPixels = 1e6;
+
+// `r` as a frame can show it: within +-kLargest, and at least a millionth
+// of its size wide, so that its ticks and the positions in it are distinct
+// numbers. NaN ends give the default range.
+Range Drawable(Range r) {
+  if (std::isnan(r.min) || std::isnan(r.max)) return Range{};
+  r.min = std::clamp(r.min, -kLargest, kLargest);
+  r.max = std::clamp(r.max, -kLargest, kLargest);
+  const double size = std::max(std::abs(r.min), std::abs(r.max));
+  const double least = std::max(1e-6 * size, 1 / kLargest);
+  if (!(r.max - r.min >= least)) {
+    const double centre = r.min / 2 + r.max / 2;
+    r = {centre - least / 2, centre + least / 2};
+  }
+  return r;
+}
 
 std::string Number(double v) {
   char text[32];
@@ -75,11 +97,12 @@ Range RangeOf(const std::vector<double>& values, double margin) {
 }
 
 Plot::Plot(int width, int height, Range x, Range y, bool equal_aspect)
-    : width_(width), height_(height), x_(x), y_(y) {
+    : width_(width), height_(height), x_(Drawable(x)), y_(Drawable(y)) {
   if (!equal_aspect) return;
   const double w = width - kLeft - kRight, h = height - kTop - kBottom;
-  const double scale = std::max((x.max - x.min) / w, (y.max - y.min) / h);
-  const double cx = 0.5 * (x.min + x.max), cy = 0.5 * (y.min + y.max);
+  const double scale =
+      std::max((x_.max - x_.min) / w, (y_.max - y_.min) / h);
+  const double cx = 0.5 * (x_.min + x_.max), cy = 0.5 * (y_.min + y_.max);
   x_ = {cx - 0.5 * scale * w, cx + 0.5 * scale * w};
   y_ = {cy - 0.5 * scale * h, cy + 0.5 * scale * h};
 }
@@ -93,12 +116,15 @@ void Plot::LogX() {
 double Plot::Px(double x) const {
   const double t = log_x_ ? std::log(x / x_.min) / std::log(x_.max / x_.min)
                           : (x - x_.min) / (x_.max - x_.min);
-  return kLeft + t * (width_ - kLeft - kRight);
+  return std::clamp(kLeft + t * (width_ - kLeft - kRight), -kFarPixels,
+                    kFarPixels);
 }
 
 double Plot::Py(double y) const {
-  return height_ - kBottom -
-         (y - y_.min) / (y_.max - y_.min) * (height_ - kTop - kBottom);
+  return std::clamp(
+      height_ - kBottom -
+          (y - y_.min) / (y_.max - y_.min) * (height_ - kTop - kBottom),
+      -kFarPixels, kFarPixels);
 }
 
 void Plot::Labels(const std::string& x_label, const std::string& y_label) {

@@ -28,7 +28,10 @@ class Plot {
  public:
   /// A plot `width` x `height` pixels showing x in `x`, y in `y`. With
   /// `equal_aspect` one data unit is as long on both axes (the ranges grow
-  /// to fill the frame), so spheres look round.
+  /// to fill the frame), so spheres look round. A range is first cut to
+  /// +-1e300 and widened to a millionth of its size if narrower (NaN:
+  /// 0..1), so that any data draw as finite pixel positions; positions far
+  /// outside the frame are drawn at a million pixels.
   Plot(int width, int height, Range x, Range y, bool equal_aspect = false);
 
   /// Makes the x axis logarithmic (ticks at powers of ten); `x` must then be
