@@ -23,7 +23,10 @@ foreach(fuzzer ${FIELDCAL_FUZZERS})
   target_include_directories(${fuzzer} PRIVATE ${PROJECT_SOURCE_DIR})
   target_link_libraries(${fuzzer} PRIVATE Ceres::ceres Eigen3::Eigen glog::glog
                         nlohmann_json::nlohmann_json)
-  target_compile_options(${fuzzer} PRIVATE -fsanitize=fuzzer,address,undefined)
+  # Undefined behaviour aborts, as a sanitizer report of ASan does, also
+  # where UBSAN_OPTIONS does not say halt_on_error (the corpus replay).
+  target_compile_options(${fuzzer} PRIVATE -fsanitize=fuzzer,address,undefined
+                         -fno-sanitize-recover=undefined)
   target_link_options(${fuzzer} PRIVATE -fsanitize=fuzzer,address,undefined)
   add_test(NAME ${fuzzer}_corpus
            COMMAND ${fuzzer} -runs=0 ${CMAKE_CURRENT_SOURCE_DIR}/corpus/${fuzzer})

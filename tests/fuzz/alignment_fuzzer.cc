@@ -5,22 +5,16 @@
 // or a recording that breaks LoadRecording's promises (as many magnetometer
 // as accelerometer samples, times strictly increasing and within the
 // accelerometer's span, finite readings, one-line errors) aborts.
-#include <unistd.h>
-
-#include <cmath>
 #include <cstdint>
-#include <cstdlib>
-#include <fstream>
 #include <string>
 
 #include "fieldcal/io/recording.h"
+#include "tests/fuzz/fuzzing.h"
 
 namespace fieldcal::io {
 namespace {
 
-void Require(bool condition) {
-  if (!condition) std::abort();
-}
+using fuzzing::Require;
 
 void CheckRecording(const Recording& r) {
   const Eigen::Index n = r.mag.cols();
@@ -36,15 +30,6 @@ void CheckRecording(const Recording& r) {
   Require(r.dropped_outside_overlap >= 0);
 }
 
-// This process's scratch file `name`, removed at exit.
-struct TempPath {
-  explicit TempPath(const char* name)
-      : path("/tmp/alignment_fuzzer." + std::to_string(getpid()) + "." +
-             name) {}
-  ~TempPath() { unlink(path.c_str()); }
-  const std::string path;
-};
-
 }  // namespace
 }  // namespace fieldcal::io
 
@@ -53,14 +38,13 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const std::string contents(reinterpret_cast<const char*>(data), size);
   const size_t split = contents.find('\f');
   if (split == std::string::npos) return 0;
-  static const TempPath mag_file("mag.csv"), acc_file("acc.csv");
-  const std::string& mag_path = mag_file.path;
-  const std::string& acc_path = acc_file.path;
-  std::ofstream(mag_path, std::ios::binary) << contents.substr(0, split);
-  std::ofstream(acc_path, std::ios::binary) << contents.substr(split + 1);
+  static const fieldcal::fuzzing::ScratchFile mag_file("alignment_fuzzer",
+                                                      "mag.csv");
+  static const fieldcal::fuzzing::ScratchFile acc_file("alignment_fuzzer",
+                                                      "acc.csv");
   InputOptions options;
-  options.mag_path = mag_path;
-  options.acc_path = acc_path;
+  options.mag_path = mag_file.Write(contents.substr(0, split));
+  options.acc_path = acc_file.Write(contents.substr(split + 1));
   options.mag_columns = "1,2,3";
   options.acc_columns = "1,2,3";
   options.time_column = "0";
@@ -68,8 +52,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   if (recording.ok()) {
     CheckRecording(*recording);
   } else {
-    const std::string& message = recording.status().message();
-    Require(!message.empty() && message.find('\n') == std::string::npos);
+    fieldcal::fuzzing::RequireOneLine(recording.status().message());
   }
   return 0;
 }

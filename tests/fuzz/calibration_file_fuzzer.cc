@@ -4,41 +4,17 @@
 // norms): it is moved into every gauge, as the estimators do, and written
 // and read back unchanged. A crash, a sanitizer report, a CHECK failure or
 // a broken promise aborts.
-#include <unistd.h>
-
 #include <cmath>
 #include <cstdint>
-#include <cstdlib>
-#include <filesystem>
-#include <fstream>
 #include <string>
-#include <system_error>
 
 #include "fieldcal/io/calibration_file.h"
+#include "tests/fuzz/fuzzing.h"
 
 namespace fieldcal::io {
 namespace {
 
-void Require(bool condition) {
-  if (!condition) std::abort();
-}
-
-// One scratch file per fuzzing process, removed at exit.
-struct ScratchFile {
-  const std::string path =
-      (std::filesystem::temp_directory_path() /
-       ("calibration_file_fuzzer." + std::to_string(getpid()) + ".json"))
-          .string();
-  ~ScratchFile() {
-    std::error_code ignored;
-    std::filesystem::remove(path, ignored);
-  }
-};
-
-const std::string& ScratchPath() {
-  static const ScratchFile file;
-  return file.path;
-}
+using fuzzing::Require;
 
 void CheckCalibration(const Calibration& c) {
   for (const SensorCalibration* s : {&c.mag, &c.acc}) {
@@ -63,16 +39,15 @@ void CheckCalibration(const Calibration& c) {
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   using namespace fieldcal::io;  // NOLINT: the target's own namespace
-  const std::string& path = ScratchPath();
-  std::ofstream(path, std::ios::binary | std::ios::trunc)
-      .write(reinterpret_cast<const char*>(data), size);
+  static const fieldcal::fuzzing::ScratchFile file("calibration_file_fuzzer",
+                                                   "json");
   const fieldcal::StatusOr<fieldcal::Calibration> calibration =
-      ReadCalibrationFile(path);
+      ReadCalibrationFile(
+          file.Write(std::string(reinterpret_cast<const char*>(data), size)));
   if (calibration.ok()) {
     CheckCalibration(*calibration);
   } else {
-    const std::string& message = calibration.status().message();
-    Require(!message.empty() && message.find('\n') == std::string::npos);
+    fieldcal::fuzzing::RequireOneLine(calibration.status().message());
   }
   return 0;
 }

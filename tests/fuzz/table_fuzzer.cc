@@ -5,21 +5,19 @@
 // errors) aborts.
 #include <cmath>
 #include <cstdint>
-#include <cstdlib>
 #include <string>
 
 #include "fieldcal/io/table.h"
+#include "tests/fuzz/fuzzing.h"
 
 namespace fieldcal::io {
 namespace {
 
-void Require(bool condition) {
-  if (!condition) std::abort();
-}
+using fuzzing::Require;
 
 void RequireOneLine(const Status& status) {
-  Require(!status.ok() && !status.message().empty() &&
-          status.message().find('\n') == std::string::npos);
+  Require(!status.ok());
+  fuzzing::RequireOneLine(status.message());
 }
 
 void CheckTable(const Table& table) {
