@@ -3,11 +3,16 @@
 add_library(fieldcal_report STATIC report/page.cc)
 target_link_libraries(fieldcal_report PUBLIC fieldcal::io fieldcal::plot)
 
+# How the fieldcal programs end, the tool's and benchmarks/paper_figures':
+# exit codes with one line on stderr (exit.h), Ctrl-C and SIGTERM with no
+# file left (interrupt.h). It prints and exits, so it is no part of the
+# fieldcal libraries.
+add_library(fieldcal_exit STATIC exit.cc interrupt.cc)
+target_link_libraries(fieldcal_exit PUBLIC fieldcal::io)
+
 add_executable(fieldcal
   main.cc
-  commands.cc
   flags.cc
-  interrupt.cc
   calibrate.cc
   compare.cc
   diagnosis_output.cc
@@ -17,5 +22,6 @@ add_executable(fieldcal
   simulate.cc
   crlb.cc
   montecarlo.cc)
-target_link_libraries(fieldcal PRIVATE fieldcal_report fieldcal::io gflags)
+target_link_libraries(fieldcal PRIVATE fieldcal_exit fieldcal_report fieldcal::io
+                      gflags)
 install(TARGETS fieldcal RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

@@ -9,6 +9,10 @@
 // Figure 2: TRIAD attitude error with no calibration, an ellipsoid fit per
 // sensor, the two-step and the joint estimate.
 // Figure 3: total RMSE over the Cramer-Rao bound against N.
+//
+// The files are written together at the end, all or none, as the tool
+// writes its outputs; Ctrl-C or SIGTERM stops it as it stops the tool
+// (apps/interrupt.h): one line, exit 130 or 143, no file left.
 #include <gflags/gflags.h>
 #include <glog/logging.h>
 
@@ -22,11 +26,14 @@
 #include <iostream>
 #include <sstream>
 #include <string>
+#include <system_error>
 #include <vector>
 
-#include "fieldcal/io/atomic_file.h"
+#include "apps/exit.h"
+#include "apps/interrupt.h"
 #include "benchmarks/svg_plot.h"
 #include "fieldcal/estimator/montecarlo.h"
+#include "fieldcal/io/atomic_file.h"
 
 DEFINE_int32(runs, 10000, "Monte Carlo runs of Figures 1 and 2");
 DEFINE_int32(samples, 300, "samples per run of Figures 1 and 2");
@@ -146,11 +153,6 @@ std::vector<double> Collect(
   return values;
 }
 
-void WriteOrDie(const std::string& path, const std::string& contents) {
-  const Status s = io::WriteFileAtomically(path, contents);
-  CHECK(s.ok()) << s.message();
-}
-
 // A plot titled and labelled so.
 Plot LabelledPlot(const std::string& title, const std::string& x_label,
                   const std::string& y_label) {
@@ -186,8 +188,10 @@ Plot Histograms(
   return plot;
 }
 
-// Figure 1 and 2 from one set of runs; returns the Markdown summary.
-std::string PaperFigures(const std::string& dir) {
+// Figure 1 and 2 from one set of runs, added to `files`; returns the
+// Markdown summary.
+std::string PaperFigures(const std::string& dir,
+                         std::vector<io::OutputFile>* files) {
   std::ostringstream md;
   MonteCarloOptions options;
   options.simulation = FindScenario("seed_paper")->simulation;
@@ -282,24 +286,27 @@ std::string PaperFigures(const std::string& dir) {
       hi = std::max(hi, Describe(values).p95);
   }
   hi *= 1.5;
-  WriteOrDie(dir + "/fig1a_per_gauge.svg",
-             RenderSvg(Histograms("Figure 1a: two-step, each compared in its "
-                                  "own form of K_m",
-                                  own, hi)));
+  files->push_back(
+      {dir + "/fig1a_per_gauge.svg",
+       RenderSvg(Histograms("Figure 1a: two-step, each compared in its "
+                            "own form of K_m",
+                            own, hi))});
   std::vector<std::pair<std::string, std::vector<double>>> one_all = one;
   one_all.insert(one_all.end(), joint_one.begin(), joint_one.end());
-  WriteOrDie(dir + "/fig1b_one_gauge.svg",
-             RenderSvg(Histograms("Figure 1b: the same estimates compared "
-                                  "in one gauge (mag_upper)",
-                                  one_all, hi)));
+  files->push_back(
+      {dir + "/fig1b_one_gauge.svg",
+       RenderSvg(Histograms("Figure 1b: the same estimates compared "
+                            "in one gauge (mag_upper)",
+                            one_all, hi))});
   double naive_hi = 0.0;
   for (const auto& [label, values] : naive) {
     naive_hi = std::max(naive_hi, Describe(values).p95);
   }
-  WriteOrDie(dir + "/fig1c_mismatched.svg",
-             RenderSvg(Histograms("Figure 1c: each form against the truth "
-                                  "as simulated (mag_upper), entry by entry",
-                                  naive, 1.2 * naive_hi)));
+  files->push_back(
+      {dir + "/fig1c_mismatched.svg",
+       RenderSvg(Histograms("Figure 1c: each form against the truth "
+                            "as simulated (mag_upper), entry by entry",
+                            naive, 1.2 * naive_hi))});
   md << "\nFigure 1: ||K_a estimated - K_a true||_F over the runs.\n\n"
         "| comparison | mean | median | 95 % | max |\n|---|---|---|---|---|\n";
   for (const auto& [label, values] : own) {
@@ -338,12 +345,14 @@ std::string PaperFigures(const std::string& dir) {
     attitude.series.push_back(CdfSeries(labels[k], errors));
     md << Row(labels[k], Describe(errors), 4);
   }
-  WriteOrDie(dir + "/fig2_attitude.svg", RenderSvg(attitude));
+  files->push_back({dir + "/fig2_attitude.svg", RenderSvg(attitude)});
   return md.str();
 }
 
-// Figure 3: RMSE over the bound against the number of samples.
-std::string SampleSweep(const std::string& dir) {
+// Figure 3: RMSE over the bound against the number of samples, added to
+// `files`; returns the Markdown summary.
+std::string SampleSweep(const std::string& dir,
+                        std::vector<io::OutputFile>* files) {
   std::vector<int> counts;
   std::stringstream in(FLAGS_sample_counts);
   for (std::string item; std::getline(in, item, ',');) {
@@ -401,7 +410,7 @@ std::string SampleSweep(const std::string& dir) {
   bound.colour = "#7f7f7f";
   bound.dashed = true;
   plot.series.push_back(bound);
-  WriteOrDie(dir + "/fig3_samples.svg", RenderSvg(plot));
+  files->push_back({dir + "/fig3_samples.svg", RenderSvg(plot)});
   return md.str();
 }
 
@@ -413,11 +422,18 @@ int main(int argc, char** argv) {
   gflags::ParseCommandLineFlags(&argc, &argv, true);
   FLAGS_logtostderr = true;
   google::InitGoogleLogging(argv[0]);
-  std::filesystem::create_directories(FLAGS_output_dir);
+  fieldcal::apps::InstallInterruptHandler();
   // Figures 1 and 2 first, then 3 (the order of the progress lines).
-  std::string summary = fieldcal::benchmarks::PaperFigures(FLAGS_output_dir);
-  summary += fieldcal::benchmarks::SampleSweep(FLAGS_output_dir);
-  fieldcal::benchmarks::WriteOrDie(FLAGS_output_dir + "/summary.md", summary);
+  std::vector<fieldcal::io::OutputFile> files;
+  std::string summary =
+      fieldcal::benchmarks::PaperFigures(FLAGS_output_dir, &files);
+  summary += fieldcal::benchmarks::SampleSweep(FLAGS_output_dir, &files);
+  files.push_back({FLAGS_output_dir + "/summary.md", summary});
+  std::error_code ignored;  // a folder that cannot be made fails the writes
+  std::filesystem::create_directories(FLAGS_output_dir, ignored);
+  if (fieldcal::Status s = fieldcal::apps::WriteOutputs(files); !s.ok()) {
+    return fieldcal::apps::Fail(s);
+  }
   std::cout << summary;
   return 0;
 }

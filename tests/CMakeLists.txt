@@ -24,6 +24,14 @@ fieldcal_add_test(safety_test safety_test.cc LIBS fieldcal::io)
 target_compile_definitions(safety_test PRIVATE
   ENOSPC_SHIM="$<TARGET_FILE:enospc_shim>")
 add_dependencies(safety_test enospc_shim fieldcal)
+# Interrupting benchmarks/paper_figures; "" (the test skips) without it.
+if(FIELDCAL_BUILD_BENCHMARKS)
+  target_compile_definitions(safety_test PRIVATE
+    PAPER_FIGURES_BINARY="$<TARGET_FILE:paper_figures>")
+  add_dependencies(safety_test paper_figures)
+else()
+  target_compile_definitions(safety_test PRIVATE PAPER_FIGURES_BINARY="")
+endif()
 
 option(FIELDCAL_BUILD_FUZZERS "Build the libFuzzer targets (clang only)" OFF)
 if(FIELDCAL_BUILD_FUZZERS)

@@ -39,7 +39,7 @@ namespace fs = std::filesystem;
 using nlohmann::json;
 using testing::MakeTempDir;
 
-// Exit codes (README, apps/commands.h).
+// Exit codes (README, apps/exit.h).
 constexpr int kOk = 0;
 constexpr int kUsage = 1;
 constexpr int kBadInput = 2;

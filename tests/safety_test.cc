@@ -2,9 +2,10 @@
 // process: an output that is one of the inputs (under any name) is refused
 // before anything is read; pipes, "-" and devices are written through, not
 // replaced; a full disk, SIGINT and SIGTERM leave no file and the previous
-// output intact; huge thread counts are capped; bad noise levels and columns
-// named twice are refused; a recording too large for the memory allowed is
-// refused before the estimate allocates it.
+// output intact (SIGINT and SIGTERM also for benchmarks/paper_figures);
+// huge thread counts are capped; bad noise levels and columns named twice
+// are refused; a recording too large for the memory allowed is refused
+// before the estimate allocates it.
 #include <fcntl.h>
 #include <glog/logging.h>
 #include <gtest/gtest.h>
@@ -80,6 +81,7 @@ std::set<std::string> Listing(const fs::path& dir) {
 struct Launch {
   std::vector<std::string> env;  ///< NAME=value, added to the environment
   long address_space_kb = 0;     ///< ulimit -v; 0: none
+  std::string program = FIELDCAL_BINARY;
 };
 
 struct Child {
@@ -93,15 +95,15 @@ struct Result {
   std::string err;
 };
 
-// Starts fieldcal with `args` in `dir`, stdin /dev/null, stdout and stderr
-// captured outside `dir`.
+// Starts the program (fieldcal unless `launch` says) with `args` in `dir`,
+// stdin /dev/null, stdout and stderr captured outside `dir`.
 Child Start(const fs::path& dir, const std::vector<std::string>& args,
             const Launch& launch = {}) {
   Child child;
   child.capture = MakeTempDir("safety_test_capture");
   const std::string out = (child.capture / "stdout").string();
   const std::string err = (child.capture / "stderr").string();
-  std::vector<std::string> strings = {FIELDCAL_BINARY};
+  std::vector<std::string> strings = {launch.program};
   strings.insert(strings.end(), args.begin(), args.end());
   std::vector<char*> argv;
   for (std::string& s : strings) argv.push_back(s.data());
@@ -363,9 +365,10 @@ TEST_F(SafetyTest, ColumnNamedTwiceIsRefused) {
 // A long run stopped by a signal: its code, one line, no file left.
 void ExpectInterrupted(const fs::path& dir, const std::vector<std::string>& args,
                        int signal, const std::string& line,
-                       std::chrono::milliseconds delay) {
+                       std::chrono::milliseconds delay,
+                       const Launch& launch = {}) {
   const std::set<std::string> before = Listing(dir);
-  const Child child = Start(dir, args);
+  const Child child = Start(dir, args, launch);
   std::this_thread::sleep_for(delay);
   kill(child.pid, signal);
   const Result r = Wait(child);
@@ -393,6 +396,26 @@ TEST_F(SafetyTest, InterruptedMlCalibrationLeavesNothing) {
       "cal.json", "--rejected_output", "rejected.csv"};
   ExpectInterrupted(dir_, args, SIGTERM, "fieldcal: terminated (SIGTERM)\n",
                     std::chrono::milliseconds(1500));
+}
+
+// paper_figures into the folder it runs in: Figures 1 and 2 from 20 runs
+// (a fraction of a second), then Figure 3 from a million runs at N = 1000.
+// Stopped in Figure 3, it leaves no file: it wrote Figures 1 and 2 as soon
+// as they were done.
+TEST_F(SafetyTest, InterruptedPaperFiguresLeavesNothing) {
+  if (std::string(PAPER_FIGURES_BINARY).empty()) {
+    GTEST_SKIP() << "paper_figures is not built (FIELDCAL_BUILD_BENCHMARKS=OFF)";
+  }
+  const std::vector<std::string> args = {
+      "--runs",       "20",      "--sample_counts",       "1000",
+      "--sweep_runs", "1000000", "--sweep_sample_budget", "1000000000",
+      "--output_dir", "."};
+  const Launch launch = {{}, 0, PAPER_FIGURES_BINARY};
+  ExpectInterrupted(dir_, args, SIGINT, "fieldcal: interrupted (SIGINT)\n",
+                    std::chrono::milliseconds(1000), launch);
+  ExpectInterrupted(dir_, args, SIGTERM, "fieldcal: terminated (SIGTERM)\n",
+                    std::chrono::milliseconds(1000), launch);
+  EXPECT_TRUE(Listing(dir_).empty());
 }
 
 // Set before the temporaries are done: nothing is written.

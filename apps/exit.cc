@@ -1,4 +1,4 @@
-#include "apps/commands.h"
+#include "apps/exit.h"
 
 #include <iostream>
 
