@@ -13,7 +13,7 @@ fieldcal_add_test(models_test models_test.cc)
 fieldcal_add_test(montecarlo_test montecarlo_test.cc LIBS nlohmann_json::nlohmann_json)
 fieldcal_add_test(selection_test selection_test.cc)
 fieldcal_add_test(diagnosis_test diagnosis_test.cc)
-fieldcal_add_test(report_test report_test.cc LIBS fieldcal::io)
+fieldcal_add_test(report_test report_test.cc LIBS fieldcal_report)
 fieldcal_add_test(attitude_test attitude_test.cc)
 fieldcal_add_test(real_data_test real_data_test.cc LIBS fieldcal::io)
 fieldcal_add_test(export_test export_test.cc LIBS fieldcal::io)
@@ -25,6 +25,14 @@ fieldcal_add_test(safety_test safety_test.cc LIBS fieldcal::io)
 target_compile_definitions(safety_test PRIVATE
   ENOSPC_SHIM="$<TARGET_FILE:enospc_shim>")
 add_dependencies(safety_test enospc_shim fieldcal)
+# Interrupting benchmarks/paper_figures; "" (the test skips) without it.
+if(FIELDCAL_BUILD_BENCHMARKS)
+  target_compile_definitions(safety_test PRIVATE
+    PAPER_FIGURES_BINARY="$<TARGET_FILE:paper_figures>")
+  add_dependencies(safety_test paper_figures)
+else()
+  target_compile_definitions(safety_test PRIVATE PAPER_FIGURES_BINARY="")
+endif()
 
 option(FIELDCAL_BUILD_FUZZERS "Build the libFuzzer targets (clang only)" OFF)
 if(FIELDCAL_BUILD_FUZZERS)

@@ -4,14 +4,37 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <limits>
+#include <optional>
 
-#include "fieldcal/plot/svg.h"
+#include "fieldcal/estimator/calibration.h"
+#include "fieldcal/estimator/covariance.h"
 #include "fieldcal/estimator/derived.h"
+#include "fieldcal/estimator/diagnosis.h"
 #include "fieldcal/estimator/joint_cost.h"
 #include "fieldcal/estimator/parameters.h"
+#include "fieldcal/estimator/robust.h"
+#include "fieldcal/io/calibration_file.h"
+#include "fieldcal/plot/svg.h"
 
 namespace fieldcal::apps::report {
 namespace {
+
+// Everything the page shows.
+struct ReportInput {
+  std::string calibration_path;
+  std::string input_path;
+  nlohmann::json file;  // the calibration file as read
+  Calibration calibration;
+  std::optional<Uncertainty> uncertainty;
+  // Raw-noise stddev per axis used to normalise the residuals.
+  double mag_noise = 0.0;
+  double acc_noise = 0.0;
+  bool noise_from_file = false;  // else estimated here from the residuals
+  const io::Recording* recording = nullptr;
+  const SampleSelection* selection = nullptr;
+  Diagnosis diagnosis;
+};
 
 // Points drawn per scatter plot and per time series, at most: enough to
 // see the shape, small enough for a light page.
@@ -131,12 +154,12 @@ std::string Histogram(const std::vector<double>& values,
   int beyond = 0;
   for (double v : values) {
     if (!std::isfinite(v)) continue;
-    const int b =
-        static_cast<int>(std::floor((v + kHistogramLimit) / kBinWidth));
+    // The bin as a double: a residual of 1e300 sigmas has no int bin.
+    const double b = std::floor((v + kHistogramLimit) / kBinWidth);
     if (b < 0 || b >= bins) {
       ++beyond;
     } else {
-      ++counts[b];
+      ++counts[static_cast<int>(b)];
     }
   }
   const double n = std::max<size_t>(1, values.size());
@@ -351,8 +374,6 @@ const char* const kStyle =
     ".usable{background:#ffe0b2}.poor{background:#ffcdd2}"
     "p,li{font-size:13px}";
 
-}  // namespace
-
 std::string RenderReport(const ReportInput& in) {
   const SelectedSamples& fit = in.selection->fit;
   const std::string method =
@@ -393,6 +414,135 @@ std::string RenderReport(const ReportInput& in) {
           CoverageMap(in.diagnosis.acc_coverage, "accelerometer") + "</div>");
   page += Section("parameters", "Parameters", ParameterTable(in));
   return page + "</body></html>\n";
+}
+
+// MadSigma of the values; 1 when there are none.
+double RobustScale(const std::vector<double>& values) {
+  if (values.empty()) return 1.0;
+  return MadSigma(Eigen::Map<const Eigen::VectorXd>(
+      values.data(), static_cast<Eigen::Index>(values.size())));
+}
+
+// The number at file.group.key; nullopt when the file has none there.
+// InvalidInput naming the key when it is not a finite number.
+StatusOr<std::optional<double>> OptionalNumber(const nlohmann::json& file,
+                                               const std::string& group,
+                                               const std::string& key,
+                                               const std::string& path) {
+  if (!file.contains(group) || !file.at(group).is_object() ||
+      !file.at(group).contains(key)) {
+    return std::optional<double>();
+  }
+  const nlohmann::json& value = file.at(group).at(key);
+  if (!value.is_number() || !std::isfinite(value.get<double>())) {
+    return InvalidInput(path + ": '" + group + "." + key +
+                        "' is not a finite number");
+  }
+  return std::optional<double>(value.get<double>());
+}
+
+// Noise levels from the file (noise.mag and noise.acc, both positive), else
+// from the residuals (the normalised residual with unit sigma is in raw
+// units).
+Status SetNoise(const SelectedSamples& fit, ReportInput* in) {
+  StatusOr<std::optional<double>> mag =
+      OptionalNumber(in->file, "noise", "mag", in->calibration_path);
+  if (!mag.ok()) return mag.status();
+  StatusOr<std::optional<double>> acc =
+      OptionalNumber(in->file, "noise", "acc", in->calibration_path);
+  if (!acc.ok()) return acc.status();
+  if (mag->has_value() && acc->has_value()) {
+    if (!(**mag > 0) || !(**acc > 0)) {
+      return InvalidInput(in->calibration_path +
+                          ": noise.mag and noise.acc must be positive");
+    }
+    in->mag_noise = **mag;
+    in->acc_noise = **acc;
+    in->noise_from_file = true;
+    return Status::Ok();
+  }
+  const NoiseModel unit{1.0, 1.0, in->calibration.field_norm,
+                        in->calibration.gravity_norm};
+  const Eigen::Matrix<double, 3, Eigen::Dynamic> r =
+      NormalizedResiduals(fit.mag, fit.acc, in->calibration, unit);
+  std::vector<double> field, gravity;
+  for (int i = 0; i < r.cols(); ++i) {
+    field.push_back(r(kFieldNorm, i));
+    if (fit.acc_used[i]) gravity.push_back(r(kGravityNorm, i));
+  }
+  in->mag_noise = std::max(1e-12, RobustScale(field));
+  in->acc_noise = std::max(1e-12, RobustScale(gravity));
+  return Status::Ok();
+}
+
+// The file's samples.rejected plus samples.init_rejected (0 for one it
+// lacks). InvalidInput unless each is a whole number from 0 to INT_MAX and
+// so is their sum.
+StatusOr<int> RejectedCount(const nlohmann::json& file,
+                            const std::string& path) {
+  double total = 0;
+  for (const std::string key : {"rejected", "init_rejected"}) {
+    StatusOr<std::optional<double>> count =
+        OptionalNumber(file, "samples", key, path);
+    if (!count.ok()) return count.status();
+    const double n = count->value_or(0.0);
+    if (!(n >= 0 && n <= std::numeric_limits<int>::max()) ||
+        n != std::floor(n)) {
+      return InvalidInput(path + ": 'samples." + key + "' is not a count");
+    }
+    total += n;
+  }
+  if (total > std::numeric_limits<int>::max()) {
+    return InvalidInput(path + ": 'samples.rejected' and "
+                               "'samples.init_rejected' add up beyond a count");
+  }
+  return static_cast<int>(total);
+}
+
+}  // namespace
+
+StatusOr<std::string> BuildReport(const nlohmann::json& file,
+                                  const std::string& calibration_path,
+                                  const io::Recording& recording,
+                                  const std::string& input_path,
+                                  const SelectionOptions& selection_options) {
+  StatusOr<Calibration> calibration =
+      io::CalibrationFromJson(file, calibration_path);
+  if (!calibration.ok()) return calibration.status();
+  StatusOr<std::optional<Uncertainty>> uncertainty =
+      io::UncertaintyFromJson(file, calibration_path);
+  if (!uncertainty.ok()) return uncertainty.status();
+  // The page plots the raw readings as well as the calibrated ones.
+  if (Status s = io::CheckFiniteReadings(*calibration, recording, input_path);
+      !s.ok()) {
+    return s;
+  }
+  StatusOr<SampleSelection> selection =
+      SelectFromRecording(recording, selection_options);
+  if (!selection.ok()) return selection.status();
+  const SelectedSamples& fit = selection->fit;
+  if (fit.mag.cols() == 0) return InvalidInput(input_path + ": no samples");
+
+  ReportInput in;
+  in.calibration_path = calibration_path;
+  in.input_path = input_path;
+  in.file = file;
+  in.calibration = *calibration;
+  in.uncertainty = *uncertainty;
+  if (in.uncertainty &&
+      in.uncertainty->names !=
+          CalibrationBlocks::FromCalibration(in.calibration).Names()) {
+    in.uncertainty.reset();  // another gauge's parameters: not shown
+  }
+  in.recording = &recording;
+  in.selection = &*selection;
+  if (Status s = SetNoise(fit, &in); !s.ok()) return s;
+  const StatusOr<int> rejected = RejectedCount(file, calibration_path);
+  if (!rejected.ok()) return rejected.status();
+  in.diagnosis =
+      DiagnoseFit(*selection, {}, in.calibration,
+                  in.uncertainty ? &*in.uncertainty : nullptr, *rejected);
+  return RenderReport(in);
 }
 
 }  // namespace fieldcal::apps::report
