@@ -149,6 +149,10 @@ DEFINE_bool(random_truth, false, "simulate: random matrices and biases "
             "(from --seed) instead of the default truth");
 
 // Sample selection: calibrate, report, compare.
+DEFINE_bool(timings, false,
+            "calibrate: the wall and CPU time of every stage (loading, the "
+            "pipeline's stages, writing) as a table on stderr, and under "
+            "'timings' in the calibration file (writing excepted)");
 DEFINE_bool(select_static, true,
             "Use only still samples (found from the "
             "accelerometer) for the gravity-norm and dot-product residuals; "

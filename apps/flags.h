@@ -34,6 +34,7 @@ DECLARE_string(mag_model);
 DECLARE_string(acc_model);
 DECLARE_string(model);
 DECLARE_string(alignment);
+DECLARE_bool(timings);
 DECLARE_string(mag_calibration);
 DECLARE_string(acc_calibration);
 DECLARE_string(prior);

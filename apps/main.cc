@@ -61,7 +61,7 @@ const std::vector<Subcommand>& Subcommands() {
               {"output", "method", "gauge", "field_norm", "gravity_norm",
                "loss", "loss_scale", "mag_noise", "acc_noise",
                "rejected_output", "num_threads", "model", "mag_model", "acc_model",
-               "alignment",
+               "alignment", "timings",
                "mag_calibration", "acc_calibration", "prior", "robust_init"}),
               SelectionFlagNames())},
       {"apply",

@@ -1340,6 +1340,29 @@ TEST_F(CliPipeline, AlignmentFixedHoldsTheRotation) {
       << wrong.err;
 }
 
+// --timings: every stage on stderr with the total, and in the file from
+// "load" on; without it the file has no times (it stays reproducible).
+TEST_F(CliPipeline, TimingsListEveryStage) {
+  Succeed({"simulate", "--output", "sim.csv", "--truth_output", "t.json",
+           "--samples", "400", "--seed", "11"});
+  const ProcessResult timed = Succeed({"calibrate", "--input", "sim.csv",
+                                       "--timings", "--output", "c.json"});
+  for (const char* stage : {"load", "selection", "two_step", "joint",
+                            "summary", "write", "total"}) {
+    EXPECT_NE(timed.err.find(std::string("\n") + stage + " "),
+              std::string::npos)
+        << stage << "\n" << timed.err;
+  }
+  const json c = json::parse(ReadFile(dir_ / "c.json"));
+  ASSERT_TRUE(c["timings"].is_array());
+  EXPECT_EQ(c["timings"][0]["stage"], "load");
+  for (const json& t : c["timings"]) {
+    EXPECT_GE(t["seconds"].get<double>(), 0.0) << t.dump();
+  }
+  Succeed({"calibrate", "--input", "sim.csv", "--output", "c.json"});
+  EXPECT_FALSE(json::parse(ReadFile(dir_ / "c.json")).contains("timings"));
+}
+
 // The C header's constants applied to the recording are `fieldcal apply`'s
 // vectors (to 1e-9 of the norm: apply writes 10 digits); standard output
 // gets the same bytes as the file.

@@ -1,7 +1,5 @@
 #include "fieldcal/estimator/pipeline.h"
 
-#include <time.h>
-
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -13,33 +11,6 @@
 
 namespace fieldcal {
 namespace {
-
-// CPU seconds used by the calling thread so far.
-double ThreadCpuSeconds() {
-  timespec t;
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
-  return t.tv_sec + 1e-9 * t.tv_nsec;
-}
-
-// Wall and thread-CPU time of one stage, appended to `timings` when the
-// stage ends (the object goes out of scope).
-class StageTimer {
- public:
-  StageTimer(std::string stage, std::vector<StageTime>* timings)
-      : stage_(std::move(stage)),
-        timings_(timings),
-        wall_(std::chrono::steady_clock::now()),
-        cpu_(ThreadCpuSeconds()) {}
-  ~StageTimer() {
-    timings_->push_back({stage_, Seconds(wall_), ThreadCpuSeconds() - cpu_});
-  }
-
- private:
-  const std::string stage_;
-  std::vector<StageTime>* timings_;
-  const std::chrono::steady_clock::time_point wall_;
-  const double cpu_;
-};
 
 // Mean over the samples of the angle between the two readings as they are
 // (the angle a calibration without one would report).

@@ -29,6 +29,7 @@
 #include "fieldcal/estimator/sample_ranges.h"
 #include "fieldcal/estimator/sample_selection.h"
 #include "fieldcal/estimator/status.h"
+#include "fieldcal/estimator/timing.h"
 
 namespace fieldcal {
 
@@ -70,13 +71,6 @@ struct CalibrationOptions {
   /// InvalidInput naming the first option out of range or combination that
   /// the method cannot take.
   Status Check() const;
-};
-
-/// Wall and thread-CPU time of one stage.
-struct StageTime {
-  std::string stage;  ///< "selection", "two_step", "model_choice", ...
-  double seconds = 0.0;
-  double cpu_seconds = 0.0;
 };
 
 struct CalibrationResult {
