@@ -302,29 +302,40 @@ ResidualRms ComputeResidualRms(const Samples3& mag, const Samples3& acc,
   return rms;
 }
 
-NormPull MeasureNormPull(const Samples3& raw, const std::vector<bool>& used,
-                         const SensorCalibration& sensor, double norm) {
-  Samples3 kept(3, raw.cols());
+NormPullReference::NormPullReference(const Samples3& raw,
+                                     const std::vector<bool>& used,
+                                     double norm)
+    : kept_(3, raw.cols()), norm_(norm) {
   int n = 0;
   for (int i = 0; i < raw.cols(); ++i) {
-    if (used.empty() || used[i]) kept.col(n++) = raw.col(i);
+    if (used.empty() || used[i]) kept_.col(n++) = raw.col(i);
   }
-  kept.conservativeResize(3, n);
+  kept_.conservativeResize(3, n);
+  const int dof = NormPull().dof;
+  if (n <= 2 * dof) return;
+  StatusOr<SensorCalibration> alone = FitEllipsoid(kept_, norm);
+  if (!alone.ok()) return;
+  own_ = SumOfSquares(*alone);
+  if (own_ > 0) variance_ = own_ / (n - dof);
+}
+
+double NormPullReference::SumOfSquares(const SensorCalibration& s) const {
+  return (s.Apply(kept_).colwise().norm().array() / norm_ - 1.0)
+      .square()
+      .sum();
+}
+
+NormPull NormPullReference::Of(const SensorCalibration& sensor) const {
   NormPull pull;
-  if (n <= 2 * pull.dof) return pull;
-  StatusOr<SensorCalibration> alone = FitEllipsoid(kept, norm);
-  if (!alone.ok()) return pull;
-  const auto rss = [&](const SensorCalibration& s) {
-    return (s.Apply(kept).colwise().norm().array() / norm - 1.0)
-        .square()
-        .sum();
-  };
-  const double own = rss(*alone);
-  const double variance = own / (n - pull.dof);
-  if (!(variance > 0)) return pull;
-  pull.statistic = (rss(sensor) - own) / variance;
+  if (!(variance_ > 0)) return pull;
+  pull.statistic = (SumOfSquares(sensor) - own_) / variance_;
   pull.significant = pull.statistic > kNormPullThreshold;
   return pull;
+}
+
+NormPull MeasureNormPull(const Samples3& raw, const std::vector<bool>& used,
+                         const SensorCalibration& sensor, double norm) {
+  return NormPullReference(raw, used, norm).Of(sensor);
 }
 
 Diagnosis Diagnose(const Samples3& mag, const Samples3& acc,

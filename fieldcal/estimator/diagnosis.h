@@ -142,7 +142,26 @@ struct NormPull {
   bool significant = false;
 };
 
-/// NormPull of `sensor` on the columns of `raw` flagged used (empty: all).
+/// A sensor's own ellipsoid fit on the columns of `raw` flagged used
+/// (empty: all): what NormPull compares calibrations of those readings
+/// with, fitted once for any number of them.
+class NormPullReference {
+ public:
+  NormPullReference(const Samples3& raw, const std::vector<bool>& used,
+                    double norm);
+  NormPull Of(const SensorCalibration& sensor) const;
+
+ private:
+  // Relative norm residuals' sum of squares.
+  double SumOfSquares(const SensorCalibration& sensor) const;
+
+  Samples3 kept_;
+  double norm_;
+  double own_ = NAN;       ///< of the ellipsoid fit
+  double variance_ = NAN;  ///< its residual variance; NaN: no fit
+};
+
+/// NormPullReference(raw, used, norm).Of(sensor).
 NormPull MeasureNormPull(const Samples3& raw, const std::vector<bool>& used,
                          const SensorCalibration& sensor, double norm);
 

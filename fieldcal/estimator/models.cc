@@ -124,12 +124,19 @@ StatusOr<Calibration> InitializeModels(const Calibration& two_step,
 
 namespace {
 
+// Each sensor's own ellipsoid fit, the yardstick of every pair's pulls.
+struct PullReferences {
+  NormPullReference mag;
+  NormPullReference acc;
+};
+
 // Fits one pair of models; `joint` carries the noise to weigh it with (or
 // none: estimated, then returned in *noise).
 ModelCandidate FitCandidate(const Samples3& mag, const Samples3& acc,
                             const Calibration& two_step, ModelOptions models,
                             const ModelChoiceOptions& choice,
                             const JointOptions& joint,
+                            const PullReferences& pulls,
                             std::optional<JointResult>* fitted) {
   ModelCandidate c;
   c.mag_model = models.mag_model;
@@ -162,12 +169,8 @@ ModelCandidate FitCandidate(const Samples3& mag, const Samples3& acc,
       RankParameters(fit->calibration, fit->uncertainty);
   c.weakest = ranked.front().name;
   c.weakest_relative_stddev = ranked.front().relative_stddev;
-  c.mag_pull = MeasureNormPull(mag, joint.mag_used, fit->calibration.mag,
-                               fit->calibration.field_norm)
-                   .statistic;
-  c.acc_pull = MeasureNormPull(acc, joint.acc_used, fit->calibration.acc,
-                               fit->calibration.gravity_norm)
-                   .statistic;
+  c.mag_pull = pulls.mag.Of(fit->calibration.mag).statistic;
+  c.acc_pull = pulls.acc.Of(fit->calibration.acc).statistic;
   c.determined = c.weakest_relative_stddev <= choice.max_relative_stddev;
   if (!c.determined) {
     std::ostringstream m;
@@ -252,6 +255,9 @@ StatusOr<ModelChoice> ChooseModels(const Samples3& mag, const Samples3& acc,
   const bool have_noise_given = joint.mag_noise > 0 && joint.acc_noise > 0;
   bool have_noise = have_noise_given;
   std::vector<std::optional<JointResult>> fits;  // per candidate
+  const PullReferences pulls{
+      NormPullReference(mag, joint.mag_used, two_step.field_norm),
+      NormPullReference(acc, joint.acc_used, two_step.gravity_norm)};
   for (SensorModel m : ladder(choice.choose_mag, models.mag_model)) {
     for (SensorModel a : ladder(choice.choose_acc, models.acc_model)) {
       if (m == SensorModel::kFixed && a == SensorModel::kFixed) continue;
@@ -268,7 +274,8 @@ StatusOr<ModelChoice> ChooseModels(const Samples3& mag, const Samples3& acc,
       pair.acc_model = a;
       std::optional<JointResult> fit;
       out.candidates.push_back(
-          FitCandidate(mag, acc, two_step, pair, choice, weighed, &fit));
+          FitCandidate(mag, acc, two_step, pair, choice, weighed, pulls,
+                       &fit));
       // A fit at the options' own noise is the joint's fit of that pair.
       fits.push_back(have_noise_given || !have_noise ? std::move(fit)
                                                      : std::nullopt);
