@@ -22,6 +22,8 @@ add_executable(fieldcal
   simulate.cc
   crlb.cc
   export.cc
+  batch.cc
+  batch_summary.cc
   montecarlo.cc)
 target_link_libraries(fieldcal PRIVATE fieldcal_exit fieldcal_report fieldcal::io
                       gflags)

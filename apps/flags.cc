@@ -149,6 +149,19 @@ DEFINE_bool(random_truth, false, "simulate: random matrices and biases "
             "(from --seed) instead of the default truth");
 
 // Sample selection: calibrate, report, compare.
+DEFINE_string(manifest, "", "batch: CSV table of the devices, one per row: "
+              "columns device, input and optionally acc_input and flags (that "
+              "device's own calibrate flags, space-separated); relative paths "
+              "from the manifest's folder");
+DEFINE_string(output_dir, "", "batch: folder for each device's <device>.json "
+              "and <device>.html and summary.csv and summary.html");
+DEFINE_int32(jobs, 0, "batch: devices calibrated at once, one core each; 0: "
+             "as many as the machine has cores");
+DEFINE_bool(resume, false, "batch: skip the devices whose calibration file "
+            "and report are already in --output_dir");
+DEFINE_string(summarize, "", "batch: only write the summary of the devices "
+              "in this folder (calibrated elsewhere, say by a scheduler): of "
+              "--manifest's devices if given, else of every <device>.json");
 DEFINE_bool(timings, false,
             "calibrate: the wall and CPU time of every stage (loading, the "
             "pipeline's stages, writing) as a table on stderr, and under "

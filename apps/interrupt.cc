@@ -17,19 +17,24 @@ static_assert(std::atomic<bool>::is_always_lock_free);
 std::atomic<int> state{kComputing};
 std::atomic<int> received{0};  // the signal recorded while writing
 std::atomic<bool> cancel{false};
+static_assert(std::atomic<pid_t>::is_always_lock_free);
+std::atomic<pid_t> children[kMaxChildren];  // 0: an empty slot
 
 const char* Line(int signal) {
   return signal == SIGINT ? "fieldcal: interrupted (SIGINT)\n"
                           : "fieldcal: terminated (SIGTERM)\n";
 }
 
-// Async-signal-safe: atomics, strlen, write and _exit only.
+// Async-signal-safe: atomics, strlen, write, kill and _exit only.
 void Handle(int signal) {
   int expected = kComputing;
   if (state.compare_exchange_strong(expected, kExiting)) {
     const char* line = Line(signal);
     const ssize_t ignored = write(STDERR_FILENO, line, std::strlen(line));
     (void)ignored;
+    for (const std::atomic<pid_t>& child : children) {
+      if (const pid_t pid = child.load(); pid > 0) kill(pid, signal);
+    }
     _exit(128 + signal);
   }
   if (expected == kWriting && !cancel.load()) {
@@ -50,6 +55,8 @@ void InstallInterruptHandler() {
   sigaction(SIGINT, &action, nullptr);
   sigaction(SIGTERM, &action, nullptr);
 }
+
+void SetChild(int slot, pid_t pid) { children[slot].store(pid); }
 
 Status WriteOutputs(const std::vector<io::OutputFile>& files) {
   int expected = kComputing;

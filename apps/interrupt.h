@@ -1,6 +1,8 @@
 // Ctrl-C (SIGINT) and SIGTERM: the tool stops at once and leaves no file.
 #pragma once
 
+#include <sys/types.h>
+
 #include <vector>
 
 #include "fieldcal/estimator/status.h"
@@ -15,6 +17,12 @@ namespace fieldcal::apps {
 /// records the signal, and WriteOutputs removes them and returns Cancelled.
 /// From the first rename on, the command runs to its end.
 void InstallInterruptHandler();
+
+/// The child processes a command runs (batch's devices): before it ends the
+/// process the handler passes the signal on to each, so none goes on alone.
+/// Slot `slot` (0 .. kMaxChildren - 1) holds `pid`; pid 0 empties it.
+constexpr int kMaxChildren = 64;
+void SetChild(int slot, pid_t pid);
 
 /// io::WriteFilesAtomically, stopped by a signal as above.
 Status WriteOutputs(const std::vector<io::OutputFile>& files);

@@ -51,19 +51,37 @@ std::vector<std::string> Concat(std::vector<std::string> a,
   return a;
 }
 
+const std::vector<std::string>& CalibrateFlags() {
+  static const std::vector<std::string> kFlags = Concat(
+      Concat(kInputFlags,
+             {"output", "method", "gauge", "field_norm", "gravity_norm",
+              "loss", "loss_scale", "mag_noise", "acc_noise",
+              "rejected_output", "num_threads", "model", "mag_model",
+              "acc_model", "alignment", "timings", "mag_calibration",
+              "acc_calibration", "prior", "robust_init"}),
+      SelectionFlagNames());
+  return kFlags;
+}
+
+// Those of calibrate's flags batch passes on to every device (it sets the
+// files and the threads itself).
+std::vector<std::string> BatchCalibrateFlags() {
+  std::vector<std::string> flags;
+  for (const std::string& name : CalibrateFlags()) {
+    if (name != "input" && name != "acc_input" && name != "output" &&
+        name != "rejected_output" && name != "num_threads") {
+      flags.push_back(name);
+    }
+  }
+  return flags;
+}
+
 const std::vector<Subcommand>& Subcommands() {
   static const std::vector<Subcommand> kSubcommands = {
       {"calibrate",
        "estimate both sensors' calibration from a recording and write the "
        "calibration file",
-       RunCalibrate,
-       Concat(Concat(kInputFlags,
-              {"output", "method", "gauge", "field_norm", "gravity_norm",
-               "loss", "loss_scale", "mag_noise", "acc_noise",
-               "rejected_output", "num_threads", "model", "mag_model", "acc_model",
-               "alignment", "timings",
-               "mag_calibration", "acc_calibration", "prior", "robust_init"}),
-              SelectionFlagNames())},
+       RunCalibrate, CalibrateFlags()},
       {"apply",
        "apply a calibration file to a recording: calibrated vectors, norms "
        "and field-gravity angle per sample",
@@ -74,6 +92,13 @@ const std::vector<Subcommand>& Subcommands() {
        "saying what the format cannot hold and what that costs",
        RunExport,
        {"calibration", "format", "output", "mag_units", "acc_units"}},
+      {"batch",
+       "calibrate many devices in one run, from a manifest (one row per "
+       "device): each device's calibration file and report, and one "
+       "summary table (CSV and HTML)",
+       RunBatch,
+       Concat({"manifest", "output_dir", "jobs", "resume", "summarize"},
+              BatchCalibrateFlags())},
       {"compare",
        "compare calibrations of one recording (and the raw readings, a "
        "peer's calibrated stream): field-norm spread, angle spread on still "
@@ -135,20 +160,6 @@ std::vector<std::pair<std::string, std::string>> GivenFiles(
   return files;
 }
 
-// Whether two paths name one file: the same device and inode when both
-// exist (symbolic and hard links alike), else the same canonical path.
-bool SameFile(const std::string& a, const std::string& b) {
-  struct stat sa, sb;
-  if (stat(a.c_str(), &sa) == 0 && stat(b.c_str(), &sb) == 0) {
-    return sa.st_dev == sb.st_dev && sa.st_ino == sb.st_ino;
-  }
-  std::error_code ea, eb;
-  namespace fs = std::filesystem;
-  const fs::path ca = fs::weakly_canonical(fs::absolute(a, ea), ea);
-  const fs::path cb = fs::weakly_canonical(fs::absolute(b, eb), eb);
-  return !ea && !eb && ca == cb;
-}
-
 // Refuses, before anything is read, an output that is one of the inputs or
 // another output ("-", standard output, excepted).
 int CheckOutputsAreNotInputs(const Subcommand& command) {
@@ -157,7 +168,7 @@ int CheckOutputsAreNotInputs(const Subcommand& command) {
       GivenFiles(command, kFileInputFlags);
   for (const auto& [flag, path] : outputs) {
     for (const auto& [other_flag, other] : others) {
-      if (path != "-" && SameFile(path, other)) {
+      if (path != "-" && FileIdentity(path) == FileIdentity(other)) {
         return Fail(InvalidInput(
             "--" + flag + " '" + path + "' is the --" + other_flag +
             " file" + (other != path ? " '" + other + "'" : "") +
@@ -198,6 +209,29 @@ void PrintSubcommandHelp(const Subcommand& s) {
 }
 
 }  // namespace
+
+std::string FileIdentity(const std::string& path) {
+  struct stat info;
+  if (stat(path.c_str(), &info) == 0) {
+    return "inode " + std::to_string(info.st_dev) + ":" +
+           std::to_string(info.st_ino);
+  }
+  std::error_code e;
+  namespace fs = std::filesystem;
+  const fs::path canonical = fs::weakly_canonical(fs::absolute(path, e), e);
+  return e ? "unresolved " + path : "path " + canonical.string();
+}
+
+const std::vector<std::string>& FileInputFlags() { return kFileInputFlags; }
+
+const std::vector<std::string>& SubcommandFlags(const std::string& name) {
+  static const std::vector<std::string> kNone;
+  for (const Subcommand& s : Subcommands()) {
+    if (s.name == name) return s.flags;
+  }
+  return kNone;
+}
+
 }  // namespace fieldcal::apps
 
 int main(int argc, char** argv) {

@@ -46,6 +46,7 @@ constexpr int kBadInput = 2;
 constexpr int kDegenerate = 3;
 constexpr int kFitFailed = 4;
 constexpr int kIoError = 5;
+constexpr int kSomeFailed = 6;
 
 // Generous, for sanitizer builds; a run this long has hung.
 constexpr auto kTimeout = std::chrono::seconds(120);
@@ -276,6 +277,14 @@ class InputLibrary {
         edited([](json* j) { (*j)["uncertainty"]["names"] = 3; }));
     Add("cal_unreliable.json",
         edited([](json* j) { (*j)["uncertainty"]["reliable"] = false; }));
+    Add("manifest_ok.csv", "device,input\na,good.csv\n");
+    Add("manifest_no_device.csv", "input\ngood.csv\n");
+    Add("manifest_duplicate.csv", "device,input\na,good.csv\na,good.csv\n");
+    Add("manifest_output_flag.csv",
+        "device,input,flags\na,good.csv,--output x.json\n");
+    Add("manifest_simulate_flag.csv",
+        "device,input,flags\na,good.csv,--samples 5\n");
+    Add("manifest_open_quote.csv", "device,input\n\"a,good.csv\n");
     fs::create_directory(dir_ / "taken");  // a directory where a file should go
   }
 
@@ -880,6 +889,56 @@ std::vector<CliCase> Cases() {
        {"export", "--calibration", "cal.json", "--format", "matlab"},
        kOk,
        {}},
+      // batch: the manifest and its flags, checked before any device runs.
+      {"BatchNoManifest",
+       {"batch", "--output_dir", "out"},
+       kBadInput,
+       {"--manifest", "--output_dir"}},
+      {"BatchMissingManifest",
+       {"batch", "--manifest", "missing.csv", "--output_dir", "out"},
+       kIoError,
+       {"missing.csv", "cannot open"}},
+      {"BatchManifestWithoutDeviceColumn",
+       {"batch", "--manifest", "manifest_no_device.csv", "--output_dir", "out"},
+       kBadInput,
+       {"manifest_no_device.csv:1", "no column 'device'"}},
+      {"BatchDuplicateDevice",
+       {"batch", "--manifest", "manifest_duplicate.csv", "--output_dir", "out"},
+       kBadInput,
+       {"manifest_duplicate.csv:3", "'a' is also on line 2"}},
+      {"BatchDeviceSetsItsOutput",
+       {"batch", "--manifest", "manifest_output_flag.csv", "--output_dir",
+        "out"},
+       kBadInput,
+       {"manifest_output_flag.csv:2", "--output is set by batch"}},
+      {"BatchDeviceFlagOfAnotherSubcommand",
+       {"batch", "--manifest", "manifest_simulate_flag.csv", "--output_dir",
+        "out"},
+       kBadInput,
+       {"device 'a'", "--samples is not a flag of calibrate"}},
+      {"BatchQuoteNotClosed",
+       {"batch", "--manifest", "manifest_open_quote.csv", "--output_dir",
+        "out"},
+       kBadInput,
+       {"manifest_open_quote.csv:2", "quote is not closed"}},
+      {"BatchTooManyJobs",
+       {"batch", "--manifest", "manifest_ok.csv", "--output_dir", "out",
+        "--jobs", "1000"},
+       kBadInput,
+       {"--jobs"}},
+      {"BatchBadBatchWideFlag",
+       {"batch", "--manifest", "manifest_ok.csv", "--output_dir", "out",
+        "--method", "foo"},
+       kBadInput,
+       {"--method", "foo"}},
+      {"BatchOutputDirIsAFile",
+       {"batch", "--manifest", "manifest_ok.csv", "--output_dir", "good.csv"},
+       kIoError,
+       {"good.csv", "cannot make the folder"}},
+      {"BatchSummarizeFolderWithoutCalibrations",
+       {"batch", "--summarize", "taken"},
+       kBadInput,
+       {"taken: no calibration files"}},
       // apply: the recording.
       {"ApplyMissingInput",
        Apply("cal.json", "missing.csv"),
@@ -1510,6 +1569,149 @@ TEST_F(CliPipeline, SameInputSameBytes) {
     EXPECT_EQ(ReadFile(dir_ / ("a" + suffix)), ReadFile(dir_ / ("b" + suffix)))
         << suffix;
   }
+}
+
+// The rows of a CSV file with a header, each cell by column name (quoted
+// cells as RFC 4180 writes them).
+std::vector<std::map<std::string, std::string>> CsvRows(const std::string& text) {
+  std::vector<std::vector<std::string>> lines;
+  for (const std::string& line : Split(text, '\n')) {
+    std::vector<std::string> cells(1);
+    bool quoted = false;
+    for (size_t i = 0; i < line.size(); ++i) {
+      if (line[i] == '"') {
+        if (quoted && i + 1 < line.size() && line[i + 1] == '"') {
+          cells.back() += line[++i];
+        } else {
+          quoted = !quoted;
+        }
+      } else if (line[i] == ',' && !quoted) {
+        cells.emplace_back();
+      } else {
+        cells.back() += line[i];
+      }
+    }
+    if (!line.empty()) lines.push_back(cells);
+  }
+  std::vector<std::map<std::string, std::string>> rows;
+  for (size_t r = 1; r < lines.size(); ++r) {
+    EXPECT_EQ(lines[r].size(), lines[0].size()) << "row " << r;
+    std::map<std::string, std::string> row;
+    for (size_t c = 0; c < lines[r].size() && c < lines[0].size(); ++c) {
+      row[lines[0][c]] = lines[r][c];
+    }
+    rows.push_back(row);
+  }
+  return rows;
+}
+
+// Each device of a batch gets the file `calibrate` writes for it (the
+// batch's flags, then its own), a failing device stops no other, the
+// summary holds every device in manifest order, and the hard iron it shows
+// is the simulation's within its sigma. --resume skips what is done;
+// --summarize rebuilds the same table.
+TEST_F(CliPipeline, BatchCalibratesEachDeviceAsCalibrateDoes) {
+  for (const std::string seed : {"11", "12"}) {
+    Succeed({"simulate", "--output", "sim" + seed + ".csv", "--truth_output",
+             "truth" + seed + ".json", "--samples", "1500", "--seed", seed});
+  }
+  WriteFile(dir_ / "devices.csv",
+            "device,input,flags\n"
+            "sim_a,sim11.csv,\n"
+            "sim_b,sim12.csv,--mag_model diagonal --noselect_static\n"
+            "broken,text.csv,\n");
+  const std::vector<std::string> batch = {"batch", "--manifest", "devices.csv",
+                                          "--output_dir", "out", "--loss",
+                                          "cauchy", "--jobs", "2"};
+  const ProcessResult run = RunFieldcal(dir_, batch);
+  ASSERT_EQ(run.exit_code, kSomeFailed) << run.err;
+  EXPECT_NE(run.out.find("3 devices"), std::string::npos) << run.out;
+  EXPECT_NE(run.out.find("1 failed"), std::string::npos) << run.out;
+  EXPECT_EQ(Listing(dir_ / "out"),
+            (std::set<std::string>{"sim_a.json", "sim_a.html", "sim_b.json",
+                                   "sim_b.html", "summary.csv",
+                                   "summary.html"}));
+  Succeed({"calibrate", "--input", "sim11.csv", "--loss", "cauchy",
+           "--num_threads", "1", "--output", "a.json"});
+  Succeed({"calibrate", "--input", "sim12.csv", "--loss", "cauchy",
+           "--num_threads", "1", "--mag_model", "diagonal",
+           "--select_static=false", "--output", "b.json"});
+  EXPECT_EQ(ReadFile(dir_ / "out/sim_a.json"), ReadFile(dir_ / "a.json"));
+  EXPECT_EQ(ReadFile(dir_ / "out/sim_b.json"), ReadFile(dir_ / "b.json"));
+
+  const std::string summary = ReadFile(dir_ / "out/summary.csv");
+  const auto rows = CsvRows(summary);
+  ASSERT_EQ(rows.size(), 3u) << summary;
+  EXPECT_EQ(rows[0].at("device"), "sim_a");
+  EXPECT_EQ(rows[1].at("models"), "diagonal/full");
+  EXPECT_EQ(rows[2].at("status"), "failed");
+  EXPECT_EQ(rows[2].at("exit_code"), std::to_string(kBadInput));
+  EXPECT_NE(rows[2].at("error").find("text.csv"), std::string::npos);
+  for (int r : {0, 1}) {
+    const json truth = json::parse(
+        ReadFile(dir_ / (r == 0 ? "truth11.json" : "truth12.json")));
+    EXPECT_EQ(rows[r].at("status"), "ok");
+    for (int axis = 0; axis < 3; ++axis) {
+      const std::string name = "mag.b" + std::to_string(axis);
+      const double sigma = std::stod(rows[r].at(name + "_sigma"));
+      EXPECT_GT(sigma, 0.0);
+      EXPECT_NEAR(std::stod(rows[r].at(name)),
+                  truth["magnetometer"]["b"][axis].get<double>(), 4 * sigma)
+          << rows[r].at("device") << " " << name;
+    }
+  }
+
+  const ProcessResult resumed = RunFieldcal(dir_, Joined(batch, {"--resume"}));
+  EXPECT_EQ(resumed.exit_code, kSomeFailed) << resumed.err;
+  EXPECT_NE(resumed.err.find("sim_a done before, skipped"), std::string::npos)
+      << resumed.err;
+  EXPECT_EQ(ReadFile(dir_ / "out/summary.csv"), summary);
+
+  const ProcessResult summarized = RunFieldcal(
+      dir_, {"batch", "--summarize", "out", "--manifest", "devices.csv"});
+  EXPECT_EQ(summarized.exit_code, kSomeFailed) << summarized.err;
+  const auto again = CsvRows(ReadFile(dir_ / "out/summary.csv"));
+  ASSERT_EQ(again.size(), 3u);
+  EXPECT_EQ(again[0], rows[0]);
+  EXPECT_EQ(again[1], rows[1]);
+  EXPECT_EQ(again[2].at("status"), "failed");
+  EXPECT_NE(again[2].at("error").find("broken.json"), std::string::npos);
+}
+
+// The bundled phone's two hand-held recordings as one batch: each is
+// calibrated as `calibrate` calibrates it, fits the one local field, and
+// its factory-calibrated accelerometer keeps scales near 1.
+TEST_F(CliPipeline, BatchOfTheBundledPhone) {
+  const std::string data = std::string(FIELDCAL_SOURCE_DIR) + "/data/nexus5/";
+  std::string manifest = "device,input,acc_input\n";
+  for (const std::string day : {"d1", "d2"}) {
+    const std::string folder = data + "calib_mag_Nexus5_" + day + "/";
+    manifest += day + "," + folder + "magnetometer.txt," + folder +
+                "accelerometer.txt\n";
+  }
+  WriteFile(dir_ / "phone.csv", manifest);
+  const std::vector<std::string> common = {
+      "--mag_columns", "1,2,3", "--acc_columns", "1,2,3", "--time_column", "0",
+      "--field_norm", "47.06", "--gravity_norm", "9.80665", "--model", "auto"};
+  Succeed(Joined({"batch", "--manifest", "phone.csv", "--output_dir", "out"},
+                 common));
+  const auto rows = CsvRows(ReadFile(dir_ / "out/summary.csv"));
+  ASSERT_EQ(rows.size(), 2u);
+  for (const auto& row : rows) {
+    SCOPED_TRACE(row.at("device"));
+    EXPECT_EQ(row.at("status"), "ok");
+    EXPECT_LT(std::stod(row.at("field_norm_spread_pct")), 1.5);
+    for (const char* axis : {"x", "y", "z"}) {
+      EXPECT_NEAR(std::stod(row.at(std::string("acc.scale_") + axis)), 1.0,
+                  0.03);
+    }
+  }
+  const std::string d1 = data + "calib_mag_Nexus5_d1/";
+  Succeed(Joined({"calibrate", "--input", d1 + "magnetometer.txt",
+                  "--acc_input", d1 + "accelerometer.txt", "--num_threads",
+                  "1", "--output", "d1.json"},
+                 common));
+  EXPECT_EQ(ReadFile(dir_ / "out/d1.json"), ReadFile(dir_ / "d1.json"));
 }
 
 // The thread count changes no byte of a calibration file where the sums are

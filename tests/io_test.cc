@@ -13,6 +13,7 @@
 #include <gtest/gtest.h>
 
 #include "fieldcal/io/atomic_file.h"
+#include "fieldcal/io/manifest.h"
 #include "fieldcal/io/recording.h"
 #include "fieldcal/io/table.h"
 #include "tests/testing.h"
@@ -438,6 +439,60 @@ TEST_F(IoTest, AtomicWriteFailureLeavesNothing) {
               StatusCode::kIoError, {target.string() + ": cannot write: "});
   EXPECT_EQ(std::distance(fs::directory_iterator(dir_), {}), 1)
       << "a temporary file was left behind";
+}
+
+// A batch manifest: columns in any order, quoted cells, comments skipped,
+// paths from the manifest's folder, each device's flags split at spaces.
+TEST(Manifest, ReadsDevicesInOrder) {
+  const StatusOr<std::vector<ManifestDevice>> devices = ParseManifest(
+      "# devices of line 7\n"
+      "flags,input,device,acc_input\n"
+      "\n"
+      "\"--mag_columns 1,2,3  --noselect_static\",a/mag.csv,a1,a/acc.csv\n"
+      ",/abs/b.csv,b-2.x,\n"
+      "\"say \"\"hi\"\"\",c.csv,c_3,\n",
+      "lot/devices.csv");
+  ASSERT_TRUE(devices.ok()) << devices.status().message();
+  ASSERT_EQ(devices->size(), 3u);
+  const ManifestDevice& a = (*devices)[0];
+  EXPECT_EQ(a.name, "a1");
+  EXPECT_EQ(a.input, "lot/a/mag.csv");
+  EXPECT_EQ(a.acc_input, "lot/a/acc.csv");
+  EXPECT_EQ(a.flags,
+            (std::vector<std::string>{"--mag_columns", "1,2,3", "--noselect_static"}));
+  EXPECT_EQ(a.line, 4);
+  EXPECT_EQ((*devices)[1].input, "/abs/b.csv");
+  EXPECT_EQ((*devices)[1].acc_input, "");
+  EXPECT_TRUE((*devices)[1].flags.empty());
+  EXPECT_EQ((*devices)[2].flags, (std::vector<std::string>{"say", "\"hi\""}));
+}
+
+TEST(Manifest, RefusesWhatItCannotRun) {
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {"", "no header row"},
+      {"device,input\n", "no devices"},
+      {"device\na\n", "no column 'input'"},
+      {"device,input,colour\na,x.csv,red\n", "m.csv:1: unknown column 'colour'"},
+      {"device,input,device\n", "column 'device' twice"},
+      {"device,input\na,x.csv,1\n", "m.csv:2: 3 cells where the header has 2"},
+      {"device,input\na,\n", "device 'a' has no input"},
+      {"device,input\n../a,x.csv\n", "device name '../a'"},
+      {"device,input\nsummary,x.csv\n", "not be 'summary'"},
+      {"device,input\n.hidden,x.csv\n", "not start with '.'"},
+      {"device,input\na,x.csv\nb,y.csv\na,z.csv\n", "m.csv:4: device 'a' is also on line 2"},
+      {"device,input\n\"a,x.csv\n", "m.csv:2: a quote is not closed"},
+      {"device,input\n\"a\"b,x.csv\n", "text after a closing quote"},
+  };
+  for (const auto& [text, message] : cases) {
+    const StatusOr<std::vector<ManifestDevice>> devices =
+        ParseManifest(text, "m.csv");
+    ASSERT_FALSE(devices.ok()) << text;
+    EXPECT_EQ(devices.status().code(), StatusCode::kInvalidInput) << text;
+    EXPECT_NE(devices.status().message().find(message), std::string::npos)
+        << text << ": " << devices.status().message();
+  }
+  EXPECT_EQ(ReadManifest("/nonexistent/m.csv").status().code(),
+            StatusCode::kIoError);
 }
 
 }  // namespace

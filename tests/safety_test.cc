@@ -274,6 +274,56 @@ TEST_F(SafetyTest, OutputThatIsAnInputIsRefused) {
   }
 }
 
+// A batch whose outputs would include one of its inputs (another device's
+// calibration file, its own manifest as the summary) is refused before any
+// device runs.
+TEST_F(SafetyTest, BatchOutputThatIsAnInputIsRefused) {
+  Simulate("rec.csv");
+  fs::create_directory(dir_ / "out");
+  WriteFile(dir_ / "out/b.json", "precious\n");
+  WriteFile(dir_ / "devices.csv", "device,input\na,out/b.json\nb,rec.csv\n");
+  WriteFile(dir_ / "out/summary.csv", "device,input\na,../rec.csv\n");
+  for (const std::string manifest : {"devices.csv", "out/summary.csv"}) {
+    const std::set<std::string> before = Listing(dir_);
+    const std::vector<std::string> args = {"batch", "--manifest", manifest,
+                                           "--output_dir", "out"};
+    ExpectFailure(RunFieldcal(dir_, args), kBadInput, "refusing to overwrite",
+                  Show(args));
+    EXPECT_EQ(Listing(dir_), before) << Show(args);
+  }
+  EXPECT_EQ(ReadFile(dir_ / "out/b.json"), "precious\n");
+}
+
+// Stopped mid-batch, batch passes the signal on to its running devices:
+// every calibration file left is whole, no summary is written, and nothing
+// is written after it has ended.
+TEST_F(SafetyTest, InterruptedBatchLeavesWholeDevicesOnly) {
+  Simulate("rec.csv", 3000);
+  std::string manifest = "device,input\n";
+  for (int d = 0; d < 40; ++d) manifest += "d" + std::to_string(d) + ",rec.csv\n";
+  WriteFile(dir_ / "devices.csv", manifest);
+  const std::vector<std::string> args = {"batch", "--manifest", "devices.csv",
+                                         "--output_dir", "out", "--jobs", "2"};
+  const Child child = Start(dir_, args);
+  std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+  kill(child.pid, SIGTERM);
+  const Result r = Wait(child);
+  EXPECT_EQ(r.exit_code, 128 + SIGTERM) << r.err;
+  const std::string line = "fieldcal: terminated (SIGTERM)\n";
+  ASSERT_GE(r.err.size(), line.size());
+  EXPECT_EQ(r.err.substr(r.err.size() - line.size()), line) << r.err;
+  const std::set<std::string> left = Listing(dir_ / "out");
+  EXPECT_EQ(left.count("summary.csv"), 0u);
+  for (const std::string& name : left) {
+    EXPECT_EQ(name.find(".tmp."), std::string::npos) << "a temporary left: " << name;
+    if (fs::path(name).extension() == ".json") {
+      EXPECT_TRUE(nlohmann::json::accept(ReadFile(dir_ / "out" / name))) << name;
+    }
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+  EXPECT_EQ(Listing(dir_ / "out"), left) << "a device went on after the batch";
+}
+
 // Neither file exists yet: the canonical paths are compared.
 TEST_F(SafetyTest, OutputThatIsAMissingInputIsRefused) {
   const std::vector<std::string> args = {"calibrate", "--input", "new.csv",

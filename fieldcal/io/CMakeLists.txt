@@ -7,7 +7,8 @@ add_library(fieldcal_io
   calibration_file.cc
   result_file.cc
   export.cc
-  montecarlo_file.cc)
+  montecarlo_file.cc
+  manifest.cc)
 add_library(fieldcal::io ALIAS fieldcal_io)
 target_include_directories(fieldcal_io PUBLIC
   $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}>
