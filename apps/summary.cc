@@ -157,6 +157,12 @@ void PrintSummary(const CalibrationResult& result,
         << *result.first_num_still << " still, and the fit was redone)\n";
   }
   if (!selection.note.empty()) out << selection.note << "\n";
+  if (result.decoupled_acc_pull) {
+    out << Format("decoupled: the accelerometer from its own norm (the joint's "
+                  "dot products pulled it: norm pull %.3g), the magnetometer "
+                  "and the angle refitted with it held\n",
+                  result.decoupled_acc_pull->statistic);
+  }
   out << "\n";
   PrintParameters(result, out);
   PrintResiduals(result, out);

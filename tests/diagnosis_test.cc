@@ -5,10 +5,14 @@
 #include <gtest/gtest.h>
 
 #include <random>
+#include <string>
 
 #include "fieldcal/estimator/joint.h"
 #include "fieldcal/estimator/linear.h"
+#include "fieldcal/estimator/parameters.h"
+#include "fieldcal/estimator/pipeline.h"
 #include "fieldcal/estimator/simulate.h"
+#include "tests/testing.h"
 
 namespace fieldcal {
 namespace {
@@ -176,6 +180,55 @@ TEST(RankParameters, SphereScaleIsRelativeToTheGain) {
   const std::vector<ParameterDetermination> ranked = RankParameters(c, u);
   EXPECT_EQ(ranked[0].name, "mag.scale");
   EXPECT_NEAR(ranked[0].relative_stddev, 0.02, 1e-9);
+}
+
+// A third of the static poses with the field turned by 4 degrees (a
+// disturbance that keeps its norm): the coupled joint's dot products pull
+// the accelerometer off its own norm, so the pipeline takes it from its own
+// norm. Its nine parameters then lie within their covariance of the truth
+// (NEES within the chi-square's 0.1 % point on 9 degrees of freedom), and
+// the file is marked unreliable by the concern. Undisturbed, nothing
+// changes.
+TEST(Decoupling, DisturbedFieldDirectionLeavesTheAccelerometerAlone) {
+  SimulationOptions options = testing::Sim().Samples(1500).StaticPoses(30).Seed(5);
+  Simulation sim = Simulate(options);
+  Recording recording;
+  recording.mag = sim.mag;
+  recording.acc = sim.acc;
+  CalibrationOptions calibrate;
+  calibrate.two_step.field_norm = calibrate.two_step.gravity_norm = 1.0;
+  StatusOr<CalibrationResult> clean = Calibrate(recording, calibrate);
+  ASSERT_TRUE(clean.ok()) << clean.status().message();
+  EXPECT_FALSE(clean->decoupled_acc_pull.has_value());
+
+  const SensorCalibration& mag = sim.truth.mag;
+  const Eigen::Matrix3d turn =
+      Eigen::AngleAxisd(4.0 * M_PI / 180.0, Eigen::Vector3d(1, 1, 0).normalized())
+          .toRotationMatrix();
+  for (int i = 0; i < recording.mag.cols() / 3; ++i) {
+    recording.mag.col(i) = mag.Invert(turn * mag.Apply(Eigen::Vector3d(recording.mag.col(i))));
+  }
+  StatusOr<CalibrationResult> disturbed = Calibrate(recording, calibrate);
+  ASSERT_TRUE(disturbed.ok()) << disturbed.status().message();
+  ASSERT_TRUE(disturbed->decoupled_acc_pull.has_value());
+  EXPECT_TRUE(disturbed->decoupled_acc_pull->significant);
+  EXPECT_EQ(disturbed->diagnosis.verdict, Verdict::kPoor);
+  const Uncertainty* u = disturbed->uncertainty();
+  ASSERT_NE(u, nullptr);
+  const Eigen::VectorXd error =
+      ParameterError(disturbed->calibration, sim.truth, Gauge::kAccUpper);
+  std::vector<int> acc;
+  for (size_t i = 0; i < u->names.size(); ++i) {
+    if (u->names[i].rfind("acc.", 0) == 0) acc.push_back(static_cast<int>(i));
+  }
+  ASSERT_EQ(acc.size(), 9u);
+  Eigen::VectorXd e(9);
+  Eigen::MatrixXd C(9, 9);
+  for (int a = 0; a < 9; ++a) {
+    e[a] = error[acc[a]];
+    for (int b = 0; b < 9; ++b) C(a, b) = u->covariance(acc[a], acc[b]);
+  }
+  EXPECT_LT(e.dot(C.ldlt().solve(e)), kNormPullThreshold) << e.transpose();
 }
 
 }  // namespace

@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <fstream>
+#include <map>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -149,6 +150,43 @@ TEST(RealData, ConflictingSensorsAreReportedUnreliable) {
   const CalibrationResult d2 = CalibrateDefault("calib_mag_Nexus5_d2", &read);
   EXPECT_FALSE(d2.diagnosis.mag_pull.significant);
   EXPECT_FALSE(d2.diagnosis.acc_pull.significant);
+}
+
+// The same two recordings hold the phone still on each face. Where the
+// disturbed magnetometer's dot products pull the accelerometer off its own
+// norm, it is calibrated by its own norm alone: the phone's one
+// factory-calibrated accelerometer then has scales within 1.5 % of 1 on
+// both days, the days agreeing within 3 combined sigma, and the gravity
+// norm spreads by under 1 % (the coupled fit gave 1.09-1.13 on d2).
+TEST(RealData, DisturbedMagnetometerLeavesTheAccelerometerAlone) {
+  std::map<std::string, DerivedQuantity> scales[2];
+  for (int day = 0; day < 2; ++day) {
+    const std::string recording =
+        "calib_acc_Nexus5_d" + std::to_string(day + 1);
+    SCOPED_TRACE(recording);
+    io::Recording read;
+    const CalibrationResult result = CalibrateDefault(recording, &read);
+    ASSERT_TRUE(result.decoupled_acc_pull.has_value());
+    EXPECT_TRUE(result.decoupled_acc_pull->significant);
+    EXPECT_EQ(result.calibration.gauge, Gauge::kAccUpper);
+    EXPECT_LE(result.diagnosis.consistency.gravity_norm_spread, 0.01);
+    EXPECT_FALSE(result.diagnosis.acc_pull.significant);
+    EXPECT_EQ(result.diagnosis.verdict, Verdict::kPoor);
+    for (const DerivedQuantity& q : result.derived) {
+      if (q.name.rfind("acc.scale_", 0) != 0) continue;
+      EXPECT_NEAR(q.value, 1.0, 0.015) << q.name;
+      EXPECT_GT(q.stddev, 0.0) << q.name;
+      scales[day][q.name] = q;
+    }
+  }
+  ASSERT_EQ(scales[0].size(), 3u);
+  for (const auto& [name, d1] : scales[0]) {
+    const DerivedQuantity& d2 = scales[1].at(name);
+    EXPECT_LE(std::abs(d1.value - d2.value),
+              3.0 * std::hypot(d1.stddev, d2.stddev))
+        << name << ": " << d1.value << " +- " << d1.stddev << " against "
+        << d2.value << " +- " << d2.stddev;
+  }
 }
 
 TEST(RealData, WalkCalibratesByDefault) {

@@ -10,6 +10,7 @@ add_library(fieldcal_estimator
   joint_cost.cc
   latent_information.cc
   linear.cc
+  own_norm.cc
   models.cc
   ml.cc
   montecarlo.cc

@@ -165,18 +165,28 @@ StatusOr<Uncertainty> ComputeCovariance(ceres::Problem* problem,
                                    blocks->Names());
 }
 
+Eigen::MatrixXd NumericJacobian(
+    const std::function<Eigen::VectorXd(const Eigen::VectorXd&)>& f,
+    const Eigen::VectorXd& x, const Eigen::VectorXd& step) {
+  Eigen::MatrixXd J;
+  for (int k = 0; k < x.size(); ++k) {
+    CHECK_GT(step[k], 0.0) << "parameter " << k;
+    Eigen::VectorXd plus = x, minus = x;
+    plus[k] += step[k];
+    minus[k] -= step[k];
+    const Eigen::VectorXd difference = (f(plus) - f(minus)) / (2.0 * step[k]);
+    if (k == 0) J.resize(difference.size(), x.size());
+    J.col(k) = difference;
+  }
+  return J;
+}
+
 Eigen::MatrixXd PropagateCovariance(
     const std::function<Eigen::VectorXd(const Eigen::VectorXd&)>& f,
     const Eigen::VectorXd& mean, const Eigen::MatrixXd& covariance) {
-  const Eigen::VectorXd y0 = f(mean);
-  Eigen::MatrixXd J(y0.size(), mean.size());
-  for (int k = 0; k < mean.size(); ++k) {
-    const double h = 1e-6 * std::max(1.0, std::abs(mean[k]));
-    Eigen::VectorXd plus = mean, minus = mean;
-    plus[k] += h;
-    minus[k] -= h;
-    J.col(k) = (f(plus) - f(minus)) / (2.0 * h);
-  }
+  const Eigen::VectorXd step =
+      1e-6 * mean.cwiseAbs().cwiseMax(Eigen::VectorXd::Ones(mean.size()));
+  const Eigen::MatrixXd J = NumericJacobian(f, mean, step);
   return J * covariance * J.transpose();
 }
 

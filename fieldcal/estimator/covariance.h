@@ -48,6 +48,11 @@ Uncertainty SandwichCovariance(const Uncertainty& weighted,
 StatusOr<Uncertainty> CovarianceFromInformation(
     const Eigen::MatrixXd& information, std::vector<std::string> names);
 
+/// d f / d x at x by central differences, step[k] > 0 for x[k].
+Eigen::MatrixXd NumericJacobian(
+    const std::function<Eigen::VectorXd(const Eigen::VectorXd&)>& f,
+    const Eigen::VectorXd& x, const Eigen::VectorXd& step);
+
 /// Covariance of y = f(x) for x ~ (mean, covariance): J C J^T with J by
 /// central differences (f smooth; step relative to |x|).
 Eigen::MatrixXd PropagateCovariance(

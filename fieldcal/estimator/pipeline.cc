@@ -3,8 +3,11 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <utility>
 
+#include "fieldcal/estimator/covariance.h"
+#include "fieldcal/estimator/own_norm.h"
 #include "fieldcal/estimator/parameters.h"
 #include "fieldcal/estimator/robust.h"
 #include "fieldcal/estimator/timing.h"
@@ -162,6 +165,126 @@ Status Refine(const CalibrationOptions& options, CalibrationResult* result) {
   return Status::Ok();
 }
 
+// The accelerometer held at `acc` and the rest refitted from `start` (any
+// gauge): the magnetometer's full matrix then carries the rotation between
+// the sensors. `noise` > 0 (raw units, both) holds the noise levels.
+StatusOr<JointResult> RefitWithAccelerometer(
+    const CalibrationOptions& options, const CalibrationResult& result,
+    const Calibration& start, const SensorCalibration& acc,
+    const JointResult* noise) {
+  const SelectedSamples& fit = result.selection.fit;
+  ModelOptions models;
+  models.acc_model = SensorModel::kFixed;
+  models.acc_given = acc;
+  StatusOr<Calibration> held =
+      InitializeModels(start, fit.mag, fit.acc,
+                       result.initialisation.mag_inlier, fit.acc_used, models);
+  if (!held.ok()) return held.status();
+  JointOptions joint =
+      RefinementFor<JointOptions>(options, result, noise == nullptr);
+  if (noise != nullptr) {
+    joint.mag_noise = noise->mag_noise;
+    joint.acc_noise = noise->acc_noise;
+  }
+  return CalibrateJoint(fit.mag, fit.acc, *held, joint);
+}
+
+// The covariance, over `names`, of the accelerometer's nine parameters
+// (upper-triangular K, then b: C_acc) and of the rest refitted with it held
+// (`rest`, conditional on it), the rest moving with the accelerometer by
+// G = d(rest)/d(acc): C_rest = C_rest|acc + G C_acc G^T, C_rest,acc = G C_acc.
+Uncertainty CombineCovariance(const Eigen::MatrixXd& C_acc,
+                              const Eigen::MatrixXd& G,
+                              const Uncertainty& rest,
+                              const std::vector<std::string>& names) {
+  const int n_rest = static_cast<int>(rest.names.size());
+  Eigen::MatrixXd full(9 + n_rest, 9 + n_rest);  // acc first, then the rest
+  full.topLeftCorner(9, 9) = C_acc;
+  full.bottomLeftCorner(n_rest, 9) = G * C_acc;
+  full.topRightCorner(9, n_rest) = (G * C_acc).transpose();
+  full.bottomRightCorner(n_rest, n_rest) =
+      rest.covariance + G * C_acc * G.transpose();
+  std::vector<std::string> full_names = {"acc.K00", "acc.K01", "acc.K02",
+                                         "acc.K11", "acc.K12", "acc.K22",
+                                         "acc.b0",  "acc.b1",  "acc.b2"};
+  full_names.insert(full_names.end(), rest.names.begin(), rest.names.end());
+  std::vector<int> at;
+  for (const std::string& name : names) {
+    at.push_back(static_cast<int>(
+        std::find(full_names.begin(), full_names.end(), name) -
+        full_names.begin()));
+    CHECK_LT(at.back(), static_cast<int>(full_names.size())) << name;
+  }
+  Uncertainty combined{names, Eigen::MatrixXd(names.size(), names.size())};
+  for (size_t i = 0; i < names.size(); ++i) {
+    for (size_t j = 0; j < names.size(); ++j) {
+      combined.covariance(i, j) = full(at[i], at[j]);
+    }
+  }
+  return combined;
+}
+
+// Where the dot products pull the joint's accelerometer away from what its
+// own norm says (its NormPull significant, both models full), the
+// accelerometer is taken from its own norm (FitOwnNorm) and held, and the
+// magnetometer and the angle are refitted: a disturbed magnetometer or
+// unsynchronised sensors then cost the rotation between the sensors and the
+// angle, not the accelerometer. The result is in the gauge acc_upper. The
+// accelerometer's covariance is its own fit's, carried into the rest
+// through d(rest)/d(acc), central differences of the refit at one-sigma
+// steps: C_rest = C_rest|acc + G C_acc G^T, C_rest,acc = G C_acc.
+// Nothing changes when the fallback cannot be computed.
+void DecoupleAccelerometer(const CalibrationOptions& options,
+                           CalibrationResult* result) {
+  const Calibration& coupled = result->calibration;
+  const SelectedSamples& fit = result->selection.fit;
+  if (options.method != Method::kJoint || !result->joint ||
+      coupled.mag_model != SensorModel::kFull ||
+      coupled.acc_model != SensorModel::kFull) {
+    return;
+  }
+  const NormPull pull = MeasureNormPull(fit.acc, fit.acc_used, coupled.acc,
+                                        coupled.gravity_norm);
+  if (!pull.significant) return;
+  StageTimer timer("decoupling", &result->timings);
+  StatusOr<OwnNormFit> own = FitOwnNorm(fit.acc, fit.acc_used,
+                                        coupled.gravity_norm, options.refinement);
+  if (!own.ok()) return;
+  StatusOr<JointResult> held =
+      RefitWithAccelerometer(options, *result, coupled, own->sensor, nullptr);
+  if (!held.ok() || held->uncertainty.names.empty()) return;
+  // The accelerometer's nine parameters, and the refit's free ones of them.
+  const auto pack = [](const SensorCalibration& s) {
+    Eigen::VectorXd p(9);
+    p << s.K(0, 0), s.K(0, 1), s.K(0, 2), s.K(1, 1), s.K(1, 2), s.K(2, 2),
+        s.b;
+    return p;
+  };
+  const auto rest = [&](const Eigen::VectorXd& p) {
+    const SensorCalibration acc{ExpandMatrix(MatrixForm::kUpper, p.data()),
+                                p.tail<3>()};
+    StatusOr<JointResult> refit = RefitWithAccelerometer(
+        options, *result, held->calibration, acc, &*held);
+    return refit.ok() ? CalibrationBlocks::FromCalibration(refit->calibration)
+                            .Pack()
+                      : Eigen::VectorXd::Constant(held->uncertainty.names.size(),
+                                                  NAN);
+  };
+  const Eigen::MatrixXd G = NumericJacobian(
+      rest, pack(own->sensor), own->covariance.diagonal().cwiseSqrt());
+  if (!G.allFinite()) return;
+  // Both in the layout of acc_upper with full models.
+  Calibration c = held->calibration;
+  c.acc_model = SensorModel::kFull;
+  c.gauge = Gauge::kAccUpper;
+  held->uncertainty = CombineCovariance(own->covariance, G, held->uncertainty,
+                                        CalibrationBlocks::FromCalibration(c).Names());
+  held->calibration = c;
+  result->joint = std::move(*held);
+  result->calibration = c;
+  result->decoupled_acc_pull = pull;
+}
+
 // The two-step (robustly started, models chosen) and, unless the method is
 // two_step, the refinements, on result->selection.
 Status Fit(const Recording& recording, const CalibrationOptions& options,
@@ -171,7 +294,9 @@ Status Fit(const Recording& recording, const CalibrationOptions& options,
   }
   result->calibration = result->start;
   if (options.method == Method::kTwoStep) return Status::Ok();
-  return Refine(options, result);
+  if (Status s = Refine(options, result); !s.ok()) return s;
+  DecoupleAccelerometer(options, result);
+  return Status::Ok();
 }
 
 // Whether the fitted accelerometer is one to judge stillness through: its
@@ -257,6 +382,21 @@ void Summarize(CalibrationResult* result) {
       result->selection, start.robust ? start.mag_inlier : std::vector<bool>(),
       result->calibration, result->uncertainty(),
       static_cast<int>(result->rejected.size()) + result->num_init_rejected);
+  if (const std::optional<NormPull>& pull = result->decoupled_acc_pull) {
+    char statistic[32];
+    std::snprintf(statistic, sizeof statistic, "%.3g", pull->statistic);
+    result->diagnosis.AddConcern(
+        Verdict::kPoor,
+        std::string("the dot products pulled the accelerometer from its own "
+                    "norm (norm pull ") +
+            statistic +
+            " under the joint fit), so it is calibrated by its own norm "
+            "alone; the rotation between the sensors and the angle rest on "
+            "those dot products and carry errors their uncertainties do not "
+            "include",
+        "record away from magnetic disturbances, with the two sensors' "
+        "clocks synchronised");
+  }
   result->derived =
       DeriveQuantities(result->calibration, result->uncertainty());
 }

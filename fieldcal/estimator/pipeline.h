@@ -103,6 +103,10 @@ struct CalibrationResult {
   /// them (`selection` is then the second): the first selection's count.
   std::optional<int> first_num_still;
 
+  /// Set when the joint's accelerometer was pulled from its own norm by the
+  /// dot products (this pull) and was taken from its own norm instead, the
+  /// rest refitted (gauge acc_upper; docs/DESIGN.md §3).
+  std::optional<NormPull> decoupled_acc_pull;
   /// The estimate's refinement (the ML's or the joint's); null for two_step
   /// and the baselines.
   const RefinementResult* refinement() const;

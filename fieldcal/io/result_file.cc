@@ -133,6 +133,11 @@ nlohmann::json ResultToJson(const CalibrationResult& result,
   if (result.first_num_still) {
     out["samples"]["still_by_raw_norms"] = *result.first_num_still;
   }
+  if (result.decoupled_acc_pull) {
+    out["decoupling"] = {
+        {"accelerometer", "own norm"},
+        {"coupled_norm_pull", result.decoupled_acc_pull->statistic}};
+  }
   if (result.model_choice) {
     out["model_choice"] = ChoiceToJson(*result.model_choice);
   }
@@ -147,7 +152,8 @@ nlohmann::json ResultToJson(const CalibrationResult& result,
     // A sensor's norm pulled beyond chance: errors the covariance omits.
     out["uncertainty"]["reliable"] =
         !(result.diagnosis.mag_pull.significant ||
-          result.diagnosis.acc_pull.significant);
+          result.diagnosis.acc_pull.significant ||
+          result.decoupled_acc_pull.has_value());
   }
   if (result.joint && !result.ml) {
     const ResidualMisfit& m = result.joint->misfit;
