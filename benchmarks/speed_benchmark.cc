@@ -1,5 +1,5 @@
 // Speed of each stage over the number of samples (Google Benchmark):
-// loading a CSV recording, the ellipsoid fit, the projection fit, the joint
+// reading and loading a CSV recording, the ellipsoid fit, the projection fit, the joint
 // solve (known noise; it runs on one thread), its covariance, the Cramer-Rao bound
 // and the latent ML; and the whole calibration (Calibrate(), the tool's
 // default: selection, robust start, joint with estimated noise and
@@ -20,6 +20,7 @@
 
 #include "fieldcal/io/atomic_file.h"
 #include "fieldcal/io/recording.h"
+#include "fieldcal/io/table.h"
 #include "apps/memory.h"
 #include "fieldcal/estimator/bound.h"
 #include "fieldcal/estimator/joint.h"
@@ -72,33 +73,82 @@ void SetItems(benchmark::State& state) {
   state.SetItemsProcessed(state.iterations() * state.range(0));
 }
 
-// The recording as the simulate subcommand writes it, in a temporary file.
-void BM_LoadRecording(benchmark::State& state) {
-  const Simulation& sim = SimulationOf(state.range(0));
-  std::ostringstream csv;
-  csv.precision(17);
-  csv << "t,mx,my,mz,ax,ay,az\n";
-  for (int i = 0; i < sim.mag.cols(); ++i) {
-    csv << i * 0.01 << "," << sim.mag(0, i) << "," << sim.mag(1, i) << ","
-        << sim.mag(2, i) << "," << sim.acc(0, i) << "," << sim.acc(1, i) << ","
-        << sim.acc(2, i) << "\n";
+// The recording as the simulate subcommand writes it (a plain numeric CSV,
+// 17 significant digits), made once per n.
+const std::string& CsvOf(int n) {
+  static std::map<int, std::string> cache;
+  std::string& text = cache[n];
+  if (text.empty()) {
+    const Simulation& sim = SimulationOf(n);
+    std::ostringstream csv;
+    csv.precision(17);
+    csv << "t,mx,my,mz,ax,ay,az\n";
+    for (int i = 0; i < sim.mag.cols(); ++i) {
+      csv << i * 0.01 << "," << sim.mag(0, i) << "," << sim.mag(1, i) << ","
+          << sim.mag(2, i) << "," << sim.acc(0, i) << "," << sim.acc(1, i)
+          << "," << sim.acc(2, i) << "\n";
+    }
+    text = csv.str();
   }
-  const std::string path =
-      (std::filesystem::temp_directory_path() /
-       ("fieldcal_bench_" + std::to_string(state.range(0)) + ".csv"))
-          .string();
-  CHECK(io::WriteFileAtomically(path, csv.str()).ok());
+  return text;
+}
+
+// CsvOf(n) in a temporary file while it lives.
+class TemporaryCsv {
+ public:
+  explicit TemporaryCsv(int n)
+      : path_((std::filesystem::temp_directory_path() /
+               ("fieldcal_bench_" + std::to_string(n) + ".csv"))
+                  .string()) {
+    CHECK(io::WriteFileAtomically(path_, CsvOf(n)).ok());
+  }
+  ~TemporaryCsv() { std::filesystem::remove(path_); }
+  const std::string& path() const { return path_; }
+
+ private:
+  const std::string path_;
+};
+
+void SetBytes(benchmark::State& state) {
+  state.SetBytesProcessed(state.iterations() * CsvOf(state.range(0)).size());
+  state.counters["MB"] = CsvOf(state.range(0)).size() / 1e6;
+}
+
+// The table reader on the file (block reads and the parse: the loading
+// target is >= 500 MB/s on one core) and on its text in memory.
+void BM_ReadTable(benchmark::State& state) {
+  const TemporaryCsv file(state.range(0));
+  for (auto _ : state) {
+    StatusOr<io::Table> table = io::ReadTable(file.path());
+    CHECK(table.ok()) << table.status().message();
+    benchmark::DoNotOptimize(table->values.data());
+  }
+  SetBytes(state);
+}
+
+void BM_ParseTable(benchmark::State& state) {
+  const std::string& text = CsvOf(state.range(0));
+  for (auto _ : state) {
+    StatusOr<io::Table> table = io::ParseTable(text, "memory.csv");
+    CHECK(table.ok()) << table.status().message();
+    benchmark::DoNotOptimize(table->values.data());
+  }
+  SetBytes(state);
+}
+
+// The whole of loading: the table read, ordered in time, split into sensors.
+void BM_LoadRecording(benchmark::State& state) {
+  const TemporaryCsv file(state.range(0));
   io::InputOptions options;
-  options.mag_path = path;
+  options.mag_path = file.path();
   options.time_column = "t";
   for (auto _ : state) {
     StatusOr<io::Recording> recording = io::LoadRecording(options);
     CHECK(recording.ok()) << recording.status().message();
     benchmark::DoNotOptimize(recording->mag.data());
   }
-  std::filesystem::remove(path);
   SetItems(state);
-  state.counters["MB"] = csv.str().size() / 1e6;
+  SetBytes(state);
 }
 
 void BM_FitEllipsoid(benchmark::State& state) {
@@ -259,6 +309,12 @@ void SampleCounts(benchmark::internal::Benchmark* b, int max_samples,
   b->Unit(benchmark::kMillisecond);
 }
 
+BENCHMARK(BM_ReadTable)->Apply([](auto* b) {
+  SampleCounts(b, kLargestCount, false);
+});
+BENCHMARK(BM_ParseTable)->Apply([](auto* b) {
+  SampleCounts(b, kLargestCount, false);
+});
 BENCHMARK(BM_LoadRecording)->Apply([](auto* b) {
   SampleCounts(b, kLargestCount, false);
 });

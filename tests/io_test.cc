@@ -150,6 +150,36 @@ TEST_F(IoTest, BinaryJunkGivesAnErrorNotACrash) {
               {path + ":2: field 2 '4?junk' is not a number"});
 }
 
+// ReadTable reads the file in blocks: lines cut by a block's end, a comment
+// longer than a block and a last line without '\n' read as ParseTable reads
+// the whole text, and an error far into the file names its line.
+TEST_F(IoTest, ReadsInBlocksAsTheWholeText) {
+  std::mt19937 random(7);  // seeded: keep tests repeatable
+  std::uniform_real_distribution<double> value(-1e3, 1e3);
+  std::string text = "\xEF\xBB\xBFt;mx;my\n# " + std::string(200000, 'c') + "\n";
+  const int kRows = 20000;
+  for (int r = 0; r < kRows; ++r) {
+    text += std::to_string(r) + "; " + std::to_string(value(random)) + " ;" +
+            std::to_string(value(random)) + (r % 7 ? "\n" : "\r\n");
+  }
+  text.pop_back();
+  const StatusOr<Table> read = ReadTable(Write("blocks.csv", text));
+  const StatusOr<Table> parsed = ParseTable(text, "blocks.csv");
+  ASSERT_TRUE(read.ok()) << read.status().message();
+  ASSERT_TRUE(parsed.ok()) << parsed.status().message();
+  EXPECT_EQ(read->header, (std::vector<std::string>{"t", "mx", "my"}));
+  ASSERT_EQ(read->num_rows(), static_cast<size_t>(kRows));
+  EXPECT_EQ(read->values, parsed->values);
+  EXPECT_EQ(read->line_numbers, parsed->line_numbers);
+  EXPECT_EQ(read->line_numbers.back(), kRows + 2);
+  EXPECT_EQ(read->row(kRows - 1)[0], kRows - 1);
+
+  const std::string bad = Write("bad.csv", text + "\n1;2;x3\n");
+  ExpectError(ReadTable(bad).status(), StatusCode::kInvalidInput,
+              {bad + ":" + std::to_string(kRows + 3) +
+               ": field 3 'x3' is not a number"});
+}
+
 TEST_F(IoTest, ResolvesColumnsByNameAndIndex) {
   const StatusOr<Table> table =
       ReadTable(Write("t.csv", "t, mx, my, mz\n0,1,2,3\n"));

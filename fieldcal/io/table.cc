@@ -18,7 +18,9 @@ namespace {
 constexpr char kWhitespaceDelimiter = ' ';  // stands for runs of whitespace
 constexpr std::string_view kUtf8ByteOrderMark = "\xEF\xBB\xBF";
 constexpr size_t kMaxQuotedField = 32;
-constexpr size_t kUnknownSizeBlock = 1 << 16;
+// Bytes read at a time: a block that stays in cache (and below malloc's
+// mmap threshold), so that no copy of the whole file is made.
+constexpr size_t kReadBlock = 1 << 16;
 
 // The characters trimmed from lines and fields: " \t\r\v\f".
 bool IsSpace(char c) {
@@ -148,36 +150,33 @@ std::string Join(const std::vector<std::string>& names) {
   return joined;
 }
 
-// The whole file, read in one block when its size is known.
-StatusOr<std::string> ReadContents(const std::string& path) {
+// An open file, closed when it goes.
+using File = std::unique_ptr<std::FILE, int (*)(std::FILE*)>;
+
+StatusOr<File> Open(const std::string& path) {
   std::error_code ignored;
   if (std::filesystem::is_directory(path, ignored)) {
     return IoError(path + ": cannot open: is a directory");
   }
-  const std::unique_ptr<std::FILE, int (*)(std::FILE*)> file(
-      std::fopen(path.c_str(), "rb"), &std::fclose);
+  File file(std::fopen(path.c_str(), "rb"), &std::fclose);
   if (!file) return IoError(path + ": cannot open: " + std::strerror(errno));
-  std::error_code unknown;
-  const std::uintmax_t size = std::filesystem::file_size(path, unknown);
-  // One byte more than the size, so that the first read ends short at EOF.
-  std::string contents(unknown ? kUnknownSizeBlock : size + 1, '\0');
-  size_t used = 0;
-  while (true) {
-    used += std::fread(&contents[used], 1, contents.size() - used, file.get());
-    if (used < contents.size()) break;  // end of file, or an error
-    contents.resize(2 * contents.size());
-  }
-  if (std::ferror(file.get())) return IoError(path + ": cannot read");
-  contents.resize(used);
-  return contents;
+  return file;
 }
 
-// The table, one line at a time.
+// The table, one line at a time, from text given whole or in blocks.
 class TableParser {
  public:
-  explicit TableParser(const std::string& path) { table_.path = path; }
+  /// `size_hint`: the bytes the text will have in all (0: unknown), to
+  /// reserve the rows once.
+  TableParser(const std::string& path, size_t size_hint)
+      : size_hint_(size_hint) {
+    table_.path = path;
+  }
 
-  Status AddLine(std::string_view line, int line_number);
+  /// Adds the complete lines of `text`, each ended by '\n', and with
+  /// `at_end` the rest too (a leading BOM left out by the caller); returns
+  /// how many bytes it used, or the first line's error.
+  StatusOr<size_t> AddLines(std::string_view text, bool at_end);
 
   StatusOr<Table> Finish() {
     if (table_.width == 0) return InvalidInput(table_.path + ": file is empty");
@@ -188,15 +187,45 @@ class TableParser {
   }
 
  private:
+  Status AddLine(std::string_view line);
+  // Room for the rows expected after the first, `line_size` bytes each.
+  void ReserveRows(size_t line_size);
   // A data line field by field: its values into `row`, or the error.
-  Status ParseFields(std::string_view content, int line_number, double* row);
+  Status ParseFields(std::string_view content, double* row);
 
   Table table_;
+  const size_t size_hint_;
+  size_t bytes_seen_ = 0;
+  int line_number_ = 0;
   char delimiter_ = 0;  // 0 until the first content line
   std::vector<std::string_view> fields_;
 };
 
-Status TableParser::AddLine(std::string_view line, int line_number) {
+StatusOr<size_t> TableParser::AddLines(std::string_view text, bool at_end) {
+  size_t begin = 0;
+  while (begin < text.size()) {
+    const void* found =
+        std::memchr(text.data() + begin, '\n', text.size() - begin);
+    if (found == nullptr && !at_end) break;
+    const size_t end =
+        found ? static_cast<const char*>(found) - text.data() : text.size();
+    if (Status s = AddLine(text.substr(begin, end - begin)); !s.ok()) return s;
+    begin = end + 1;
+  }
+  const size_t used = std::min(begin, text.size());
+  bytes_seen_ += used;
+  return used;
+}
+
+void TableParser::ReserveRows(size_t line_size) {
+  if (size_hint_ <= bytes_seen_) return;
+  const size_t rows = (size_hint_ - bytes_seen_) / (line_size + 1) + 1;
+  table_.values.reserve(rows * table_.width);
+  table_.line_numbers.reserve(rows);
+}
+
+Status TableParser::AddLine(std::string_view line) {
+  ++line_number_;
   const std::string_view content = Trim(line);
   if (content.empty() || content[0] == '#') return Status::Ok();
   if (delimiter_ == 0) delimiter_ = DetectDelimiter(content);
@@ -209,17 +238,18 @@ Status TableParser::AddLine(std::string_view line, int line_number) {
     }
   }
   std::vector<double>& values = table_.values;
+  if (values.empty()) ReserveRows(line.size());
   values.resize(values.size() + table_.width);
   double* const row = values.data() + values.size() - table_.width;
   if (!ParsePlainRow(content, delimiter_, table_.width, row)) {
-    if (Status s = ParseFields(content, line_number, row); !s.ok()) return s;
+    if (Status s = ParseFields(content, row); !s.ok()) return s;
   }
-  table_.line_numbers.push_back(line_number);
+  table_.line_numbers.push_back(line_number_);
   return Status::Ok();
 }
 
-Status TableParser::ParseFields(std::string_view content, int line_number,
-                                double* row) {
+Status TableParser::ParseFields(std::string_view content, double* row) {
+  const int line_number = line_number_;
   SplitFields(content, delimiter_, &fields_);
   const std::string& path = table_.path;
   if (fields_.size() != table_.width) {
@@ -245,22 +275,36 @@ Status TableParser::ParseFields(std::string_view content, int line_number,
 }  // namespace
 
 StatusOr<Table> ReadTable(const std::string& path) {
-  StatusOr<std::string> contents = ReadContents(path);
-  if (!contents.ok()) return contents.status();
-  return ParseTable(*contents, path);
+  StatusOr<File> file = Open(path);
+  if (!file.ok()) return file.status();
+  std::error_code unknown;
+  const std::uintmax_t size = std::filesystem::file_size(path, unknown);
+  TableParser parser(path, unknown ? 0 : size);
+  // Block by block; a line cut by a block's end is carried to the next one
+  // (the buffer grows for a line longer than itself).
+  std::string buffer(kReadBlock, '\0');
+  size_t carried = 0;
+  for (bool first = true;; first = false) {
+    if (carried == buffer.size()) buffer.resize(2 * buffer.size());
+    const size_t wanted = buffer.size() - carried;
+    const size_t got = std::fread(&buffer[carried], 1, wanted, file->get());
+    if (std::ferror(file->get())) return IoError(path + ": cannot read");
+    const bool at_end = got < wanted;
+    std::string_view text(buffer.data(), carried + got);
+    if (first && text.substr(0, 3) == kUtf8ByteOrderMark) text.remove_prefix(3);
+    StatusOr<size_t> used = parser.AddLines(text, at_end);
+    if (!used.ok()) return used.status();
+    if (at_end) return parser.Finish();
+    carried = text.size() - *used;
+    std::memmove(buffer.data(), text.data() + *used, carried);
+  }
 }
 
-StatusOr<Table> ParseTable(const std::string& contents,
-                           const std::string& path) {
-  const std::string_view text = contents;
-  TableParser parser(path);
-  size_t begin = text.substr(0, 3) == kUtf8ByteOrderMark ? 3 : 0;
-  for (int line_number = 1; begin < text.size(); ++line_number) {
-    const size_t end = std::min(text.find('\n', begin), text.size());
-    const Status added =
-        parser.AddLine(text.substr(begin, end - begin), line_number);
-    if (!added.ok()) return added;
-    begin = end + 1;
+StatusOr<Table> ParseTable(std::string_view contents, const std::string& path) {
+  if (contents.substr(0, 3) == kUtf8ByteOrderMark) contents.remove_prefix(3);
+  TableParser parser(path, contents.size());
+  if (StatusOr<size_t> used = parser.AddLines(contents, true); !used.ok()) {
+    return used.status();
   }
   return parser.Finish();
 }

@@ -2,6 +2,7 @@
 #pragma once
 
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "fieldcal/estimator/status.h"
@@ -28,9 +29,8 @@ struct Table {
 StatusOr<Table> ReadTable(const std::string& path);
 
 /// The same from the text of a file; `path` only names it, in the table and
-/// in the messages.
-StatusOr<Table> ParseTable(const std::string& contents,
-                           const std::string& path);
+/// in the messages. ReadTable reads the file block by block into this parser.
+StatusOr<Table> ParseTable(std::string_view contents, const std::string& path);
 
 /// Column indices of `table` given by `spec`: `count` comma-separated entries,
 /// each a header name or a 0-based index ("mx,my,mz" or "1,2,3"). `flag`, the
