@@ -98,6 +98,51 @@ std::vector<Eigen::Vector3d> Directions(const Samples3& vectors) {
   return out;
 }
 
+// Unit vectors sorted by z, to find the nearest to a direction without
+// looking at every one: a vector at polar angle theta is at least
+// |theta - theta_c| from a centre at theta_c, so the search goes outward in
+// z from the centre's and stops on each side where that bound is below the
+// best cosine found (with a margin far above rounding, so that the maximum is
+// the same number a look at every vector gives).
+class DirectionsByHeight {
+ public:
+  explicit DirectionsByHeight(std::vector<Eigen::Vector3d> directions)
+      : sorted_(std::move(directions)) {
+    std::sort(sorted_.begin(), sorted_.end(),
+              [](const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
+                return a.z() < b.z();
+              });
+  }
+
+  /// max over the vectors of centre . d; -1 if there are none.
+  double NearestCos(const Eigen::Vector3d& centre) const {
+    constexpr double kMargin = 1e-9;
+    const double z = centre.z(), r = std::sqrt(std::max(0.0, 1.0 - z * z));
+    // cos(theta_c - theta) for a vector of height h: the most its cosine
+    // to the centre can be.
+    const auto bound = [&](const Eigen::Vector3d& d) {
+      return z * d.z() + r * std::sqrt(std::max(0.0, 1.0 - d.z() * d.z()));
+    };
+    const auto split = std::lower_bound(
+        sorted_.begin(), sorted_.end(), z,
+        [](const Eigen::Vector3d& d, double h) { return d.z() < h; });
+    double best = -1.0;
+    for (auto up = split; up != sorted_.end(); ++up) {
+      if (bound(*up) + kMargin < best) break;
+      best = std::max(best, centre.dot(*up));
+    }
+    for (auto down = split; down != sorted_.begin();) {
+      --down;
+      if (bound(*down) + kMargin < best) break;
+      best = std::max(best, centre.dot(*down));
+    }
+    return best;
+  }
+
+ private:
+  std::vector<Eigen::Vector3d> sorted_;
+};
+
 int CellOf(const Eigen::Vector3d& d, int bands, int sectors) {
   const int band = std::clamp(int((d.z() + 1.0) / 2.0 * bands), 0, bands - 1);
   double azimuth = std::atan2(d.y(), d.x());
@@ -165,15 +210,14 @@ Coverage ComputeCoverage(const Samples3& vectors,
     ++c.counts[CellOf(d, c.bands, c.sectors)];
   }
   const double radius_cos = std::cos(options.coverage_radius_deg / kRadToDeg);
+  const DirectionsByHeight by_height(directions);
   double worst_cos = 2.0;
   int num_seen = 0;
   for (int band = 0; band < c.bands; ++band) {
     for (int sector = 0; sector < c.sectors; ++sector) {
       const Eigen::Vector3d centre = c.CellCentre(band, sector);
-      double nearest_cos = -1.0;  // cosine of the angle to the nearest sample
-      for (const Eigen::Vector3d& d : directions) {
-        nearest_cos = std::max(nearest_cos, centre.dot(d));
-      }
+      // cosine of the angle to the nearest sample
+      const double nearest_cos = by_height.NearestCos(centre);
       const int cell = band * c.sectors + sector;
       c.seen[cell] = !directions.empty() && nearest_cos >= radius_cos;
       num_seen += c.seen[cell];

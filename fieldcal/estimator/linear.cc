@@ -234,6 +234,13 @@ Eigen::VectorXd SphereErrors(const Samples3& x, const Sphere& sphere) {
       .transpose();
 }
 
+// Whether Median(values), the (n/2 + 1)-th smallest, is below `bound`: more
+// than half the values are. A count, where the median itself needs a
+// partial sort; most random spheres fail it.
+bool MedianBelow(const Eigen::VectorXd& values, double bound) {
+  return (values.array() < bound).count() > values.size() / 2;
+}
+
 // Inliers of an ellipsoid: within kInlierSigmas robust sigmas.
 std::vector<bool> Inliers(const Eigen::VectorXd& errors) {
   const double sigma = MadSigma(errors);
@@ -268,11 +275,10 @@ StatusOr<SensorCalibration> ConsensusEllipsoid(
     for (int& i : subset) i = pick(rng);
     const std::optional<Sphere> sphere = FitSphere(mag, subset);
     if (!sphere) continue;
-    const double median = Median(SphereErrors(score_set, *sphere).cwiseAbs());
-    if (median < best_median) {
-      best_median = median;
-      best = sphere;
-    }
+    const Eigen::VectorXd errors = SphereErrors(score_set, *sphere).cwiseAbs();
+    if (!MedianBelow(errors, best_median)) continue;
+    best_median = Median(errors);
+    best = sphere;
   }
   if (!best) {
     return FitFailed("no ellipsoid fits the magnetometer readings: " + why);
