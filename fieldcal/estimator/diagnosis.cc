@@ -98,48 +98,56 @@ std::vector<Eigen::Vector3d> Directions(const Samples3& vectors) {
   return out;
 }
 
-// Unit vectors sorted by z, to find the nearest to a direction without
-// looking at every one: a vector at polar angle theta is at least
-// |theta - theta_c| from a centre at theta_c, so the search goes outward in
-// z from the centre's and stops on each side where that bound is below the
-// best cosine found (with a margin far above rounding, so that the maximum is
-// the same number a look at every vector gives).
+// Unit vectors in slices of height z, to find the nearest to a direction
+// without looking at every one: a vector at polar angle theta is at least
+// |theta - theta_c| from a centre at theta_c, so the search goes outward
+// from the centre's slice and stops on each side at the first slice whose
+// nearest height gives a bound below the best cosine found (with a margin far
+// above rounding, so that the maximum is the number a look at every vector
+// gives).
 class DirectionsByHeight {
  public:
-  explicit DirectionsByHeight(std::vector<Eigen::Vector3d> directions)
-      : sorted_(std::move(directions)) {
-    std::sort(sorted_.begin(), sorted_.end(),
-              [](const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
-                return a.z() < b.z();
-              });
+  explicit DirectionsByHeight(const std::vector<Eigen::Vector3d>& directions)
+      : first_(kSlices + 1, 0), sorted_(directions.size()) {
+    for (const Eigen::Vector3d& d : directions) ++first_[SliceOf(d.z()) + 1];
+    for (int k = 0; k < kSlices; ++k) first_[k + 1] += first_[k];
+    std::vector<size_t> next(first_.begin(), first_.end() - 1);
+    for (const Eigen::Vector3d& d : directions) sorted_[next[SliceOf(d.z())]++] = d;
   }
 
   /// max over the vectors of centre . d; -1 if there are none.
   double NearestCos(const Eigen::Vector3d& centre) const {
     constexpr double kMargin = 1e-9;
     const double z = centre.z(), r = std::sqrt(std::max(0.0, 1.0 - z * z));
-    // cos(theta_c - theta) for a vector of height h: the most its cosine
-    // to the centre can be.
-    const auto bound = [&](const Eigen::Vector3d& d) {
-      return z * d.z() + r * std::sqrt(std::max(0.0, 1.0 - d.z() * d.z()));
-    };
-    const auto split = std::lower_bound(
-        sorted_.begin(), sorted_.end(), z,
-        [](const Eigen::Vector3d& d, double h) { return d.z() < h; });
+    const int home = SliceOf(z);
     double best = -1.0;
-    for (auto up = split; up != sorted_.end(); ++up) {
-      if (bound(*up) + kMargin < best) break;
-      best = std::max(best, centre.dot(*up));
+    // Slice k's nearest height to z gives cos(theta_c - theta) at most.
+    const auto search = [&](int k) {
+      const double h = std::clamp(z, -1.0 + 2.0 * k / kSlices,
+                                  -1.0 + 2.0 * (k + 1) / kSlices);
+      if (z * h + r * std::sqrt(std::max(0.0, 1.0 - h * h)) + kMargin < best) {
+        return false;
+      }
+      for (size_t i = first_[k]; i < first_[k + 1]; ++i) {
+        best = std::max(best, centre.dot(sorted_[i]));
+      }
+      return true;
+    };
+    for (int k = home; k < kSlices && search(k); ++k) {
     }
-    for (auto down = split; down != sorted_.begin();) {
-      --down;
-      if (bound(*down) + kMargin < best) break;
-      best = std::max(best, centre.dot(*down));
+    for (int k = home - 1; k >= 0 && search(k); --k) {
     }
     return best;
   }
 
  private:
+  static constexpr int kSlices = 256;
+  static int SliceOf(double z) {
+    return std::clamp(static_cast<int>((z + 1.0) / 2.0 * kSlices), 0,
+                      kSlices - 1);
+  }
+
+  std::vector<size_t> first_;  // slice k holds sorted_[first_[k], first_[k+1])
   std::vector<Eigen::Vector3d> sorted_;
 };
 
