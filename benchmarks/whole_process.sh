@@ -12,7 +12,8 @@
 # per count, each build's median wall and CPU seconds of the whole process
 # (CPU: user + system of the child), the ratios old / new, and the loading
 # rate (the file's bytes over the `load` stage's CPU time, so one core's
-# rate on a shared machine). Needs python3.
+# rate on a shared machine), and whether the two builds' last calibration
+# files are the same once their timings are left aside. Needs python3.
 # Run from the top of the repository.
 set -eu
 old=$1
@@ -23,7 +24,7 @@ threads=${5:-1}
 out=${6:-/tmp/fieldcal_whole_process}
 mkdir -p "$out"
 python3 - "$old" "$new" "$samples" "$runs" "$threads" "$out" <<'PY'
-import os, resource, statistics, subprocess, sys, time
+import json, os, resource, statistics, subprocess, sys, time
 old, new, samples, runs, threads, out = sys.argv[1:]
 runs, builds = int(runs), {"old": old, "new": new}
 
@@ -46,8 +47,14 @@ def run(binary, csv, output):
 
 print("threads %s, %d runs each, medians; ratio = old / new" % (threads, runs))
 print("| samples | MB | old wall s | new wall s | wall ratio | old CPU s "
-      "| new CPU s | CPU ratio | old load MB/s | new load MB/s |")
-print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+      "| new CPU s | CPU ratio | old load MB/s | new load MB/s | same file |")
+print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
+
+def without_timings(path):
+    with open(path) as f:
+        cal = json.load(f)
+    cal.pop("timings", None)
+    return cal
 for n in samples.split(","):
     csv = os.path.join(out, "sim_%s.csv" % n)
     if not os.path.exists(csv):
@@ -63,7 +70,10 @@ for n in samples.split(","):
     med = {name: [statistics.median(t[k] for t in times[name])
                   for k in range(3)] for name in builds}
     (ow, oc, ol), (nw, nc, nl) = med["old"], med["new"]
-    print("| %s | %.1f | %.4f | %.4f | %.2f | %.4f | %.4f | %.2f | %.0f | %.0f |"
-          % (n, mb, ow, nw, ow / nw, oc, nc, oc / nc, mb / ol, mb / nl))
+    same = (without_timings(os.path.join(out, "cal_old.json")) ==
+            without_timings(os.path.join(out, "cal_new.json")))
+    print("| %s | %.1f | %.4f | %.4f | %.2f | %.4f | %.4f | %.2f | %.0f | %.0f | %s |"
+          % (n, mb, ow, nw, ow / nw, oc, nc, oc / nc, mb / ol, mb / nl,
+             "yes" if same else "no"))
     sys.stdout.flush()
 PY
