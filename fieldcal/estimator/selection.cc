@@ -214,20 +214,19 @@ SaturationDetection DetectSaturation(const Samples3& raw,
     const double high = raw.row(axis).maxCoeff();
     const double low = raw.row(axis).minCoeff();
     const double tolerance = options.tolerance * (high - low);
-    std::vector<bool> at_high(n), at_low(n);
+    const auto at_high = [&](int i) { return raw(axis, i) >= high - tolerance; };
+    const auto at_low = [&](int i) { return raw(axis, i) <= low + tolerance; };
     int num_high = 0, num_low = 0;
     for (int i = 0; i < n; ++i) {
-      at_high[i] = raw(axis, i) >= high - tolerance;
-      at_low[i] = raw(axis, i) <= low + tolerance;
-      num_high += at_high[i];
-      num_low += at_low[i];
+      num_high += at_high(i);
+      num_low += at_low(i);
     }
     // A constant axis is not clipped (the fit says what is wrong with it).
     const bool clipped_high = num_high >= options.min_repeats && low < high;
     const bool clipped_low = num_low >= options.min_repeats && low < high;
+    if (!clipped_high && !clipped_low) continue;
     for (int i = 0; i < n; ++i) {
-      const bool clipped =
-          (clipped_high && at_high[i]) || (clipped_low && at_low[i]);
+      const bool clipped = (clipped_high && at_high(i)) || (clipped_low && at_low(i));
       out.per_axis[axis] += clipped;
       if (clipped) out.saturated[i] = true;
     }
