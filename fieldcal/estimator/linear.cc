@@ -234,11 +234,18 @@ Eigen::VectorXd SphereErrors(const Samples3& x, const Sphere& sphere) {
       .transpose();
 }
 
-// Whether Median(values), the (n/2 + 1)-th smallest, is below `bound`: more
-// than half the values are. A count, where the median itself needs a
-// partial sort; most random spheres fail it.
-bool MedianBelow(const Eigen::VectorXd& values, double bound) {
-  return (values.array() < bound).count() > values.size() / 2;
+// Whether the median of |SphereErrors(x, sphere)| (the (n/2 + 1)-th
+// smallest) is below `bound`: more than half the errors are. Counted, where
+// the median needs a partial sort, and stopped once the answer is known;
+// most random spheres fail it.
+bool MedianErrorBelow(const Samples3& x, const Sphere& sphere, double bound) {
+  const Eigen::Index n = x.cols(), needed = n / 2 + 1;
+  Eigen::Index below = 0;
+  for (Eigen::Index i = 0; below < needed; ++i) {
+    if (i - below > n - needed) return false;  // too many at or above
+    below += std::abs((x.col(i) - sphere.centre).norm() - sphere.radius) < bound;
+  }
+  return true;
 }
 
 // Inliers of an ellipsoid: within kInlierSigmas robust sigmas.
@@ -275,9 +282,8 @@ StatusOr<SensorCalibration> ConsensusEllipsoid(
     for (int& i : subset) i = pick(rng);
     const std::optional<Sphere> sphere = FitSphere(mag, subset);
     if (!sphere) continue;
-    const Eigen::VectorXd errors = SphereErrors(score_set, *sphere).cwiseAbs();
-    if (!MedianBelow(errors, best_median)) continue;
-    best_median = Median(errors);
+    if (!MedianErrorBelow(score_set, *sphere, best_median)) continue;
+    best_median = Median(SphereErrors(score_set, *sphere).cwiseAbs());
     best = sphere;
   }
   if (!best) {
