@@ -55,9 +55,10 @@ class PrefixSums {
       sums_.col(i + 1) = sums_.col(i) + rows.col(i);
     }
   }
-  /// Mean over samples [first, last].
-  Eigen::VectorXd Mean(int first, int last) const {
-    return (sums_.col(last + 1) - sums_.col(first)) / double(last - first + 1);
+  /// Mean over samples [first, last], into `mean` (sized once by the
+  /// caller, so that no window allocates).
+  void Mean(int first, int last, Eigen::VectorXd* mean) const {
+    *mean = (sums_.col(last + 1) - sums_.col(first)) / double(last - first + 1);
   }
 
  private:
@@ -152,12 +153,13 @@ StatusOr<StaticDetection> DetectStatic(const Samples3& acc,
   const Windows windows = CentredWindows(n, time, options);
   Eigen::VectorXd spread(n);  // raw units
   std::vector<bool> window_ok(n);
+  Eigen::VectorXd m(acc.rows()), m2(acc.rows());
   for (int i = 0; i < n; ++i) {
     const int first = windows.first[i], last = windows.last[i];
     window_ok[i] = last - first + 1 >= kMinWindowSamples;
-    const Eigen::VectorXd m = first_moment.Mean(first, last);
-    spread[i] = std::sqrt(
-        std::max(0.0, second_moment.Mean(first, last).sum() - m.squaredNorm()));
+    first_moment.Mean(first, last, &m);
+    second_moment.Mean(first, last, &m2);
+    spread[i] = std::sqrt(std::max(0.0, m2.sum() - m.squaredNorm()));
   }
   const Eigen::VectorXd norms = acc.colwise().norm().transpose();
 
@@ -180,6 +182,7 @@ StatusOr<StaticDetection> DetectStatic(const Samples3& acc,
   Eigen::VectorXd rate_magnitude;
   if (gyro != nullptr) rate_magnitude = gyro->colwise().norm().transpose();
   const PrefixSums rate(rate_magnitude.transpose());
+  Eigen::VectorXd mean_rate(1);
   std::vector<bool> still(n);
   for (int i = 0; i < n; ++i) {
     out.window_stddev[i] = spread[i] / out.reference_norm;
@@ -189,8 +192,8 @@ StatusOr<StaticDetection> DetectStatic(const Samples3& acc,
                out.window_stddev[i] < options.stddev_threshold &&
                out.norm_deviation[i] < options.norm_threshold;
     if (gyro != nullptr) {
-      still[i] = still[i] && rate.Mean(windows.first[i], windows.last[i])[0] <
-                                 options.gyro_threshold;
+      rate.Mean(windows.first[i], windows.last[i], &mean_rate);
+      still[i] = still[i] && mean_rate[0] < options.gyro_threshold;
     }
   }
   out.intervals = IntervalsFromFlags(still, options.min_interval_samples);
