@@ -98,6 +98,59 @@ std::vector<Eigen::Vector3d> Directions(const Samples3& vectors) {
   return out;
 }
 
+// Unit vectors in slices of height z, to find the nearest to a direction
+// without looking at every one: a vector at polar angle theta is at least
+// |theta - theta_c| from a centre at theta_c, so the search goes outward
+// from the centre's slice and stops on each side at the first slice whose
+// nearest height gives a bound below the best cosine found (with a margin far
+// above rounding, so that the maximum is the number a look at every vector
+// gives).
+class DirectionsByHeight {
+ public:
+  explicit DirectionsByHeight(const std::vector<Eigen::Vector3d>& directions)
+      : first_(kSlices + 1, 0), sorted_(directions.size()) {
+    for (const Eigen::Vector3d& d : directions) ++first_[SliceOf(d.z()) + 1];
+    for (int k = 0; k < kSlices; ++k) first_[k + 1] += first_[k];
+    std::vector<size_t> next(first_.begin(), first_.end() - 1);
+    for (const Eigen::Vector3d& d : directions) sorted_[next[SliceOf(d.z())]++] = d;
+  }
+
+  /// max over the vectors of centre . d; -1 if there are none.
+  double NearestCos(const Eigen::Vector3d& centre) const {
+    constexpr double kMargin = 1e-9;
+    const double z = centre.z(), r = std::sqrt(std::max(0.0, 1.0 - z * z));
+    const int home = SliceOf(z);
+    double best = -1.0;
+    // Slice k's nearest height to z gives cos(theta_c - theta) at most.
+    const auto search = [&](int k) {
+      const double h = std::clamp(z, -1.0 + 2.0 * k / kSlices,
+                                  -1.0 + 2.0 * (k + 1) / kSlices);
+      if (z * h + r * std::sqrt(std::max(0.0, 1.0 - h * h)) + kMargin < best) {
+        return false;
+      }
+      for (size_t i = first_[k]; i < first_[k + 1]; ++i) {
+        best = std::max(best, centre.dot(sorted_[i]));
+      }
+      return true;
+    };
+    for (int k = home; k < kSlices && search(k); ++k) {
+    }
+    for (int k = home - 1; k >= 0 && search(k); --k) {
+    }
+    return best;
+  }
+
+ private:
+  static constexpr int kSlices = 256;
+  static int SliceOf(double z) {
+    return std::clamp(static_cast<int>((z + 1.0) / 2.0 * kSlices), 0,
+                      kSlices - 1);
+  }
+
+  std::vector<size_t> first_;  // slice k holds sorted_[first_[k], first_[k+1])
+  std::vector<Eigen::Vector3d> sorted_;
+};
+
 int CellOf(const Eigen::Vector3d& d, int bands, int sectors) {
   const int band = std::clamp(int((d.z() + 1.0) / 2.0 * bands), 0, bands - 1);
   double azimuth = std::atan2(d.y(), d.x());
@@ -165,15 +218,14 @@ Coverage ComputeCoverage(const Samples3& vectors,
     ++c.counts[CellOf(d, c.bands, c.sectors)];
   }
   const double radius_cos = std::cos(options.coverage_radius_deg / kRadToDeg);
+  const DirectionsByHeight by_height(directions);
   double worst_cos = 2.0;
   int num_seen = 0;
   for (int band = 0; band < c.bands; ++band) {
     for (int sector = 0; sector < c.sectors; ++sector) {
       const Eigen::Vector3d centre = c.CellCentre(band, sector);
-      double nearest_cos = -1.0;  // cosine of the angle to the nearest sample
-      for (const Eigen::Vector3d& d : directions) {
-        nearest_cos = std::max(nearest_cos, centre.dot(d));
-      }
+      // cosine of the angle to the nearest sample
+      const double nearest_cos = by_height.NearestCos(centre);
       const int cell = band * c.sectors + sector;
       c.seen[cell] = !directions.empty() && nearest_cos >= radius_cos;
       num_seen += c.seen[cell];

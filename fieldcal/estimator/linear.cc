@@ -234,6 +234,20 @@ Eigen::VectorXd SphereErrors(const Samples3& x, const Sphere& sphere) {
       .transpose();
 }
 
+// Whether the median of |SphereErrors(x, sphere)| (the (n/2 + 1)-th
+// smallest) is below `bound`: more than half the errors are. Counted, where
+// the median needs a partial sort, and stopped once the answer is known;
+// most random spheres fail it.
+bool MedianErrorBelow(const Samples3& x, const Sphere& sphere, double bound) {
+  const Eigen::Index n = x.cols(), needed = n / 2 + 1;
+  Eigen::Index below = 0;
+  for (Eigen::Index i = 0; below < needed; ++i) {
+    if (i - below > n - needed) return false;  // too many at or above
+    below += std::abs((x.col(i) - sphere.centre).norm() - sphere.radius) < bound;
+  }
+  return true;
+}
+
 // Inliers of an ellipsoid: within kInlierSigmas robust sigmas.
 std::vector<bool> Inliers(const Eigen::VectorXd& errors) {
   const double sigma = MadSigma(errors);
@@ -268,11 +282,9 @@ StatusOr<SensorCalibration> ConsensusEllipsoid(
     for (int& i : subset) i = pick(rng);
     const std::optional<Sphere> sphere = FitSphere(mag, subset);
     if (!sphere) continue;
-    const double median = Median(SphereErrors(score_set, *sphere).cwiseAbs());
-    if (median < best_median) {
-      best_median = median;
-      best = sphere;
-    }
+    if (!MedianErrorBelow(score_set, *sphere, best_median)) continue;
+    best_median = Median(SphereErrors(score_set, *sphere).cwiseAbs());
+    best = sphere;
   }
   if (!best) {
     return FitFailed("no ellipsoid fits the magnetometer readings: " + why);
