@@ -100,21 +100,32 @@ bool ReferenceAt(const Reference& r, double t, Eigen::Matrix3d* R) {
   return true;
 }
 
-// The peer's readings at the recording's sample times (each must be there).
-StatusOr<Samples3> AtSameTimes(const io::Recording& peer,
-                               const io::Recording& recording) {
+// The peer's readings at the recording's sample times, and which samples
+// the peer has (its stream may start later or end sooner).
+struct PeerReadings {
+  Samples3 mag;  ///< zero where the peer has no sample
+  std::vector<bool> present;
+  int count = 0;
+};
+
+StatusOr<PeerReadings> AtSameTimes(const io::Recording& peer,
+                                   const io::Recording& recording) {
   constexpr double kSameTime = 1e-6;  // seconds
   const double* begin = peer.time.data();
   const double* end = begin + peer.time.size();
-  Samples3 out(3, recording.time.size());
+  PeerReadings out{Samples3::Zero(3, recording.time.size()),
+                   std::vector<bool>(recording.time.size(), false), 0};
   for (int i = 0; i < recording.time.size(); ++i) {
     const double t = recording.time[i];
     const double* it = std::lower_bound(begin, end, t - kSameTime);
-    if (it == end || std::abs(*it - t) > kSameTime) {
-      return InvalidInput(FLAGS_peer_input + ": no sample at t = " +
-                          std::to_string(t) + " s of " + FLAGS_input);
-    }
-    out.col(i) = peer.mag.col(it - begin);
+    if (it == end || std::abs(*it - t) > kSameTime) continue;
+    out.mag.col(i) = peer.mag.col(it - begin);
+    out.present[i] = true;
+    ++out.count;
+  }
+  if (out.count == 0) {
+    return InvalidInput(FLAGS_peer_input + ": no sample at the times of " +
+                        FLAGS_input);
   }
   return out;
 }
@@ -125,8 +136,10 @@ double Percentile(std::vector<double> v, double p) {
   return v[static_cast<size_t>(p * (v.size() - 1) + 0.5)];
 }
 
+// Over the samples flagged in `compared` (every method over the same ones).
 nlohmann::json Evaluate(const Method& m, const io::Recording& recording,
                         const SampleSelection& selection,
+                        const std::vector<bool>& compared,
                         const Reference* reference) {
   const Samples3 v_m = m.calibration.mag.Apply(m.mag);
   const Samples3 v_a = m.calibration.acc.Apply(recording.acc);
@@ -135,7 +148,7 @@ nlohmann::json Evaluate(const Method& m, const io::Recording& recording,
   std::vector<bool> unclipped(n), still(n);
   int still_samples = 0;
   for (int i = 0; i < n; ++i) {
-    unclipped[i] = !selection.mag_saturated[i];
+    unclipped[i] = compared[i] && !selection.mag_saturated[i];
     still[i] = unclipped[i] && selection.still[i];
     still_samples += still[i];
   }
@@ -211,6 +224,7 @@ int RunCompare() {
     return Fail(s);
   }
   methods.push_back({"raw", identity, recording->mag});
+  std::vector<bool> compared(recording->mag.cols(), true);
   if (!FLAGS_peer_input.empty()) {
     io::InputOptions peer = input;
     peer.mag_path = FLAGS_peer_input;
@@ -218,9 +232,16 @@ int RunCompare() {
     if (peer.acc_path.empty()) peer.acc_path = input.mag_path;
     StatusOr<io::Recording> peer_recording = io::LoadRecording(peer);
     if (!peer_recording.ok()) return Fail(peer_recording.status());
-    StatusOr<Samples3> peer_mag = AtSameTimes(*peer_recording, *recording);
-    if (!peer_mag.ok()) return Fail(peer_mag.status());
-    methods.push_back({"peer", identity, *peer_mag});
+    StatusOr<PeerReadings> readings = AtSameTimes(*peer_recording, *recording);
+    if (!readings.ok()) return Fail(readings.status());
+    methods.push_back({"peer", identity, readings->mag});
+    compared = readings->present;
+    if (readings->count < recording->mag.cols()) {
+      std::cout << "peer: " << readings->count << " of "
+                << recording->mag.cols()
+                << " samples at the recording's times; every method is "
+                   "compared over those\n";
+    }
   }
   for (const std::string& path : Split(FLAGS_calibrations)) {
     StatusOr<nlohmann::json> file = io::ReadJsonFile(path);
@@ -250,10 +271,15 @@ int RunCompare() {
             << "\n";
   for (const Method& m : methods) {
     results.push_back(
-        Evaluate(m, *recording, *selection, reference ? &*reference : nullptr));
+        Evaluate(m, *recording, *selection, compared,
+                 reference ? &*reference : nullptr));
     std::cout << Row(results.back());
   }
-  nlohmann::json out = {{"input", FLAGS_input}, {"methods", results}};
+  nlohmann::json out = {
+      {"input", FLAGS_input},
+      {"samples_compared",
+       std::count(compared.begin(), compared.end(), true)},
+      {"methods", results}};
   if (!FLAGS_peer_bias_columns.empty()) {
     StatusOr<io::Table> table = io::ReadTable(FLAGS_input);
     if (!table.ok()) return Fail(table.status());

@@ -1714,6 +1714,54 @@ TEST_F(CliPipeline, BatchOfTheBundledPhone) {
   EXPECT_EQ(ReadFile(dir_ / "out/d1.json"), ReadFile(dir_ / "d1.json"));
 }
 
+// A peer stream that starts later than the recording (a phone's calibrated
+// stream, here the bundled one without its first 199 samples): every
+// method is compared over the samples the peer has, and the summary and the
+// file say how many. A peer with no sample at the recording's times is
+// refused.
+TEST_F(CliPipeline, ComparePeerStartingLaterUsesTheOverlap) {
+  const std::string d1 =
+      std::string(FIELDCAL_SOURCE_DIR) + "/data/nexus5/calib_mag_Nexus5_d1/";
+  const std::vector<std::string> rows =
+      Split(ReadFile(d1 + "magnetometer-calibrated.txt"), '\n');
+  std::string late, shifted;
+  for (size_t i = 0; i < rows.size(); ++i) {
+    if (rows[i].empty()) continue;
+    if (i >= 199) late += rows[i] + "\n";
+    const size_t space = rows[i].find(' ');
+    shifted += std::to_string(std::stod(rows[i].substr(0, space)) + 1000.0) +
+               rows[i].substr(space) + "\n";
+  }
+  WriteFile(dir_ / "late.txt", late);
+  WriteFile(dir_ / "shifted.txt", shifted);
+  const std::vector<std::string> compare = {
+      "compare", "--input", d1 + "magnetometer.txt", "--acc_input",
+      d1 + "accelerometer.txt", "--mag_columns", "1,2,3", "--acc_columns",
+      "1,2,3", "--time_column", "0", "--peer_columns", "1,2,3"};
+  const ProcessResult run = Succeed(
+      Joined(compare, {"--peer_input", "late.txt", "--output", "c.json"}));
+  const int in_peer = static_cast<int>(Split(late, '\n').size());
+  const json out = json::parse(ReadFile(dir_ / "c.json"));
+  EXPECT_LT(out["samples_compared"].get<int>(), in_peer + 1);
+  EXPECT_GT(out["samples_compared"].get<int>(), in_peer - 10);
+  EXPECT_NE(run.out.find("peer: " + out["samples_compared"].dump() + " of"),
+            std::string::npos)
+      << run.out;
+  const json& methods = out["methods"];
+  ASSERT_EQ(methods.size(), 2u);
+  EXPECT_EQ(methods[0]["still_samples"], methods[1]["still_samples"]);
+  // The phone's own calibration fits the field better than none.
+  EXPECT_LT(methods[1]["field_norm_spread"].get<double>(),
+            methods[0]["field_norm_spread"].get<double>());
+
+  const ProcessResult none =
+      RunFieldcal(dir_, Joined(compare, {"--peer_input", "shifted.txt"}));
+  EXPECT_EQ(none.exit_code, kBadInput) << none.err;
+  EXPECT_NE(none.err.find("no time overlap between shifted.txt"),
+            std::string::npos)
+      << none.err;
+}
+
 // The thread count changes no byte of a calibration file where the sums are
 // the library's: over fixed chunks combined in order (estimator/parallel.h).
 // The joint's Levenberg-Marquardt solve hands its threads to Ceres, whose
