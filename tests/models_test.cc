@@ -433,6 +433,22 @@ TEST(ModelChoice, LimitedTiltWithoutFactoryCalibration) {
             diagnosis.advice.end());
 }
 
+// A board kept within 10 degrees of level: no pair of models is
+// determined. The error is one sentence that names the closest pair and
+// its weakest parameter and counts the rest, not a list of 33 reasons.
+TEST(ModelChoice, NothingDeterminedSaysWhyInOneSentence) {
+  const Simulation sim = Simulate(Sim().TiltLimit(10).Samples(500).Seed(3));
+  Calibration two_step;
+  StatusOr<ModelChoice> choice = ChooseBoth(sim, ModelOptions(), &two_step);
+  ASSERT_FALSE(choice.ok());
+  EXPECT_EQ(choice.status().code(), StatusCode::kDegenerate);
+  const std::string& m = choice.status().message();
+  EXPECT_NE(m.find("pairs tried); the closest, "), std::string::npos) << m;
+  EXPECT_NE(m.find("determined to"), std::string::npos) << m;
+  EXPECT_EQ(m.find('\n'), std::string::npos) << m;
+  EXPECT_LT(m.size(), 700u) << m;
+}
+
 TEST(RobustInit, KeepsThePlainFitOnCleanData) {
   SimulationOptions options;
   const Simulation sim = Simulate(options);

@@ -235,6 +235,55 @@ void RejectNeedlessAlignment(std::vector<ModelCandidate>* candidates) {
   }
 }
 
+// Why no candidate is determined, in one sentence: the closest (fitted,
+// its weakest parameter least uncertain) and how the others failed, each
+// kind with its first reason.
+std::string NoModelDetermined(const std::vector<ModelCandidate>& candidates) {
+  const ModelCandidate* closest = nullptr;
+  const ModelCandidate* first_failed = nullptr;
+  const ModelCandidate* first_untried = nullptr;
+  int failed = 0, untried = 0, undetermined = 0;
+  for (const ModelCandidate& c : candidates) {
+    if (c.fitted) {
+      ++undetermined;
+      if (closest == nullptr ||
+          c.weakest_relative_stddev < closest->weakest_relative_stddev) {
+        closest = &c;
+      }
+    } else if (c.note.rfind("not tried", 0) == 0) {
+      if (untried++ == 0) first_untried = &c;
+    } else if (failed++ == 0) {
+      first_failed = &c;
+    }
+  }
+  // "pair: reason", the reason's first clause (its advice is for one fit).
+  const auto example = [](const ModelCandidate& c, size_t skip = 0) {
+    const std::string reason = c.note.substr(skip);
+    return ModelPairName(c.mag_model, c.acc_model) + ": " +
+           reason.substr(0, reason.find(';'));
+  };
+  std::string m = "no model the data determines (" +
+                  std::to_string(candidates.size()) + " pairs tried)";
+  if (closest != nullptr) {
+    m += "; the closest, " + example(*closest);
+    --undetermined;
+  }
+  if (undetermined > 0) {
+    m += "; " + std::to_string(undetermined) + " more leave a parameter undetermined";
+  }
+  if (failed > 0) {
+    m += "; " + std::to_string(failed) + " did not fit (" +
+         example(*first_failed) + ")";
+  }
+  if (untried > 0) {
+    m += "; " + std::to_string(untried) + " not tried (" +
+         example(*first_untried, std::string("not tried: ").size()) + ")";
+  }
+  return m + ". Record more attitudes (turn the board about every axis) or "
+             "give a sensor's calibration (--mag_calibration, "
+             "--acc_calibration)";
+}
+
 }  // namespace
 
 StatusOr<ModelChoice> ChooseModels(const Samples3& mag, const Samples3& acc,
@@ -299,14 +348,7 @@ StatusOr<ModelChoice> ChooseModels(const Samples3& mag, const Samples3& acc,
       out.chosen = static_cast<int>(k);
     }
   }
-  if (out.chosen < 0) {
-    std::string m = "no model the data determines:";
-    for (const ModelCandidate& c : out.candidates) {
-      m += std::string(" ") + SensorModelName(c.mag_model) + "/" +
-           SensorModelName(c.acc_model) + ": " + c.note + ";";
-    }
-    return Degenerate(m);
-  }
+  if (out.chosen < 0) return Degenerate(NoModelDetermined(out.candidates));
   out.models.mag_model = out.candidates[out.chosen].mag_model;
   out.models.acc_model = out.candidates[out.chosen].acc_model;
   out.chosen_fit = std::move(fits[out.chosen]);
