@@ -230,6 +230,11 @@ Status ModelsFromFlags(CalibrationOptions* o) {
   };
   o->choice.choose_mag = chosen("mag_model", FLAGS_mag_model);
   o->choice.choose_acc = chosen("acc_model", FLAGS_acc_model);
+  // Models the user names are kept even where they fail.
+  o->choose_when_full_fails =
+      FLAGS_model.empty() &&
+      gflags::GetCommandLineFlagInfoOrDie("mag_model").is_default &&
+      gflags::GetCommandLineFlagInfoOrDie("acc_model").is_default;
   const auto parse = [](bool choose, const std::string& value,
                         SensorModel* model) {
     return choose || ParseSensorModel(value, model);

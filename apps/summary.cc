@@ -157,6 +157,10 @@ void PrintSummary(const CalibrationResult& result,
         << *result.first_num_still << " still, and the fit was redone)\n";
   }
   if (!selection.note.empty()) out << selection.note << "\n";
+  if (!result.full_models_failed.empty()) {
+    out << "models chosen (as --model auto): with the full models "
+        << result.full_models_failed << "\n";
+  }
   if (result.decoupled_acc_pull) {
     out << Format("decoupled: the accelerometer from its own norm (the joint's "
                   "dot products pulled it: norm pull %.3g), the magnetometer "

@@ -275,11 +275,14 @@ CalibrationOptions CalibrationOptionsFrom(const std::string& method,
   if (model && *model != "auto") {
     throw py::value_error("unknown model '" + *model + "' (auto)");
   }
+  // Models the caller names are kept even where they fail.
+  o.choose_when_full_fails = !model;
   for (auto [name, sensor, choose] :
        {std::tuple("mag_model", &o.models.mag_model, &o.choice.choose_mag),
         std::tuple("acc_model", &o.models.acc_model, &o.choice.choose_acc)}) {
     const std::optional<std::string> given = kw.String(name);
     *choose = given ? *given == "auto" : model.has_value();
+    if (given) o.choose_when_full_fails = false;
     if (given && !*choose && !ParseSensorModel(*given, sensor)) {
       throw py::value_error(std::string("unknown ") + name + " '" + *given +
                             "' (full, symmetric, diagonal, sphere, bias, "

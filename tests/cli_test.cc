@@ -1762,6 +1762,31 @@ TEST_F(CliPipeline, ComparePeerStartingLaterUsesTheOverlap) {
       << none.err;
 }
 
+// Gravity within 12 degrees of the board's z axis: the full models do not
+// converge. By default the models are then chosen (here the accelerometer
+// held at K = I, the simulated readings being in output units) and the file
+// and the summary say why; models the user names are kept, and fail.
+TEST_F(CliPipeline, FullModelsThatFailAreFollowedByTheModelChoice) {
+  Succeed({"simulate", "--output", "level.csv", "--tilt_limit_deg", "12",
+           "--samples", "1000", "--seed", "1"});
+  const ProcessResult run =
+      Succeed({"calibrate", "--input", "level.csv", "--output", "c.json"});
+  EXPECT_NE(run.out.find("models chosen (as --model auto): with the full "
+                         "models the joint fit did not converge"),
+            std::string::npos)
+      << run.out;
+  const json c = json::parse(ReadFile(dir_ / "c.json"));
+  EXPECT_NE(c["full_models_failed"].get<std::string>().find("did not converge"),
+            std::string::npos);
+  EXPECT_TRUE(c.contains("model_choice"));
+  EXPECT_NE(c["acc_model"], "full");
+  const ProcessResult named = RunFieldcal(
+      dir_, {"calibrate", "--input", "level.csv", "--mag_model", "full",
+             "--acc_model", "full", "--output", "n.json"});
+  EXPECT_EQ(named.exit_code, kFitFailed) << named.err;
+  EXPECT_FALSE(fs::exists(dir_ / "n.json"));
+}
+
 // The thread count changes no byte of a calibration file where the sums are
 // the library's: over fixed chunks combined in order (estimator/parallel.h).
 // The joint's Levenberg-Marquardt solve hands its threads to Ceres, whose

@@ -285,6 +285,41 @@ void DecoupleAccelerometer(const CalibrationOptions& options,
   result->decoupled_acc_pull = pull;
 }
 
+Status Fit(const Recording& recording, const CalibrationOptions& options,
+           CalibrationResult* result);
+
+// A refinement of the full models that failed (`failure`: no convergence, an
+// undetermined covariance), done again with the models chosen, as --model
+// auto does, where the options allow it; `failure` otherwise. Where no pair
+// is determined either, the choice's Degenerate says why, after `failure`.
+Status ChooseInstead(const Recording& recording,
+                     const CalibrationOptions& options, const Status& failure,
+                     CalibrationResult* result) {
+  const bool full = options.models.mag_model == SensorModel::kFull &&
+                    options.models.acc_model == SensorModel::kFull;
+  if (!options.choose_when_full_fails || options.choosing() || !full ||
+      options.prior ||
+      (failure.code() != StatusCode::kFitFailed &&
+       failure.code() != StatusCode::kDegenerate)) {
+    return failure;
+  }
+  CalibrationOptions chosen = options;
+  chosen.choice.choose_mag = chosen.choice.choose_acc = true;
+  CalibrationResult again;
+  again.method = result->method;
+  again.selection = result->selection;
+  again.timings = result->timings;
+  again.first_num_still = result->first_num_still;
+  if (Status s = Fit(recording, chosen, &again); !s.ok()) {
+    return Status(s.code(),
+                  "with the full models " + failure.message() + "; " +
+                      s.message());
+  }
+  again.full_models_failed = failure.message();
+  *result = std::move(again);
+  return Status::Ok();
+}
+
 // The two-step (robustly started, models chosen) and, unless the method is
 // two_step, the refinements, on result->selection.
 Status Fit(const Recording& recording, const CalibrationOptions& options,
@@ -294,7 +329,9 @@ Status Fit(const Recording& recording, const CalibrationOptions& options,
   }
   result->calibration = result->start;
   if (options.method == Method::kTwoStep) return Status::Ok();
-  if (Status s = Refine(options, result); !s.ok()) return s;
+  if (Status s = Refine(options, result); !s.ok()) {
+    return ChooseInstead(recording, options, s, result);
+  }
   DecoupleAccelerometer(options, result);
   return Status::Ok();
 }

@@ -59,6 +59,12 @@ struct CalibrationOptions {
   RefinementOptions refinement;
   /// A Gaussian prior for the joint (in the gauge and models of the start).
   std::optional<ParameterPrior> prior;
+  /// Whether, with both models full and none chosen, a refinement that
+  /// fails (does not converge, or a covariance the data cannot determine)
+  /// is followed by the model choice, as `--model auto` would make it; the
+  /// result then says why (CalibrationResult::full_models_failed). The
+  /// tool's default, off when the user names the models.
+  bool choose_when_full_fails = true;
   /// false: only the method's own covariance is computed (the joint's is not
   /// when the method is ml); true: every refinement's (Monte Carlo NEES).
   bool covariance_of_every_stage = false;
@@ -107,6 +113,9 @@ struct CalibrationResult {
   /// dot products (this pull) and was taken from its own norm instead, the
   /// rest refitted (gauge acc_upper; docs/DESIGN.md §3).
   std::optional<NormPull> decoupled_acc_pull;
+  /// Why the full models did not fit, when the models were chosen instead
+  /// (CalibrationOptions::choose_when_full_fails); empty otherwise.
+  std::string full_models_failed;
   /// The estimate's refinement (the ML's or the joint's); null for two_step
   /// and the baselines.
   const RefinementResult* refinement() const;

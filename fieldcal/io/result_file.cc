@@ -133,6 +133,9 @@ nlohmann::json ResultToJson(const CalibrationResult& result,
   if (result.first_num_still) {
     out["samples"]["still_by_raw_norms"] = *result.first_num_still;
   }
+  if (!result.full_models_failed.empty()) {
+    out["full_models_failed"] = result.full_models_failed;
+  }
   if (result.decoupled_acc_pull) {
     out["decoupling"] = {
         {"accelerometer", "own norm"},
