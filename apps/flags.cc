@@ -126,6 +126,9 @@ DEFINE_string(markdown, "", "montecarlo: Markdown table output file");
 DEFINE_bool(known_noise, false,
             "montecarlo: give joint and ml the "
             "simulated noise levels instead of estimating them");
+DEFINE_bool(correct_bias, true,
+            "montecarlo: joint and ml remove their O(sigma^2) bias (false: "
+            "the uncorrected estimators, for comparison)");
 DEFINE_bool(bound, true,
             "montecarlo: compute the Cramer-Rao bound of each "
             "run (false: RMSE only)");

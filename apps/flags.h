@@ -55,6 +55,7 @@ DECLARE_int32(runs);
 DECLARE_string(methods);
 DECLARE_string(markdown);
 DECLARE_bool(known_noise);
+DECLARE_bool(correct_bias);
 DECLARE_bool(bound);
 DECLARE_string(truth_output);
 DECLARE_int32(samples);

@@ -109,7 +109,8 @@ const std::vector<Subcommand>& Subcommands() {
        "against the Cramer-Rao bound (JSON and Markdown)",
        RunMonteCarloCommand,
        {"scenario", "samples", "runs", "seed", "methods", "gauge", "loss",
-        "loss_scale", "known_noise", "bound", "num_threads", "output",
+        "loss_scale", "known_noise", "correct_bias", "bound", "num_threads",
+        "output",
         "markdown"}},
   };
   return kSubcommands;

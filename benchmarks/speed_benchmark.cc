@@ -148,9 +148,9 @@ void BM_JointJacobian(benchmark::State& state) {
   const std::vector<double*> parameters = blocks.Pointers();
   for (auto _ : state) {
     for (int begin = 0; begin < n; begin += batch) {
-      const SampleBatchCost cost(sim.mag, sim.acc, begin,
-                                 std::min(n, begin + batch), blocks.mag_form,
-                                 blocks.acc_form, noise, nullptr, nullptr);
+      const SampleBatchCost cost(
+          sim.mag, sim.acc, begin, std::min(n, begin + batch), blocks.mag_form,
+          blocks.acc_form, noise, nullptr, nullptr, nullptr);
       CHECK(cost.Evaluate(parameters.data(), residuals.data(),
                           jacobian_pointers.data()));
     }

@@ -1560,5 +1560,35 @@ TEST_F(CliPipeline, MonteCarloThreadCountChangesNoEstimate) {
   EXPECT_EQ(estimates("mc1.json"), estimates("mc2.json"));
 }
 
+// --correct_bias=false runs the joint uncorrected: at sigma 0.1 and 10^4
+// samples its scales shrink by O(sigma²), several bound sigmas, where the
+// corrected joint's diagonal entries are unbiased within chance.
+TEST_F(CliPipeline, MonteCarloCorrectBiasFalseShrinksTheScales) {
+  constexpr int kRuns = 4;
+  // Mean over the six diagonal entries of bias / bound.
+  const auto diagonal_bias = [&](const std::string& path) {
+    const json mc = json::parse(ReadFile(dir_ / path));
+    double sum = 0.0;
+    for (const json& p : mc["methods"][0]["parameters"]) {
+      const std::string name = p["name"];
+      // mag.K00 ... acc.K22
+      if (name.size() == 7 && name[4] == 'K' && name[5] == name[6]) {
+        sum += p["bias"].get<double>() / p["bound"].get<double>();
+      }
+    }
+    EXPECT_NE(sum, 0.0) << path << " has no diagonal entries";
+    return sum / 6.0;
+  };
+  for (const std::string correct : {"true", "false"}) {
+    Succeed({"montecarlo", "--scenario", "noise10", "--samples", "10000",
+             "--runs", std::to_string(kRuns), "--methods", "joint",
+             "--correct_bias=" + correct, "--output",
+             "mc_" + correct + ".json"});
+  }
+  // The mean of 6 x 4 errors of unit spread: chance moves it by about 0.2.
+  EXPECT_LT(std::abs(diagonal_bias("mc_true.json")), 1.0);
+  EXPECT_LT(diagonal_bias("mc_false.json"), -2.0);
+}
+
 }  // namespace
 }  // namespace fieldcal

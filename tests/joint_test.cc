@@ -55,8 +55,12 @@ TEST(SampleBatchCost, JacobianMatchesCentralDifferences) {
           static_cast<const ceres::LossFunction*>(&cauchy)}) {
       CalibrationBlocks blocks =
           PerturbedBlocks(ToGauge(sim.truth, gauge), 0.01, 5);
+      // With the second-order offsets, constants of the problem.
+      const Eigen::Matrix<double, 3, Eigen::Dynamic> offsets = ResidualOffsets(
+          sim.mag, sim.acc, ToGauge(sim.truth, gauge), kBatchNoise);
       const SampleBatchCost cost(sim.mag, sim.acc, 3, 17, blocks.mag_form,
-                                 blocks.acc_form, kBatchNoise, loss, nullptr);
+                                 blocks.acc_form, kBatchNoise, loss, nullptr,
+                                 &offsets);
       const std::vector<int> sizes = blocks.Sizes();
       std::vector<double*> x = blocks.Pointers();
       Eigen::VectorXd r, plus(cost.num_residuals()),
@@ -94,9 +98,9 @@ TEST(CompressedCost, KeepsCostGradientAndNormalEquations) {
   const std::vector<int> sizes = blocks.Sizes();
   for (const int end : {40, 5}) {
     const auto make = [&] {
-      return std::make_unique<SampleBatchCost>(sim.mag, sim.acc, 0, end,
-                                               blocks.mag_form, blocks.acc_form,
-                                               kBatchNoise, &cauchy, nullptr);
+      return std::make_unique<SampleBatchCost>(
+          sim.mag, sim.acc, 0, end, blocks.mag_form, blocks.acc_form,
+          kBatchNoise, &cauchy, nullptr, nullptr);
     };
     const std::unique_ptr<SampleBatchCost> batch = make();
     const CompressedCost compressed(make());
@@ -134,6 +138,59 @@ TEST(SampleBatchCost, NormalisedResidualsHaveUnitVariance) {
   }
 }
 
+// At the truth the score r grad r of the plain normalised residuals has a
+// mean of O(sigma²) (a noisy norm is longer, and the Sampson weights move
+// with the noise); with the second-order offsets subtracted it has none
+// (docs/DESIGN.md §3). Each parameter's mean score is compared with its
+// standard error over the samples.
+TEST(ResidualOffsets, CentreTheScoreAtTheTruth) {
+  constexpr int kSamples = 100000;
+  constexpr int kBatch = 1000;
+  constexpr double kChance = 4.5;   // |z| of 22 unbiased means: below this
+  constexpr double kBiased = 10.0;  // without the offsets: beyond this
+  // The default truth's matrices are near scaled rotations; a random one's
+  // are not, so its Sampson weights vary with the attitude.
+  for (const bool random_truth : {false, true}) {
+    Sim options = Sim().Samples(kSamples).Noise(0.05, 0.05).Seed(3);
+    if (random_truth) options.RandomTruth();
+    const Simulation sim = Simulate(options);
+    const NoiseModel noise{sim.mag_noise, sim.acc_noise, 1.0, 1.0};
+    const Eigen::Matrix<double, 3, Eigen::Dynamic> offsets =
+        ResidualOffsets(sim.mag, sim.acc, sim.truth, noise);
+    CalibrationBlocks blocks = CalibrationBlocks::FromCalibration(sim.truth);
+    const std::vector<double*> x = blocks.Pointers();
+    const std::vector<int> sizes = blocks.Sizes();
+    for (const auto* used :
+         {&offsets, static_cast<decltype(&offsets)>(nullptr)}) {
+      Eigen::VectorXd score = Eigen::VectorXd::Zero(blocks.NumFree());
+      Eigen::VectorXd spread = score;
+      for (int begin = 0; begin < kSamples; begin += kBatch) {
+        const SampleBatchCost cost(sim.mag, sim.acc, begin, begin + kBatch,
+                                   blocks.mag_form, blocks.acc_form, noise,
+                                   nullptr, nullptr, used);
+        Eigen::VectorXd r;
+        const Eigen::MatrixXd J = StackedJacobian(cost, x, sizes, &r);
+        // Per sample: its three rows' contribution to the score.
+        for (int i = 0; i < kBatch; ++i) {
+          const Eigen::VectorXd g =
+              J.middleRows(3 * i, 3).transpose() * r.segment(3 * i, 3);
+          score += g;
+          spread += g.cwiseAbs2();
+        }
+      }
+      const Eigen::VectorXd z =
+          score.cwiseQuotient(spread.cwiseSqrt());  // mean / standard error
+      if (used != nullptr) {
+        EXPECT_LT(z.cwiseAbs().maxCoeff(), kChance)
+            << (random_truth ? "random truth " : "") << z.transpose();
+      } else {
+        EXPECT_GT(z.cwiseAbs().maxCoeff(), kBiased)
+            << (random_truth ? "random truth " : "") << z.transpose();
+      }
+    }
+  }
+}
+
 // The covariance from the 22 x 22 information equals ceres::Covariance's.
 TEST(Covariance, MatchesCeresCovariance) {
   constexpr double kRelativeTolerance = 1e-8;
@@ -146,7 +203,7 @@ TEST(Covariance, MatchesCeresCovariance) {
     problem.AddResidualBlock(
         new SampleBatchCost(sim.mag, sim.acc, begin, begin + 100,
                             blocks.mag_form, blocks.acc_form, noise, &huber,
-                            nullptr),
+                            nullptr, nullptr),
         nullptr, blocks.Pointers());
   }
   StatusOr<Uncertainty> ours = ComputeCovariance(&problem, &blocks, 1);
@@ -258,6 +315,9 @@ TEST(Joint, NoiseFreeRoundTripInEveryGauge) {
     JointOptions joint;
     joint.loss = LossType::kNone;
     joint.mag_noise = joint.acc_noise = 0.01;
+    // The readings have no noise, so no second-order bias; the correction
+    // would remove that of noise 0.01 (sigma² = 1e-4 of the scales).
+    joint.correct_bias = false;
     joint.compute_covariance = false;
     const Calibration start = Perturbed(ToGauge(sim.truth, gauge), 0.02, 3);
     StatusOr<JointResult> result =

@@ -25,14 +25,12 @@ CompressedCost::CompressedCost(std::unique_ptr<ceres::CostFunction> cost)
 
 bool CompressedCost::Evaluate(double const* const* parameters,
                               double* residuals, double** jacobians) const {
-  using RowMajorMatrix =
-      Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
   const int rows = cost_->num_residuals();
   const std::vector<int32_t>& sizes = parameter_block_sizes();
   Eigen::VectorXd r(rows);
   const int columns = num_residuals() - 1;
-  std::fill_n(residuals, num_residuals(), 0.0);
   if (jacobians == nullptr) {
+    std::fill_n(residuals, num_residuals(), 0.0);
     if (!cost_->Evaluate(parameters, r.data(), nullptr)) return false;
     residuals[0] = r.norm();
     return true;
@@ -62,22 +60,50 @@ bool CompressedCost::Evaluate(double const* const* parameters,
   ldlt.matrixL().solveInPlace(y);
   Eigen::MatrixXd R = ldlt.matrixU();
   R = R * ldlt.transpositionsP().transpose();  // L^T P
+  last_rows_.resize(num_residuals());
   for (int i = 0; i < columns; ++i) {
     const double root = d[i] > threshold ? std::sqrt(d[i]) : 0.0;
-    residuals[i] = root > 0.0 ? y[i] / root : 0.0;
+    last_rows_[i] = root > 0.0 ? y[i] / root : 0.0;
     R.row(i) *= root;
   }
   const double squared = r.squaredNorm();
-  const double kept =
-      Eigen::Map<Eigen::VectorXd>(residuals, columns).squaredNorm();
-  residuals[columns] = std::sqrt(std::max(0.0, squared - kept));
+  const double kept = last_rows_.head(columns).squaredNorm();
+  last_rows_[columns] = std::sqrt(std::max(0.0, squared - kept));
+  last_R_ = R;
+  last_parameters_.clear();
+  for (size_t b = 0; b < sizes.size(); ++b) {
+    last_parameters_.insert(last_parameters_.end(), parameters[b],
+                            parameters[b] + sizes[b]);
+  }
+  Write(residuals, jacobians);
+  return true;
+}
+
+bool CompressedCost::EvaluateAgain(double const* const* parameters,
+                                   double* residuals,
+                                   double** jacobians) const {
+  if (last_parameters_.empty()) return false;
+  const std::vector<int32_t>& sizes = parameter_block_sizes();
+  for (size_t b = 0, k = 0; b < sizes.size(); k += sizes[b++]) {
+    if (!std::equal(parameters[b], parameters[b] + sizes[b],
+                    last_parameters_.begin() + k)) {
+      return false;
+    }
+  }
+  Write(residuals, jacobians);
+  return true;
+}
+
+void CompressedCost::Write(double* residuals, double** jacobians) const {
+  const std::vector<int32_t>& sizes = parameter_block_sizes();
+  const int columns = num_residuals() - 1;
+  std::copy_n(last_rows_.data(), num_residuals(), residuals);
   for (size_t b = 0, column = 0; b < sizes.size(); column += sizes[b++]) {
     if (jacobians[b] == nullptr) continue;
     Eigen::Map<RowMajorMatrix> out(jacobians[b], num_residuals(), sizes[b]);
     out.setZero();
-    out.topRows(columns) = R.middleCols(column, sizes[b]);
+    out.topRows(columns) = last_R_.middleCols(column, sizes[b]);
   }
-  return true;
 }
 
 }  // namespace fieldcal

@@ -13,10 +13,14 @@
 // Evaluated without Jacobians it gives (|r|, 0, ...): the same cost.
 // The rows are no longer residuals of their own: read those from the
 // wrapped cost.
+// The last evaluation with Jacobians is kept: at the solver's last step it
+// is the covariance's (EvaluateAgain), which then costs no Jacobian.
 #pragma once
 
 #include <memory>
+#include <vector>
 
+#include <Eigen/Core>
 #include <ceres/ceres.h>
 
 namespace fieldcal {
@@ -28,8 +32,24 @@ class CompressedCost : public ceres::CostFunction {
   bool Evaluate(double const* const* parameters, double* residuals,
                 double** jacobians) const override;
 
+  /// What Evaluate with Jacobians gives, from the last such evaluation, when
+  /// it was at these parameter values (bitwise); false (nothing written)
+  /// otherwise.
+  bool EvaluateAgain(double const* const* parameters, double* residuals,
+                     double** jacobians) const;
+
  private:
+  using RowMajorMatrix =
+      Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  /// Writes the rows (z, |e|) and the Jacobian (R; 0) of the last evaluation.
+  void Write(double* residuals, double** jacobians) const;
+
   const std::unique_ptr<ceres::CostFunction> cost_;
+  // The last evaluation with Jacobians: its parameters, z and |e|, and R.
+  // Ceres evaluates a residual block on one thread at a time.
+  mutable std::vector<double> last_parameters_;
+  mutable Eigen::VectorXd last_rows_;
+  mutable RowMajorMatrix last_R_;
 };
 
 }  // namespace fieldcal

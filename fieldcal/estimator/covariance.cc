@@ -11,6 +11,7 @@
 
 #include <Eigen/Eigenvalues>
 
+#include "fieldcal/estimator/compressed_cost.h"
 #include "fieldcal/estimator/parallel.h"
 
 namespace fieldcal {
@@ -105,7 +106,12 @@ Eigen::MatrixXd Information(ceres::Problem* problem, CalibrationBlocks* blocks,
         block_jacobians[b].resize(rows, cost->parameter_block_sizes()[b]);
         jacobian_blocks[b] = block_jacobians[b].data();
       }
-      if (!cost->Evaluate(parameters.data(), residuals.data(),
+      // A compressed batch keeps the solver's last Jacobian, usually here.
+      const auto* compressed = dynamic_cast<const CompressedCost*>(cost);
+      if (!(compressed != nullptr &&
+            compressed->EvaluateAgain(parameters.data(), residuals.data(),
+                                      jacobian_blocks.data())) &&
+          !cost->Evaluate(parameters.data(), residuals.data(),
                           jacobian_blocks.data())) {
         partial[chunk].setConstant(NAN);  // reported as not finite
         return;

@@ -88,8 +88,12 @@ class JointProblem {
     return Status::Ok();
   }
 
-  // Builds the problem for these noise levels, from the current estimate.
+  // Builds the problem for these noise levels, from the current estimate,
+  // with the residuals' offsets there when the bias is corrected.
   void Build(const NoiseModel& noise) {
+    if (options_.correct_bias) {
+      offsets_ = ResidualOffsets(mag_, acc_, calibration(), noise);
+    }
     ceres::Problem::Options problem_options;
     problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
     problem_ = std::make_unique<ceres::Problem>(problem_options);
@@ -105,7 +109,8 @@ class JointProblem {
       problem_->AddResidualBlock(
           new CompressedCost(std::make_unique<SampleBatchCost>(
               mag_, acc_, begin, end, blocks_.mag_form, blocks_.acc_form,
-              noise, loss_.get(), &use_)),
+              noise, loss_.get(), &use_,
+              options_.correct_bias ? &offsets_ : nullptr)),
           nullptr, pointers);
     }
     if (prior_) {
@@ -115,6 +120,21 @@ class JointProblem {
       cost->SetNumResiduals(prior_->size());
       problem_->AddResidualBlock(cost, nullptr, pointers);
     }
+  }
+
+  // The residuals the problem fits (offsets subtracted) at the current
+  // estimate, those of readings left out NaN.
+  Eigen::Matrix<double, 3, Eigen::Dynamic> Residuals(
+      const NoiseModel& noise) const {
+    Eigen::Matrix<double, 3, Eigen::Dynamic> r =
+        NormalizedResiduals(mag_, acc_, calibration(), noise);
+    if (options_.correct_bias) r -= offsets_;
+    for (int i = 0; i < r.cols(); ++i) {
+      for (int f = 0; f < kNumFamilies; ++f) {
+        if (!use_.Uses(static_cast<ResidualFamily>(f), i)) r(f, i) = NAN;
+      }
+    }
+    return r;
   }
 
   StatusOr<int> Solve() {
@@ -150,21 +170,8 @@ class JointProblem {
   std::unique_ptr<ceres::LossFunction> loss_;
   std::unique_ptr<GaussianPriorResidual> prior_;
   std::unique_ptr<ceres::Problem> problem_;
+  Eigen::Matrix<double, 3, Eigen::Dynamic> offsets_;  // ResidualOffsets
 };
-
-// Normalised residuals with those of readings left out NaN.
-Eigen::Matrix<double, 3, Eigen::Dynamic> UsedResiduals(
-    const Samples3& mag, const Samples3& acc, const Calibration& calibration,
-    const NoiseModel& noise, const ReadingUse& use) {
-  Eigen::Matrix<double, 3, Eigen::Dynamic> r =
-      NormalizedResiduals(mag, acc, calibration, noise);
-  for (int i = 0; i < r.cols(); ++i) {
-    for (int f = 0; f < 3; ++f) {
-      if (!use.Uses(static_cast<ResidualFamily>(f), i)) r(f, i) = NAN;
-    }
-  }
-  return r;
-}
 
 // Free parameters of one sensor's blocks, for the degrees of freedom.
 int FreeParameters(const CalibrationBlocks& blocks, BlockIndex matrix,
@@ -178,8 +185,7 @@ int FreeParameters(const CalibrationBlocks& blocks, BlockIndex matrix,
 // each sensor's sigma rescaled by the spread of its normalised norm
 // residuals, re-solving until the levels settle. The problem is left built
 // with the final weights (the covariance needs them).
-Status SolveForNoise(const Samples3& mag, const Samples3& acc,
-                     const JointOptions& options, JointProblem* joint,
+Status SolveForNoise(const JointOptions& options, JointProblem* joint,
                      NoiseModel* noise, JointResult* result) {
   const bool estimate_noise = !(options.mag_noise > 0 && options.acc_noise > 0);
   const bool robust = options.loss != LossType::kNone;
@@ -192,8 +198,7 @@ Status SolveForNoise(const Samples3& mag, const Samples3& acc,
     result->iterations += *iterations;
     ++result->solves;
     if (!estimate_noise || round + 1 >= options.max_noise_iterations) break;
-    const Eigen::Matrix<double, 3, Eigen::Dynamic> r = UsedResiduals(
-        mag, acc, joint->calibration(), *noise, joint->use());
+    const Eigen::Matrix<double, 3, Eigen::Dynamic> r = joint->Residuals(*noise);
     NoiseModel next = *noise;
     if (!(options.mag_noise > 0)) {
       next.mag_sigma *= ResidualScale(r.row(kFieldNorm), robust, mag_params);
@@ -257,13 +262,10 @@ Uncertainty WidenForMisfit(const Uncertainty& weighted,
   return SandwichCovariance(weighted, actual);
 }
 
-// Samples with a normalised residual beyond the loss scale (NaN, a reading
-// left out, compares false: not counted).
-std::vector<int> Rejected(const Samples3& mag, const Samples3& acc,
-                          JointProblem& joint, const NoiseModel& noise,
+// Samples with a residual r (JointProblem::Residuals) beyond the loss scale
+// (NaN, a reading left out, compares false: not counted).
+std::vector<int> Rejected(const Eigen::Matrix<double, 3, Eigen::Dynamic>& r,
                           double loss_scale) {
-  const Eigen::Matrix<double, 3, Eigen::Dynamic> r =
-      UsedResiduals(mag, acc, joint.calibration(), noise, joint.use());
   std::vector<int> rejected;
   for (int i = 0; i < r.cols(); ++i) {
     if ((r.col(i).array().abs() > loss_scale).any()) rejected.push_back(i);
@@ -285,7 +287,7 @@ StatusOr<JointResult> CalibrateJoint(const Samples3& mag, const Samples3& acc,
       InitialNoise(mag, acc, initial, options.mag_used, options.acc_used,
                    options.mag_noise, options.acc_noise);
   JointResult result;
-  if (Status s = SolveForNoise(mag, acc, options, &joint, &noise, &result);
+  if (Status s = SolveForNoise(options, &joint, &noise, &result);
       !s.ok()) {
     return s;
   }
@@ -304,12 +306,12 @@ StatusOr<JointResult> CalibrateJoint(const Samples3& mag, const Samples3& acc,
   if (!HasInvertibleMatrices(result.calibration)) {
     return FitFailed("the joint fit gave a singular calibration matrix");
   }
+  const Eigen::Matrix<double, 3, Eigen::Dynamic> r = joint.Residuals(noise);
   if (options.loss != LossType::kNone) {
-    result.rejected = Rejected(mag, acc, joint, noise, options.loss_scale);
+    result.rejected = Rejected(r, options.loss_scale);
   }
-  result.misfit = MeasureMisfit(
-      UsedResiduals(mag, acc, result.calibration, noise, use),
-      options.loss != LossType::kNone, *joint.blocks());
+  result.misfit =
+      MeasureMisfit(r, options.loss != LossType::kNone, *joint.blocks());
   if (options.compute_covariance) {
     const auto covariance_start = std::chrono::steady_clock::now();
     StatusOr<Uncertainty> uncertainty = ComputeCovariance(

@@ -179,11 +179,41 @@ double DotProductRow(const DotProductResidual& dot_product,
 
 }  // namespace
 
-SampleBatchCost::SampleBatchCost(const Samples3& mag, const Samples3& acc,
-                                 int begin, int end, MatrixForm mag_form,
-                                 MatrixForm acc_form, const NoiseModel& noise,
-                                 const ceres::LossFunction* loss,
-                                 const ReadingUse* use)
+// Samples [begin, end): the calibrated vectors are formed per sample, so a
+// batch reads its columns in place.
+Eigen::Matrix<double, 3, Eigen::Dynamic> NormalizedResiduals(
+    const Samples3& mag, const Samples3& acc, int begin, int end,
+    const Calibration& calibration, const NoiseModel& noise) {
+  double mag_metric[kMetricSize], acc_metric[kMetricSize];
+  SensorMetric(Eigen::Matrix3d(calibration.mag.K), mag_metric);
+  SensorMetric(Eigen::Matrix3d(calibration.acc.K), acc_metric);
+  const VectorNormResidual field_norm(noise.field_norm, noise.mag_sigma);
+  const VectorNormResidual gravity_norm(noise.gravity_norm, noise.acc_sigma);
+  const DotProductResidual dot_product(noise.mag_sigma, noise.acc_sigma);
+  Eigen::Matrix<double, 3, Eigen::Dynamic> r(3, end - begin);
+  for (int i = begin; i < end; ++i) {
+    const Eigen::Vector3d v_m =
+        calibration.mag.Apply(Eigen::Vector3d(mag.col(i)));
+    const Eigen::Vector3d v_a =
+        calibration.acc.Apply(Eigen::Vector3d(acc.col(i)));
+    const int j = i - begin;
+    field_norm(v_m.data(), mag_metric, &r(kFieldNorm, j));
+    gravity_norm(v_a.data(), acc_metric, &r(kGravityNorm, j));
+    double geometry[DotProductGeometry::kSize];
+    DotProductGeometry()(v_m.data(), v_a.data(), geometry);
+    const double mag_form = QuadraticForm(mag_metric, geometry + 1);
+    const double acc_form = QuadraticForm(acc_metric, geometry + 4);
+    dot_product(geometry, &mag_form, &acc_form, &calibration.angle_rad,
+                &r(kDotProduct, j));
+  }
+  return r;
+}
+
+SampleBatchCost::SampleBatchCost(
+    const Samples3& mag, const Samples3& acc, int begin, int end,
+    MatrixForm mag_form, MatrixForm acc_form, const NoiseModel& noise,
+    const ceres::LossFunction* loss, const ReadingUse* use,
+    const Eigen::Matrix<double, 3, Eigen::Dynamic>* offsets)
     : mag_(mag),
       acc_(acc),
       begin_(begin),
@@ -192,7 +222,8 @@ SampleBatchCost::SampleBatchCost(const Samples3& mag, const Samples3& acc,
       acc_form_(acc_form),
       noise_(noise),
       loss_(loss),
-      use_(use) {
+      use_(use),
+      offsets_(offsets) {
   set_num_residuals(3 * (end - begin));
   *mutable_parameter_block_sizes() = {FreeEntries(mag_form), 3,
                                       FreeEntries(acc_form), 3, 1};
@@ -206,14 +237,14 @@ bool SampleBatchCost::EvaluateResiduals(double const* const* parameters,
   calibration.acc.K = ExpandMatrix(acc_form_, parameters[kAccMatrix]);
   calibration.acc.b = Eigen::Vector3d(parameters[kAccBias]);
   calibration.angle_rad = parameters[kAngle][0];
-  const Samples3 mag = mag_.middleCols(begin_, end_ - begin_);
-  const Samples3 acc = acc_.middleCols(begin_, end_ - begin_);
   const Eigen::Matrix<double, 3, Eigen::Dynamic> r =
-      NormalizedResiduals(mag, acc, calibration, noise_);
+      NormalizedResiduals(mag_, acc_, begin_, end_, calibration, noise_);
   for (int j = 0; j < r.cols(); ++j) {
     for (int f = 0; f < 3; ++f) {
       const bool used = Uses(static_cast<ResidualFamily>(f), begin_ + j);
-      double value = used ? r(f, j) : 0.0;
+      double value =
+          used ? r(f, j) - Offset(static_cast<ResidualFamily>(f), begin_ + j)
+               : 0.0;
       ApplyLoss(loss_, &value);
       residuals[3 * j + f] = noise_.family_scale[f] * value;
     }
@@ -270,14 +301,14 @@ bool SampleBatchCost::Evaluate(double const* const* parameters,
     if (Uses(kFieldNorm, i)) {
       const double r =
           norm_row(field_norm, mag_stage, v_m, dv_m, metric[0], &d_mag);
-      store(kFieldNorm, r, &d_mag, nullptr, 0.0);
+      store(kFieldNorm, r - Offset(kFieldNorm, i), &d_mag, nullptr, 0.0);
     } else {
       store(kFieldNorm, 0.0, nullptr, nullptr, 0.0);
     }
     if (Uses(kGravityNorm, i)) {
       const double r =
           norm_row(gravity_norm, acc_stage, v_a, dv_a, metric[1], &d_acc);
-      store(kGravityNorm, r, nullptr, &d_acc, 0.0);
+      store(kGravityNorm, r - Offset(kGravityNorm, i), nullptr, &d_acc, 0.0);
     } else {
       store(kGravityNorm, 0.0, nullptr, nullptr, 0.0);
     }
@@ -286,7 +317,7 @@ bool SampleBatchCost::Evaluate(double const* const* parameters,
       const double r = DotProductRow(dot_product, mag_stage, acc_stage, metric,
                                      angle, v_m, v_a, dv_m, dv_a, &d_mag,
                                      &d_acc, &d_angle);
-      store(kDotProduct, r, &d_mag, &d_acc, d_angle);
+      store(kDotProduct, r - Offset(kDotProduct, i), &d_mag, &d_acc, d_angle);
     } else {
       store(kDotProduct, 0.0, nullptr, nullptr, 0.0);
     }
@@ -300,26 +331,29 @@ bool SampleBatchCost::Evaluate(double const* const* parameters,
 Eigen::Matrix<double, 3, Eigen::Dynamic> NormalizedResiduals(
     const Samples3& mag, const Samples3& acc, const Calibration& calibration,
     const NoiseModel& noise) {
+  return NormalizedResiduals(mag, acc, 0, static_cast<int>(mag.cols()),
+                             calibration, noise);
+}
+
+Eigen::Matrix<double, 3, Eigen::Dynamic> ResidualOffsets(
+    const Samples3& mag, const Samples3& acc, const Calibration& calibration,
+    const NoiseModel& noise) {
   double mag_metric[kMetricSize], acc_metric[kMetricSize];
   SensorMetric(Eigen::Matrix3d(calibration.mag.K), mag_metric);
   SensorMetric(Eigen::Matrix3d(calibration.acc.K), acc_metric);
   const Samples3 v_m = calibration.mag.Apply(mag);
   const Samples3 v_a = calibration.acc.Apply(acc);
-  const VectorNormResidual field_norm(noise.field_norm, noise.mag_sigma);
-  const VectorNormResidual gravity_norm(noise.gravity_norm, noise.acc_sigma);
-  const DotProductResidual dot_product(noise.mag_sigma, noise.acc_sigma);
-  Eigen::Matrix<double, 3, Eigen::Dynamic> r(3, mag.cols());
+  const DotProductOffset dot_product(noise.mag_sigma, noise.acc_sigma);
+  Eigen::Matrix<double, 3, Eigen::Dynamic> offsets(3, mag.cols());
   for (int i = 0; i < mag.cols(); ++i) {
-    field_norm(&v_m(0, i), mag_metric, &r(kFieldNorm, i));
-    gravity_norm(&v_a(0, i), acc_metric, &r(kGravityNorm, i));
-    double geometry[DotProductGeometry::kSize];
-    DotProductGeometry()(&v_m(0, i), &v_a(0, i), geometry);
-    const double mag_form = QuadraticForm(mag_metric, geometry + 1);
-    const double acc_form = QuadraticForm(acc_metric, geometry + 4);
-    dot_product(geometry, &mag_form, &acc_form, &calibration.angle_rad,
-                &r(kDotProduct, i));
+    offsets(kFieldNorm, i) =
+        VectorNormOffset(&v_m(0, i), mag_metric, noise.mag_sigma);
+    offsets(kGravityNorm, i) =
+        VectorNormOffset(&v_a(0, i), acc_metric, noise.acc_sigma);
+    offsets(kDotProduct, i) =
+        dot_product(&v_m(0, i), &v_a(0, i), mag_metric, acc_metric);
   }
-  return r;
+  return offsets;
 }
 
 NoiseModel StartingNoise(const Samples3& mag, const Samples3& acc,
@@ -354,6 +388,10 @@ NoiseModel InitialNoise(const Samples3& mag, const Samples3& acc,
                         const std::vector<bool>& mag_used,
                         const std::vector<bool>& acc_used, double mag_noise,
                         double acc_noise) {
+  if (mag_noise > 0 && acc_noise > 0) {
+    return NoiseModel{mag_noise, acc_noise, calibration.field_norm,
+                      calibration.gravity_norm};
+  }
   NoiseModel noise = StartingNoise(mag, acc, calibration, mag_used, acc_used);
   if (mag_noise > 0) noise.mag_sigma = mag_noise;
   if (acc_noise > 0) noise.acc_sigma = acc_noise;

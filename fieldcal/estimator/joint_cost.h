@@ -61,11 +61,14 @@ class SampleBatchCost : public ceres::CostFunction {
   /// Samples [begin, end) of mag and acc, which must outlive the cost.
   /// loss may be null (plain least squares); it is not owned. Residuals of
   /// readings `use` leaves out are zero; use may be null (all readings
-  /// count), else it must outlive the cost.
+  /// count), else it must outlive the cost. `offsets` (3 x all samples,
+  /// ResidualOffsets; null: none) are subtracted from the normalised
+  /// residuals, held constant; they must outlive the cost.
   SampleBatchCost(const Samples3& mag, const Samples3& acc, int begin,
                   int end, MatrixForm mag_form, MatrixForm acc_form,
                   const NoiseModel& noise, const ceres::LossFunction* loss,
-                  const ReadingUse* use);
+                  const ReadingUse* use,
+                  const Eigen::Matrix<double, 3, Eigen::Dynamic>* offsets);
 
   bool Evaluate(double const* const* parameters, double* residuals,
                 double** jacobians) const override;
@@ -84,7 +87,11 @@ class SampleBatchCost : public ceres::CostFunction {
   const NoiseModel noise_;
   const ceres::LossFunction* loss_;
   const ReadingUse* use_;
+  const Eigen::Matrix<double, 3, Eigen::Dynamic>* offsets_;
 
+  double Offset(ResidualFamily family, int sample) const {
+    return offsets_ == nullptr ? 0.0 : (*offsets_)(family, sample);
+  }
   bool Uses(ResidualFamily family, int sample) const {
     return use_ == nullptr || use_->Uses(family, sample);
   }
@@ -93,6 +100,18 @@ class SampleBatchCost : public ceres::CostFunction {
 /// The normalised residuals (no loss) of every sample, 3 x N, rows as in
 /// ResidualFamily.
 Eigen::Matrix<double, 3, Eigen::Dynamic> NormalizedResiduals(
+    const Samples3& mag, const Samples3& acc, const Calibration& calibration,
+    const NoiseModel& noise);
+/// Those of samples [begin, end) only, 3 x (end - begin).
+Eigen::Matrix<double, 3, Eigen::Dynamic> NormalizedResiduals(
+    const Samples3& mag, const Samples3& acc, int begin, int end,
+    const Calibration& calibration, const NoiseModel& noise);
+
+/// Each normalised residual's second-order offset (3 x N, rows as in
+/// ResidualFamily; residuals/second_order.h) at `calibration` and the noise
+/// levels: the joint fits r - offset, whose score has zero mean at the truth
+/// to second order in the noise (docs/DESIGN.md §3).
+Eigen::Matrix<double, 3, Eigen::Dynamic> ResidualOffsets(
     const Samples3& mag, const Samples3& acc, const Calibration& calibration,
     const NoiseModel& noise);
 

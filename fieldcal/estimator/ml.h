@@ -7,7 +7,7 @@
 // model is the Gauss-Newton covariance with the attitudes eliminated,
 // carried to second order (SecondOrderUncertainty); the
 // first-order bias of fitting an attitude per pose is subtracted from the
-// estimate (MlOptions::correct_bias).
+// estimate (RefinementOptions::correct_bias).
 #pragma once
 
 #include <vector>
@@ -46,12 +46,6 @@ namespace fieldcal {
 struct MlOptions : RefinementOptions {
   /// Relative change of the noise estimate counted as settled.
   double noise_tolerance = 1e-3;
-  /// Subtract the estimate's first-order incidental-parameter bias
-  /// (LatentInformation::attitude_bias), evaluated at the estimate. The
-  /// attitudes and the first-order covariance stay those of the uncorrected
-  /// estimate (the correction is O(sigma^2): a fraction of a standard
-  /// deviation).
-  bool correct_bias = true;
   /// Static pose of each sample (not owned; null: one attitude per sample).
   /// Samples with the same index share one attitude.
   const std::vector<int>* pose = nullptr;

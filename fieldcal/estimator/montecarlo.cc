@@ -53,6 +53,7 @@ CalibrationOptions PipelineOptions(const Simulation& simulation,
     o.refinement.mag_noise = simulation.mag_noise;
     o.refinement.acc_noise = simulation.acc_noise;
   }
+  o.refinement.correct_bias = options.correct_bias;
   o.refinement.num_threads = options.num_threads;
   o.refinement.compute_covariance = options.compute_covariance;
   o.covariance_of_every_stage =

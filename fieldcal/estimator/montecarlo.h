@@ -51,6 +51,9 @@ struct MethodOptions {
   /// true: joint and ml are given the simulated noise levels; false: they
   /// estimate them, as a user would.
   bool known_noise = false;
+  /// RefinementOptions::correct_bias of joint and ml (false: the
+  /// uncorrected estimators, for comparison).
+  bool correct_bias = true;
   /// Whether joint and ml compute their covariance (needed for the NEES).
   bool compute_covariance = true;
   int num_threads = 1;  ///< the joint's solver threads within one estimate

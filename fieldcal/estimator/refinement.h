@@ -30,6 +30,11 @@ struct RefinementOptions {
   /// number.
   int num_threads = 1;
   bool compute_covariance = true;
+  /// Remove the estimate's O(sigma²) bias (docs/DESIGN.md §3, §4): the joint
+  /// fits its residuals less their second-order offsets, the ML subtracts
+  /// its first-order incidental-parameter bias. false: the uncorrected
+  /// estimators, for comparison.
+  bool correct_bias = true;
   /// Per sample: whether its magnetometer reading is used (false for a
   /// disturbed sample). Empty: all.
   std::vector<bool> mag_used;

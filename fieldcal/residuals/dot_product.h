@@ -12,12 +12,16 @@
 // its inputs (estimator/joint_cost.cc): the geometry (c, w_m, w_a) of the
 // pair from the calibrated vectors, then the residual from c, the quadratic
 // forms q_m = w_m^T M_m w_m, q_a = w_a^T M_a w_a and theta.
+// DotProductOffset: the residual's second-order offset (second_order.h).
 // Units: raw readings and sigmas in each sensor's raw units; theta radians.
 #pragma once
 
 #include <cmath>
 
 #include <Eigen/Core>
+
+#include "fieldcal/residuals/metric.h"
+#include "fieldcal/residuals/second_order.h"
 
 namespace fieldcal {
 
@@ -62,6 +66,59 @@ class DotProductResidual {
  private:
   const double mag_variance_;
   const double acc_variance_;
+};
+
+/// The offset of DotProductResidual at v_m, v_a and the packed metrics, for
+/// raw noise sigma_m I and sigma_a I. The Hessian of c in v_m is
+///   A_m = -(n_m w_m^T + w_m n_m^T) / |v_m| - c P_m / |v_m|²
+/// (in u_m: K_m^T A_m K_m), likewise A_a, and in (v_m, v_a) the cross block
+/// P_m P_a / (|v_m| |v_a|). With y_m = sigma_m² M_m w_m, y_a likewise:
+///   tr(S F) = sum over sensors of sigma² tr(M A),
+///   tr(M A_m) = -2 n_m^T M_m w_m / |v_m| - c (tr M_m - n_m^T M_m n_m) / |v_m|²
+///   grad f^T S F S grad f = y_m^T A_m y_m + y_a^T A_a y_a
+///                           + 2 (P_m y_m) . (P_a y_a) / (|v_m| |v_a|).
+class DotProductOffset {
+ public:
+  DotProductOffset(double mag_sigma, double acc_sigma)
+      : variance_{mag_sigma * mag_sigma, acc_sigma * acc_sigma} {}
+
+  template <typename T>
+  T operator()(const T* mag_vector, const T* acc_vector, const T* mag_metric,
+               const T* acc_metric) const {
+    using Vec3 = Eigen::Matrix<T, 3, 1>;
+    using std::sqrt;
+    const T* vectors[2] = {mag_vector, acc_vector};
+    const T* metrics[2] = {mag_metric, acc_metric};
+    T length[2];
+    Vec3 n[2];
+    for (int s = 0; s < 2; ++s) {
+      const Eigen::Map<const Vec3> v(vectors[s]);
+      length[s] = v.norm();
+      n[s] = v / length[s];
+    }
+    const T c = n[0].dot(n[1]);
+    T variance = T(0.0), trace = T(0.0), curvature = T(0.0);
+    Vec3 projected[2];  // P y
+    for (int s = 0; s < 2; ++s) {
+      const Vec3 w = (n[1 - s] - c * n[s]) / length[s];
+      const Vec3 Mw = MetricTimes(metrics[s], w.data());
+      variance += variance_[s] * w.dot(Mw);
+      const T unseen = MetricTrace(metrics[s]) -
+                       QuadraticForm(metrics[s], n[s].data());  // tr(M P)
+      trace += variance_[s] * (-2.0 * n[s].dot(Mw) / length[s] -
+                               c * unseen / (length[s] * length[s]));
+      const Vec3 y = variance_[s] * Mw;
+      const T ny = n[s].dot(y);
+      curvature += -2.0 * ny * w.dot(y) / length[s] -
+                   c * (y.squaredNorm() - ny * ny) / (length[s] * length[s]);
+      projected[s] = y - ny * n[s];
+    }
+    curvature += 2.0 * projected[0].dot(projected[1]) / (length[0] * length[1]);
+    return SecondOrderOffset(trace, curvature, sqrt(variance));
+  }
+
+ private:
+  const double variance_[2];
 };
 
 }  // namespace fieldcal

@@ -25,6 +25,21 @@ void SensorMetric(const Eigen::Matrix<T, 3, 3>& K, T* metric) {
   metric[5] = M(2, 2);
 }
 
+/// M x for a packed metric.
+template <typename T>
+Eigen::Matrix<T, 3, 1> MetricTimes(const T* metric, const T* x) {
+  return Eigen::Matrix<T, 3, 1>(
+      metric[0] * x[0] + metric[1] * x[1] + metric[2] * x[2],
+      metric[1] * x[0] + metric[3] * x[1] + metric[4] * x[2],
+      metric[2] * x[0] + metric[4] * x[1] + metric[5] * x[2]);
+}
+
+/// tr M for a packed metric.
+template <typename T>
+T MetricTrace(const T* metric) {
+  return metric[0] + metric[3] + metric[5];
+}
+
 /// x^T M x for a packed metric.
 template <typename T>
 T QuadraticForm(const T* metric, const T* x) {
