@@ -42,7 +42,7 @@ DEFINE_int32(num_threads, 2, "runs in parallel");
 DEFINE_int32(gauge_runs, 10000,
              "runs of the joint re-solved in the "
              "mag_symmetric and acc_upper gauges (Figure 1b)");
-DEFINE_string(sample_counts, "50,100,300,1000,3000,10000,100000",
+DEFINE_string(sample_counts, "50,100,300,1000,3000,10000,30000,100000",
               "Figure 3: sample counts (empty: skip Figure 3)");
 DEFINE_int32(sweep_runs, 100, "Figure 3: most runs per sample count");
 DEFINE_int32(sweep_sample_budget, 1000000,
@@ -365,12 +365,17 @@ std::string SampleSweep(const std::string& dir,
     plot.series.emplace_back();
     plot.series.back().label = MethodName(m);
   }
+  // The joint without its second-order correction, on the same runs.
+  plot.series.emplace_back();
+  plot.series.back().label = "joint, uncorrected";
+  plot.series.back().dashed = true;
   std::ostringstream md;
   md << "\nFigure 3: total RMSE / bound (in brackets the mean over the 22 "
         "parameters of RMSE / bound), seed_paper, noise estimated; CPU ms "
         "per run of one thread.\n\n"
-        "| N | runs | two_step | joint | ml | joint NEES / dof (median) | "
-        "joint CPU ms | ml CPU ms |\n|---|---|---|---|---|---|---|---|\n";
+        "| N | runs | two_step | joint | ml | joint uncorrected | joint NEES / "
+        "dof (median) | uncorrected NEES / dof (median) | joint CPU ms | ml "
+        "CPU ms |\n|---|---|---|---|---|---|---|---|---|---|\n";
   for (int n : counts) {
     MonteCarloOptions options;
     options.simulation = FindScenario("seed_paper")->simulation;
@@ -384,18 +389,31 @@ std::string SampleSweep(const std::string& dir,
     if (n <= FLAGS_sweep_ml_max) options.methods.push_back(Method::kMl);
     const MonteCarloResult result =
         MustRun(options, "figure 3, N = " + std::to_string(n));
-    std::string cells[3] = {"-", "-", "-"};
-    for (size_t k = 0; k < result.methods.size(); ++k) {
-      const MethodSummary& s = result.methods[k];
+    options.methods = {Method::kJoint};
+    options.method.correct_bias = false;
+    const MonteCarloResult uncorrected = MustRun(
+        options, "figure 3, uncorrected joint, N = " + std::to_string(n));
+    std::vector<const MethodSummary*> summaries;
+    for (const MethodSummary& s : result.methods) summaries.push_back(&s);
+    summaries.resize(3, nullptr);
+    summaries.push_back(&uncorrected.methods[0]);
+    std::string cells[4] = {"-", "-", "-", "-"};
+    for (size_t k = 0; k < summaries.size(); ++k) {
+      if (summaries[k] == nullptr) continue;
+      const MethodSummary& s = *summaries[k];
       plot.series[k].x.push_back(n);
       plot.series[k].y.push_back(s.total_ratio);
       cells[k] = Fixed(s.total_ratio, 3) + " (" +
                  Fixed(s.mean_parameter_ratio, 3) + ")";
     }
+    const auto nees = [](const MethodSummary& s) {
+      return Fixed(s.nees_per_dof, 3) + " (" + Fixed(s.nees_median_per_dof, 3) +
+             ")";
+    };
     const MethodSummary& joint = result.methods[1];
     md << "| " << n << " | " << options.runs << " | " << cells[0] << " | "
-       << cells[1] << " | " << cells[2] << " | " << Fixed(joint.nees_per_dof, 3)
-       << " (" << Fixed(joint.nees_median_per_dof, 3) << ") | "
+       << cells[1] << " | " << cells[2] << " | " << cells[3] << " | "
+       << nees(joint) << " | " << nees(uncorrected.methods[0]) << " | "
        << Fixed(1e3 * joint.cpu_seconds_per_run, 2) << " | "
        << (result.methods.size() > 2
                ? Fixed(1e3 * result.methods[2].cpu_seconds_per_run, 2)
