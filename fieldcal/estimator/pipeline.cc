@@ -7,6 +7,7 @@
 #include <utility>
 
 #include "fieldcal/estimator/covariance.h"
+#include "fieldcal/estimator/joint_cost.h"
 #include "fieldcal/estimator/own_norm.h"
 #include "fieldcal/estimator/parameters.h"
 #include "fieldcal/estimator/robust.h"
@@ -225,7 +226,8 @@ Uncertainty CombineCovariance(const Eigen::MatrixXd& C_acc,
 }
 
 // Where the dot products pull the joint's accelerometer away from what its
-// own norm says (its NormPull significant, both models full), the
+// own norm says (its NormPull significant, the dot products' misfit too;
+// both models full), the
 // accelerometer is taken from its own norm (FitOwnNorm) and held, and the
 // magnetometer and the angle are refitted: a disturbed magnetometer or
 // unsynchronised sensors then cost the rotation between the sensors and the
@@ -243,6 +245,11 @@ void DecoupleAccelerometer(const CalibrationOptions& options,
       coupled.acc_model != SensorModel::kFull) {
     return;
   }
+  // The dot products must scatter beyond their noise too: a norm pull alone
+  // also follows from the ellipsoid fit's own O(sigma^2) bias, which the
+  // joint's second-order correction does not share, at large N sigma^2.
+  const ResidualMisfit& misfit = result->joint->misfit;
+  if (!misfit.covariance_widened || !(misfit.spread[kDotProduct] > 1.0)) return;
   const NormPull pull = MeasureNormPull(fit.acc, fit.acc_used, coupled.acc,
                                         coupled.gravity_norm);
   if (!pull.significant) return;
