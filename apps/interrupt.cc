@@ -1,6 +1,7 @@
 #include "apps/interrupt.h"
 
 #include <signal.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <atomic>
@@ -25,7 +26,7 @@ const char* Line(int signal) {
                           : "fieldcal: terminated (SIGTERM)\n";
 }
 
-// Async-signal-safe: atomics, strlen, write, kill and _exit only.
+// Async-signal-safe: atomics, strlen, write, kill, waitpid and _exit only.
 void Handle(int signal) {
   int expected = kComputing;
   if (state.compare_exchange_strong(expected, kExiting)) {
@@ -34,6 +35,10 @@ void Handle(int signal) {
     (void)ignored;
     for (const std::atomic<pid_t>& child : children) {
       if (const pid_t pid = child.load(); pid > 0) kill(pid, signal);
+    }
+    // Each child removes its temporaries before it ends: wait for that.
+    for (const std::atomic<pid_t>& child : children) {
+      if (const pid_t pid = child.load(); pid > 0) waitpid(pid, nullptr, 0);
     }
     _exit(128 + signal);
   }

@@ -19,7 +19,8 @@ namespace fieldcal::apps {
 void InstallInterruptHandler();
 
 /// The child processes a command runs (batch's devices): before it ends the
-/// process the handler passes the signal on to each, so none goes on alone.
+/// process the handler passes the signal on to each and waits for it to end
+/// (leaving no temporary), so none goes on alone.
 /// Slot `slot` (0 .. kMaxChildren - 1) holds `pid`; pid 0 empties it.
 constexpr int kMaxChildren = 64;
 void SetChild(int slot, pid_t pid);

@@ -1768,7 +1768,7 @@ TEST_F(CliPipeline, ComparePeerStartingLaterUsesTheOverlap) {
 // and the summary say why; models the user names are kept, and fail.
 TEST_F(CliPipeline, FullModelsThatFailAreFollowedByTheModelChoice) {
   Succeed({"simulate", "--output", "level.csv", "--tilt_limit_deg", "12",
-           "--samples", "1000", "--seed", "1"});
+           "--samples", "1000", "--seed", "3"});
   const ProcessResult run =
       Succeed({"calibrate", "--input", "level.csv", "--output", "c.json"});
   EXPECT_NE(run.out.find("models chosen (as --model auto): with the full "

@@ -4,39 +4,89 @@
 #include <cmath>
 #include <memory>
 
+#include <Eigen/QR>
 #include <ceres/ceres.h>
 
 #include "fieldcal/estimator/covariance.h"
 #include "fieldcal/estimator/linear.h"
 #include "fieldcal/estimator/parameters.h"
 #include "fieldcal/estimator/robust.h"
+#include "fieldcal/residuals/metric.h"
+#include "fieldcal/residuals/vector_norm.h"
 
 namespace fieldcal {
 namespace {
 
-// (|U (u - b)| - norm) / sigma for one reading u; U upper triangular (6).
+// The joint's norm residual of one reading u for K = U upper triangular (6)
+// and b at raw noise sigma, less `offset`, its second-order offset (held
+// within a solve, as the joint holds it).
 struct OwnNormResidual {
   template <typename T>
   bool operator()(const T* upper, const T* bias, T* residual) const {
     const Eigen::Matrix<T, 3, 3> U = ExpandMatrix(MatrixForm::kUpper, upper);
     const Eigen::Matrix<T, 3, 1> b(bias[0], bias[1], bias[2]);
-    residual[0] = ((U * (reading.cast<T>() - b)).norm() - T(norm)) / T(sigma);
+    const Eigen::Matrix<T, 3, 1> v = U * (reading.cast<T>() - b);
+    T metric[6];
+    SensorMetric(U, metric);
+    VectorNormResidual(norm, sigma)(v.data(), metric, residual);
+    residual[0] -= T(offset);
     return true;
   }
   Eigen::Vector3d reading;
   double norm;
   double sigma;
+  double offset;
 };
 
+// The residual of reading `u` with its offset at (upper, bias).
+OwnNormResidual ResidualAt(const Eigen::Vector3d& u, const double* upper,
+                           const double* bias, double norm, double sigma) {
+  const Eigen::Matrix3d U = ExpandMatrix(MatrixForm::kUpper, upper);
+  const Eigen::Vector3d v = U * (u - Eigen::Vector3d(bias[0], bias[1], bias[2]));
+  double metric[6];
+  SensorMetric(U, metric);
+  return {u, norm, sigma, VectorNormOffset(v.data(), metric, sigma)};
+}
+
+// The upper-triangular R of K = Q R (positive diagonal) and b: the norm
+// residuals depend on K only through K^T K, which R keeps.
+void Pack(const SensorCalibration& s, double* upper, double* bias) {
+  Eigen::Matrix3d R =
+      Eigen::HouseholderQR<Eigen::Matrix3d>(s.K).matrixQR().triangularView<Eigen::Upper>();
+  for (int r = 0; r < 3; ++r) {
+    if (R(r, r) < 0) R.row(r) *= -1.0;
+  }
+  for (int r = 0, k = 0; r < 3; ++r) {
+    for (int c = r; c < 3; ++c) upper[k++] = R(r, c);
+  }
+  for (int a = 0; a < 3; ++a) bias[a] = s.b[a];
+}
+
+// The readings' normalised residuals under (upper, bias) at `sigma`, each
+// less its offset (`offsets`), or not: at sigma = 1 those are in raw units,
+// what the noise is estimated from.
+Eigen::VectorXd Residuals(const Samples3& kept, const double* upper,
+                          const double* bias, double norm, double sigma,
+                          bool offsets = true) {
+  Eigen::VectorXd r(kept.cols());
+  for (int i = 0; i < kept.cols(); ++i) {
+    OwnNormResidual at = ResidualAt(kept.col(i), upper, bias, norm, sigma);
+    if (!offsets) at.offset = 0.0;
+    at(upper, bias, &r[i]);
+  }
+  return r;
+}
+
 // One robust solve of the nine parameters at noise `sigma`; false if the
-// solver fails.
+// solver fails (or, when `converge`, does not converge).
 bool Solve(const Samples3& kept, double norm, double sigma,
-           const RefinementOptions& options, double* upper, double* bias,
-           ceres::Problem* problem) {
+           const RefinementOptions& options, bool converge, double* upper,
+           double* bias, ceres::Problem* problem) {
   for (int i = 0; i < kept.cols(); ++i) {
     problem->AddResidualBlock(
         new ceres::AutoDiffCostFunction<OwnNormResidual, 1, 6, 3>(
-            new OwnNormResidual{kept.col(i), norm, sigma}),
+            new OwnNormResidual(
+                ResidualAt(kept.col(i), upper, bias, norm, sigma))),
         MakeLoss(options.loss, options.loss_scale).release(), upper, bias);
   }
   ceres::Solver::Options solver;
@@ -45,17 +95,30 @@ bool Solve(const Samples3& kept, double norm, double sigma,
   ceres::Solver::Summary summary;
   ceres::Solve(solver, problem, &summary);
   return summary.IsSolutionUsable() &&
-         summary.termination_type == ceres::CONVERGENCE;
-}
-
-Eigen::VectorXd NormResiduals(const Samples3& kept, const double* upper,
-                              const double* bias, double norm) {
-  const SensorCalibration s{ExpandMatrix(MatrixForm::kUpper, upper),
-                            Eigen::Vector3d(bias[0], bias[1], bias[2])};
-  return s.Apply(kept).colwise().norm().transpose().array() - norm;
+         (!converge || summary.termination_type == ceres::CONVERGENCE);
 }
 
 }  // namespace
+
+NormPull OwnNormFit::PullOf(const SensorCalibration& other) const {
+  const std::unique_ptr<ceres::LossFunction> loss =
+      MakeLoss(options.loss, options.loss_scale);
+  const auto cost = [&](const SensorCalibration& s) {
+    double upper[6], bias[3];
+    Pack(s, upper, bias);
+    double sum = 0.0;
+    for (double r : Residuals(kept, upper, bias, norm, sigma)) {
+      double rho[3] = {r * r, 1.0, 0.0};
+      if (loss) loss->Evaluate(r * r, rho);
+      sum += rho[0];
+    }
+    return sum;
+  };
+  NormPull pull;
+  pull.statistic = cost(other) - cost(sensor);
+  pull.significant = pull.statistic > kNormPullThreshold;
+  return pull;
+}
 
 StatusOr<OwnNormFit> FitOwnNorm(const Samples3& raw,
                                 const std::vector<bool>& used, double norm,
@@ -68,24 +131,29 @@ StatusOr<OwnNormFit> FitOwnNorm(const Samples3& raw,
     return Degenerate("too few readings (" + std::to_string(columns.size()) +
                       ") to calibrate a sensor by its own norm");
   }
-  Samples3 kept(3, columns.size());
-  for (size_t j = 0; j < columns.size(); ++j) kept.col(j) = raw.col(columns[j]);
-  StatusOr<SensorCalibration> start = FitEllipsoid(kept, norm);
+  OwnNormFit fit;
+  fit.kept.resize(3, columns.size());
+  for (size_t j = 0; j < columns.size(); ++j) {
+    fit.kept.col(j) = raw.col(columns[j]);
+  }
+  fit.norm = norm;
+  fit.options = options;
+  StatusOr<SensorCalibration> start = FitEllipsoid(fit.kept, norm);
   if (!start.ok()) return start.status();
   double upper[6], bias[3];
-  for (int r = 0, k = 0; r < 3; ++r) {
-    for (int c = r; c < 3; ++c) upper[k++] = start->K(r, c);
-  }
-  for (int a = 0; a < 3; ++a) bias[a] = start->b[a];
-  // Solved twice: the loss's scale from the start's spread, then from the
-  // first solution's.
+  Pack(*start, upper, bias);
+  // Solved twice: the noise from the start's residuals, then from the
+  // first solution's; the first solve, from
+  // the algebraic fit at its larger noise, need only come close.
   std::unique_ptr<ceres::Problem> problem;
-  double sigma = 0.0;
+  double sigma = 1.0;
   for (int pass = 0; pass < 2; ++pass) {
-    sigma = std::max(MadSigma(NormResiduals(kept, upper, bias, norm)),
-                     1e-12 * norm);
+    sigma = std::max(
+        MadSigma(Residuals(fit.kept, upper, bias, norm, 1.0, false)),
+        1e-12 * norm);
     problem = std::make_unique<ceres::Problem>();
-    if (!Solve(kept, norm, sigma, options, upper, bias, problem.get())) {
+    if (!Solve(fit.kept, norm, sigma, options, pass == 1, upper, bias,
+               problem.get())) {
       return FitFailed("the fit of a sensor to its own norm did not converge");
     }
   }
@@ -98,12 +166,13 @@ StatusOr<OwnNormFit> FitOwnNorm(const Samples3& raw,
   }
   Eigen::Matrix<double, 9, 9, Eigen::RowMajor> normalised;
   covariance.GetCovarianceMatrix({upper, bias}, normalised.data());
-  OwnNormFit fit;
   fit.sensor.K = ExpandMatrix(MatrixForm::kUpper, upper);
   fit.sensor.b = Eigen::Vector3d(bias[0], bias[1], bias[2]);
-  fit.sigma = MadSigma(NormResiduals(kept, upper, bias, norm));
-  // The residuals were normalised by sigma; they spread by fit.sigma.
-  fit.covariance = normalised * std::pow(fit.sigma / sigma, 2);
+  // The residuals were normalised at sigma; they spread by `spread`.
+  const double spread =
+      MadSigma(Residuals(fit.kept, upper, bias, norm, sigma));
+  fit.covariance = normalised * spread * spread;
+  fit.sigma = sigma;
   return fit;
 }
 

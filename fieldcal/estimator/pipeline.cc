@@ -7,7 +7,6 @@
 #include <utility>
 
 #include "fieldcal/estimator/covariance.h"
-#include "fieldcal/estimator/joint_cost.h"
 #include "fieldcal/estimator/own_norm.h"
 #include "fieldcal/estimator/parameters.h"
 #include "fieldcal/estimator/robust.h"
@@ -245,18 +244,21 @@ void DecoupleAccelerometer(const CalibrationOptions& options,
       coupled.acc_model != SensorModel::kFull) {
     return;
   }
-  // The dot products must scatter beyond their noise too: a norm pull alone
-  // also follows from the ellipsoid fit's own O(sigma^2) bias, which the
-  // joint's second-order correction does not share, at large N sigma^2.
-  const ResidualMisfit& misfit = result->joint->misfit;
-  if (!misfit.covariance_widened || !(misfit.spread[kDotProduct] > 1.0)) return;
-  const NormPull pull = MeasureNormPull(fit.acc, fit.acc_used, coupled.acc,
-                                        coupled.gravity_norm);
-  if (!pull.significant) return;
+  // The ellipsoid fit's pull first (cheap); where it is beyond chance, the
+  // pull against the own fit, which shares the joint's second-order
+  // correction where the algebraic fit's O(sigma²) bias does not (at large
+  // N sigma² that bias alone would pass the first test).
+  if (!MeasureNormPull(fit.acc, fit.acc_used, coupled.acc,
+                       coupled.gravity_norm)
+           .significant) {
+    return;
+  }
   StageTimer timer("decoupling", &result->timings);
   StatusOr<OwnNormFit> own = FitOwnNorm(fit.acc, fit.acc_used,
                                         coupled.gravity_norm, options.refinement);
   if (!own.ok()) return;
+  const NormPull pull = own->PullOf(coupled.acc);
+  if (!pull.significant) return;
   StatusOr<JointResult> held =
       RefitWithAccelerometer(options, *result, coupled, own->sensor, nullptr);
   if (!held.ok() || held->uncertainty.names.empty()) return;
