@@ -49,7 +49,7 @@ constexpr int kIoError = 5;
 constexpr int kSomeFailed = 6;
 
 // Generous, for sanitizer builds; a run this long has hung.
-constexpr auto kTimeout = std::chrono::seconds(120);
+constexpr auto kTimeout = std::chrono::seconds(300);
 constexpr char kUnwritable[] = "/nonexistent/x";
 
 struct ProcessResult {

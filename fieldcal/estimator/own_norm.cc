@@ -38,14 +38,17 @@ struct OwnNormResidual {
   double offset;
 };
 
-// The residual of reading `u` with its offset at (upper, bias).
+// The residual of reading `u` with its offset at (upper, bias), or none
+// (`offset` false: the joint's RefinementOptions::correct_bias off).
 OwnNormResidual ResidualAt(const Eigen::Vector3d& u, const double* upper,
-                           const double* bias, double norm, double sigma) {
+                           const double* bias, double norm, double sigma,
+                           bool offset) {
   const Eigen::Matrix3d U = ExpandMatrix(MatrixForm::kUpper, upper);
   const Eigen::Vector3d v = U * (u - Eigen::Vector3d(bias[0], bias[1], bias[2]));
   double metric[6];
   SensorMetric(U, metric);
-  return {u, norm, sigma, VectorNormOffset(v.data(), metric, sigma)};
+  return {u, norm, sigma,
+          offset ? VectorNormOffset(v.data(), metric, sigma) : 0.0};
 }
 
 // The upper-triangular R of K = Q R (positive diagonal) and b: the norm
@@ -63,16 +66,15 @@ void Pack(const SensorCalibration& s, double* upper, double* bias) {
 }
 
 // The readings' normalised residuals under (upper, bias) at `sigma`, each
-// less its offset (`offsets`), or not: at sigma = 1 those are in raw units,
-// what the noise is estimated from.
+// less its offset (`offsets`), or not: at sigma = 1 and without offsets
+// those are in raw units, what the noise is estimated from.
 Eigen::VectorXd Residuals(const Samples3& kept, const double* upper,
                           const double* bias, double norm, double sigma,
-                          bool offsets = true) {
+                          bool offsets) {
   Eigen::VectorXd r(kept.cols());
   for (int i = 0; i < kept.cols(); ++i) {
-    OwnNormResidual at = ResidualAt(kept.col(i), upper, bias, norm, sigma);
-    if (!offsets) at.offset = 0.0;
-    at(upper, bias, &r[i]);
+    ResidualAt(kept.col(i), upper, bias, norm, sigma, offsets)(upper, bias,
+                                                                &r[i]);
   }
   return r;
 }
@@ -85,8 +87,8 @@ bool Solve(const Samples3& kept, double norm, double sigma,
   for (int i = 0; i < kept.cols(); ++i) {
     problem->AddResidualBlock(
         new ceres::AutoDiffCostFunction<OwnNormResidual, 1, 6, 3>(
-            new OwnNormResidual(
-                ResidualAt(kept.col(i), upper, bias, norm, sigma))),
+            new OwnNormResidual(ResidualAt(kept.col(i), upper, bias, norm,
+                                           sigma, options.correct_bias))),
         MakeLoss(options.loss, options.loss_scale).release(), upper, bias);
   }
   ceres::Solver::Options solver;
@@ -107,7 +109,8 @@ NormPull OwnNormFit::PullOf(const SensorCalibration& other) const {
     double upper[6], bias[3];
     Pack(s, upper, bias);
     double sum = 0.0;
-    for (double r : Residuals(kept, upper, bias, norm, sigma)) {
+    for (double r :
+         Residuals(kept, upper, bias, norm, sigma, options.correct_bias)) {
       double rho[3] = {r * r, 1.0, 0.0};
       if (loss) loss->Evaluate(r * r, rho);
       sum += rho[0];
@@ -170,7 +173,8 @@ StatusOr<OwnNormFit> FitOwnNorm(const Samples3& raw,
   fit.sensor.b = Eigen::Vector3d(bias[0], bias[1], bias[2]);
   // The residuals were normalised at sigma; they spread by `spread`.
   const double spread =
-      MadSigma(Residuals(fit.kept, upper, bias, norm, sigma));
+      MadSigma(Residuals(fit.kept, upper, bias, norm, sigma,
+                         options.correct_bias));
   fit.covariance = normalised * spread * spread;
   fit.sigma = sigma;
   return fit;
