@@ -225,9 +225,9 @@ Uncertainty CombineCovariance(const Eigen::MatrixXd& C_acc,
 }
 
 // Where the dot products pull the joint's accelerometer away from what its
-// own norm says (its NormPull significant, the dot products' misfit too;
-// both models full), the
-// accelerometer is taken from its own norm (FitOwnNorm) and held, and the
+// own norm says (its NormPull significant against the ellipsoid fit and
+// against FitOwnNorm's; both models full), the accelerometer is taken from
+// its own norm (FitOwnNorm) and held, and the
 // magnetometer and the angle are refitted: a disturbed magnetometer or
 // unsynchronised sensors then cost the rotation between the sensors and the
 // angle, not the accelerometer. The result is in the gauge acc_upper. The
