@@ -19,6 +19,7 @@ set(calibration_file_fuzzer_sources fieldcal/io/calibration_file.cc
 set(alignment_fuzzer_sources fieldcal/io/recording.cc fieldcal/io/table.cc)
 set(report_fuzzer_sources apps/report/page.cc fieldcal/plot/svg.cc
     ${calibration_file_fuzzer_sources} ${alignment_fuzzer_sources}
+    fieldcal/estimator/compressed_cost.cc
     fieldcal/estimator/covariance.cc fieldcal/estimator/derived.cc
     fieldcal/estimator/diagnosis.cc fieldcal/estimator/joint_cost.cc
     fieldcal/estimator/linear.cc fieldcal/estimator/sample_ranges.cc
