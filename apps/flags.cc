@@ -203,16 +203,9 @@ DEFINE_int32(saturation_repeats, 5,
 namespace fieldcal::apps {
 namespace {
 
-Status ReadGiven(const std::string& path, bool magnetometer, SensorModel model,
-                 bool choose, std::optional<SensorCalibration>* given) {
+Status ReadGiven(const std::string& path, bool magnetometer,
+                 std::optional<SensorCalibration>* given) {
   if (path.empty()) return Status::Ok();
-  if (model == SensorModel::kFull && !choose) {
-    return InvalidInput(std::string("--") + (magnetometer ? "mag" : "acc") +
-                        "_calibration needs a restricted --" +
-                        (magnetometer ? "mag" : "acc") +
-                        "_model (symmetric, diagonal, sphere, bias, fixed, "
-                        "auto)");
-  }
   StatusOr<Calibration> file = io::ReadCalibrationFile(path);
   if (!file.ok()) return file.status();
   *given = magnetometer ? file->mag : file->acc;
@@ -259,13 +252,11 @@ Status ModelsFromFlags(CalibrationOptions* o) {
     }
     o->choice.hold_alignment = true;
   }
-  if (Status s = ReadGiven(FLAGS_mag_calibration, true, m.mag_model,
-                           o->choice.choose_mag, &m.mag_given);
+  if (Status s = ReadGiven(FLAGS_mag_calibration, true, &m.mag_given);
       !s.ok()) {
     return s;
   }
-  return ReadGiven(FLAGS_acc_calibration, false, m.acc_model,
-                   o->choice.choose_acc, &m.acc_given);
+  return ReadGiven(FLAGS_acc_calibration, false, &m.acc_given);
 }
 
 // --robust_init.
@@ -279,11 +270,10 @@ Status StartFromFlags(CalibrationOptions* o) {
 
 // --prior, in the gauge and models of the start.
 Status PriorFromFlags(CalibrationOptions* o) {
-  Calibration like;
-  like.mag_model = o->models.mag_model;
-  like.acc_model = o->models.acc_model;
-  like.gauge = ModelGauge(o->two_step.gauge, like.mag_model, like.acc_model);
-  StatusOr<ParameterPrior> prior = io::ReadPriorFile(FLAGS_prior, like);
+  StatusOr<nlohmann::json> file = io::ReadJsonFile(FLAGS_prior);
+  if (!file.ok()) return file.status();
+  StatusOr<ParameterPrior> prior =
+      io::PriorFromJson(*file, FLAGS_prior, o->PriorLike());
   if (!prior.ok()) return prior.status();
   o->prior = std::move(*prior);
   return Status::Ok();

@@ -162,10 +162,10 @@ void PrintSummary(const CalibrationResult& result,
         << result.full_models_failed << "\n";
   }
   if (result.decoupled_acc_pull) {
-    out << Format("decoupled: the accelerometer from its own norm (the joint's "
-                  "dot products pulled it: norm pull %.3g), the magnetometer "
-                  "and the angle refitted with it held\n",
-                  result.decoupled_acc_pull->statistic);
+    out << "decoupled: the accelerometer from its own norm (the joint's dot "
+           "products pulled it: norm pull "
+        << Format("%.3g", result.decoupled_acc_pull->statistic)
+        << "), the magnetometer and the angle refitted with it held\n";
   }
   out << "\n";
   PrintParameters(result, out);

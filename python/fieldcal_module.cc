@@ -13,6 +13,7 @@
 #include <cmath>
 #include <optional>
 #include <string>
+#include <tuple>
 #include <utility>
 #include <vector>
 
@@ -250,6 +251,19 @@ LossType LossOption(Keywords& kw) {
   return loss;
 }
 
+// A calibration file's contents: the file itself and what the project's
+// reader reads from it. Every Calibration object is made from a file, so a
+// result and the same file read back are the same object.
+struct PyCalibration {
+  json file;
+  Calibration calibration;
+  std::optional<Uncertainty> uncertainty;
+};
+
+std::optional<PyCalibration> CalibrationOption(Keywords& kw, const char* name) {
+  return kw.Take<PyCalibration>(name, "a fieldcal.Calibration");
+}
+
 // calibrate's options, as the tool's flags of the same names build them
 // (apps/flags.cc); the ranges are checked by CalibrationOptions::Check.
 CalibrationOptions CalibrationOptionsFrom(const std::string& method,
@@ -289,6 +303,14 @@ CalibrationOptions CalibrationOptionsFrom(const std::string& method,
                             "fixed, auto)");
     }
   }
+  // The tool's --mag_calibration, --acc_calibration: a Calibration's sensor.
+  for (auto [name, given, magnetometer] :
+       {std::tuple("mag_calibration", &o.models.mag_given, true),
+        std::tuple("acc_calibration", &o.models.acc_given, false)}) {
+    if (std::optional<PyCalibration> c = CalibrationOption(kw, name)) {
+      *given = magnetometer ? c->calibration.mag : c->calibration.acc;
+    }
+  }
   const std::string robust = kw.String("robust_init").value_or("auto");
   if (!ParseRobustInit(robust, &o.robust.mode)) {
     throw py::value_error("unknown robust_init '" + robust +
@@ -316,18 +338,19 @@ CalibrationOptions CalibrationOptionsFrom(const std::string& method,
   s.average_static = kw.Bool("average_static").value_or(s.average_static);
   s.saturation_repeats =
       kw.Integer("saturation_repeats").value_or(s.saturation_repeats);
+  const std::optional<PyCalibration> prior = CalibrationOption(kw, "prior");
   kw.Done();
+  if (prior) {
+    // As --prior: whether a prior fits the method and models first, then
+    // the prior in the gauge and models of the start.
+    o.prior = ParameterPrior();
+    if (Status status = o.Check(); !status.ok()) Raise(status);
+    o.prior = ValueOrRaise(io::PriorFromJson(prior->file, "prior",
+                                             o.PriorLike()));
+  }
   return o;
 }
 
-// A calibration file's contents: the file itself and what the project's
-// reader reads from it. Every Calibration object is made from a file, so a
-// result and the same file read back are the same object.
-struct PyCalibration {
-  json file;
-  Calibration calibration;
-  std::optional<Uncertainty> uncertainty;
-};
 
 PyCalibration FromFile(json file, const std::string& source) {
   PyCalibration out;
@@ -674,7 +697,10 @@ Options, named as the tool's flags (docs: `fieldcal calibrate --help`):
   num_threads (0: all cores), mag_model, acc_model, model ('auto'),
   robust_init, select_static, static_window (seconds with mag_times, else
   samples), static_threshold, static_norm_threshold, average_static,
-  saturation_repeats.
+  saturation_repeats; and, where the tool reads a file, a Calibration
+  (from calibrate() or Calibration.from_json()): mag_calibration,
+  acc_calibration (the sensor a restricted model holds or starts from) and
+  prior (its values and covariance, in the same gauge and models).
 An unknown option raises TypeError naming it.)");
 
   m.def("load_recording", &LoadRecording, py::arg("input"),

@@ -16,6 +16,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -1863,6 +1864,30 @@ TEST_F(CliPipeline, MonteCarloCorrectBiasFalseShrinksTheScales) {
   // The mean of 6 x 4 errors of unit spread: chance moves it by about 0.2.
   EXPECT_LT(std::abs(diagonal_bias("mc_true.json")), 1.0);
   EXPECT_LT(diagonal_bias("mc_false.json"), -2.0);
+}
+
+// The bundled accelerometer recording with a disturbed magnetometer
+// (data/nexus5/README.md): the summary says, in one whole line, that the
+// accelerometer was fitted by its own norm, and the file records it.
+TEST_F(CliPipeline, DisturbedRecordingSaysTheAccelerometerWasDecoupled) {
+  const std::string d2 =
+      std::string(FIELDCAL_SOURCE_DIR) + "/data/nexus5/calib_acc_Nexus5_d2/";
+  const ProcessResult run = Succeed(
+      {"calibrate", "--input", d2 + "magnetometer.txt", "--acc_input",
+       d2 + "accelerometer.txt", "--mag_columns", "1,2,3", "--acc_columns",
+       "1,2,3", "--time_column", "0", "--field_norm", "47.06",
+       "--gravity_norm", "9.80665", "--output", "c.json"});
+  const json out = json::parse(ReadFile(dir_ / "c.json"));
+  ASSERT_TRUE(out.contains("decoupling")) << run.out;
+  EXPECT_EQ(out["decoupling"]["accelerometer"], "own norm");
+  const double pull = out["decoupling"]["coupled_norm_pull"].get<double>();
+  char line[160];
+  std::snprintf(line, sizeof line,
+                "decoupled: the accelerometer from its own norm (the joint's "
+                "dot products pulled it: norm pull %.3g), the magnetometer "
+                "and the angle refitted with it held\n",
+                pull);
+  EXPECT_NE(run.out.find(line), std::string::npos) << run.out;
 }
 
 }  // namespace

@@ -23,7 +23,9 @@ struct ModelOptions {
   /// An existing calibration of a restricted sensor (factory, last
   /// month's): the value held by `bias` (K) and `fixed` (K and b), the start
   /// (projected on the model) otherwise; ignored for a full model, whose
-  /// frame would not match. Without one, `bias` and `fixed` hold K = I: the
+  /// frame would not match (CalibrationOptions::Check refuses one with a
+  /// full model the model choice does not replace). Without one, `bias` and
+  /// `fixed` hold K = I: the
   /// raw readings are then taken to be in output units.
   std::optional<SensorCalibration> mag_given;
   std::optional<SensorCalibration> acc_given;

@@ -4,6 +4,8 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <string>
+#include <tuple>
 #include <utility>
 
 #include "fieldcal/estimator/covariance.h"
@@ -508,8 +510,30 @@ Status CalibrationOptions::Check() const {
       models.acc_model == SensorModel::kFixed) {
     return InvalidInput("both sensors fixed: nothing left to calibrate");
   }
+  // A given calibration supplies what a restricted model holds; a full
+  // model holds nothing.
+  for (const auto& [given, model, choose, sensor] :
+       {std::tuple(models.mag_given.has_value(), models.mag_model,
+                   choice.choose_mag, "mag"),
+        std::tuple(models.acc_given.has_value(), models.acc_model,
+                   choice.choose_acc, "acc")}) {
+    if (given && model == SensorModel::kFull && !choose) {
+      return InvalidInput(std::string("--") + sensor +
+                          "_calibration needs a restricted --" + sensor +
+                          "_model (symmetric, diagonal, sphere, bias, fixed, "
+                          "auto)");
+    }
+  }
   if (Status s = selection.Check(); !s.ok()) return s;
   return refinement.Check(0);
+}
+
+Calibration CalibrationOptions::PriorLike() const {
+  Calibration like;
+  like.mag_model = models.mag_model;
+  like.acc_model = models.acc_model;
+  like.gauge = ModelGauge(two_step.gauge, like.mag_model, like.acc_model);
+  return like;
 }
 
 const RefinementResult* CalibrationResult::refinement() const {

@@ -77,6 +77,9 @@ struct CalibrationOptions {
   /// InvalidInput naming the first option out of range or combination that
   /// the method cannot take.
   Status Check() const;
+  /// The gauge and models a prior must be in (those of the start), as a
+  /// calibration of identity matrices.
+  Calibration PriorLike() const;
 };
 
 struct CalibrationResult {

@@ -209,11 +209,10 @@ StatusOr<std::optional<Uncertainty>> UncertaintyFromJson(
   return std::optional<Uncertainty>(out);
 }
 
-StatusOr<ParameterPrior> ReadPriorFile(const std::string& path,
+StatusOr<ParameterPrior> PriorFromJson(const json& root,
+                                       const std::string& path,
                                        const Calibration& like) {
-  StatusOr<json> root = ReadJsonFile(path);
-  if (!root.ok()) return root.status();
-  StatusOr<Calibration> c = CalibrationFromJson(*root, path);
+  StatusOr<Calibration> c = CalibrationFromJson(root, path);
   if (!c.ok()) return c.status();
   if (c->gauge != like.gauge || c->mag_model != like.mag_model ||
       c->acc_model != like.acc_model) {
@@ -226,7 +225,7 @@ StatusOr<ParameterPrior> ReadPriorFile(const std::string& path,
                         SensorModelName(like.mag_model) + "/" +
                         SensorModelName(like.acc_model) + ")");
   }
-  StatusOr<std::optional<Uncertainty>> u = UncertaintyFromJson(*root, path);
+  StatusOr<std::optional<Uncertainty>> u = UncertaintyFromJson(root, path);
   if (!u.ok()) return u.status();
   if (!u->has_value()) {
     return InvalidInput(path + ": a prior needs 'uncertainty' with 'names' "

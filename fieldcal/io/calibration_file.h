@@ -37,10 +37,12 @@ StatusOr<Calibration> CalibrationFromJson(const nlohmann::json& json,
 StatusOr<std::optional<Uncertainty>> UncertaintyFromJson(
     const nlohmann::json& json, const std::string& path);
 
-/// A Gaussian prior from a calibration file with `uncertainty`: the means
-/// are the file's parameter values, the covariance its covariance. The file
-/// must be in the same gauge and models as `like`.
-StatusOr<ParameterPrior> ReadPriorFile(const std::string& path,
+/// A Gaussian prior from a calibration file's JSON with `uncertainty`: the
+/// means are the file's parameter values, the covariance its covariance. The
+/// file must be in the same gauge and models as `like`; `path` only names
+/// the source in messages.
+StatusOr<ParameterPrior> PriorFromJson(const nlohmann::json& json,
+                                       const std::string& path,
                                        const Calibration& like);
 
 /// Parses a JSON file, with one-line errors.

@@ -346,3 +346,53 @@ def test_options_reach_the_estimator():
     assert ml.method == "ml" and ml.gauge == "acc_upper"
     assert json.loads(ml.to_json())["loss"]["type"] == "cauchy"
     assert np.allclose(np.tril(ml.acc.K, -1), 0)
+
+
+@needs_tool
+def test_calibrations_in_place_of_the_tools_files(tmp_path):
+    """prior, mag_calibration and acc_calibration take a Calibration where
+    the tool takes a file, and give the tool's result."""
+    sim_csv, prior_json = tmp_path / "sim.csv", tmp_path / "prior.json"
+    run_tool("simulate", "--samples", "400", "--seed", "6", "--output",
+             str(sim_csv))
+    sim = fieldcal.simulate(samples=400, seed=6)
+    earlier = fieldcal.simulate(samples=400, seed=7)
+    prior = fieldcal.calibrate(earlier["mag"], earlier["acc"])
+    prior_json.write_text(prior.to_json())
+    for tool_flags, options in (
+            (["--prior", str(prior_json)], {"prior": prior}),
+            (["--acc_model", "fixed", "--acc_calibration", str(prior_json)],
+             {"acc_model": "fixed", "acc_calibration": prior}),
+            (["--mag_model", "bias", "--mag_calibration", str(prior_json)],
+             {"mag_model": "bias", "mag_calibration": prior})):
+        out = tmp_path / "tool.json"
+        run_tool("calibrate", "--input", str(sim_csv), *tool_flags,
+                 "--output", str(out))
+        cal = fieldcal.calibrate(sim["mag"], sim["acc"], **options)
+        assert cal.to_json() == out.read_text(), tool_flags
+    # The held sensor is the given one; a prior of the same device narrows
+    # every sigma.
+    np.testing.assert_array_equal(cal.mag.K, prior.mag.K)
+    fixed = fieldcal.calibrate(sim["mag"], sim["acc"], acc_model="fixed",
+                               acc_calibration=prior)
+    np.testing.assert_array_equal(fixed.acc.K, prior.acc.K)
+    np.testing.assert_array_equal(fixed.acc.b, prior.acc.b)
+    alone = fieldcal.calibrate(sim["mag"], sim["acc"])
+    with_prior = fieldcal.calibrate(sim["mag"], sim["acc"], prior=prior)
+    assert np.all(np.diag(with_prior.covariance) < np.diag(alone.covariance))
+
+
+def test_calibration_options_are_refused_as_the_tool_refuses_them():
+    sim = fieldcal.simulate(samples=300, seed=1)
+    cal = fieldcal.calibrate(sim["mag"], sim["acc"])
+    with pytest.raises(ValueError, match="--mag_calibration needs a restricted --mag_model"):
+        fieldcal.calibrate(sim["mag"], sim["acc"], mag_calibration=cal)
+    with pytest.raises(ValueError, match="--method ml does not take a --prior"):
+        fieldcal.calibrate(sim["mag"], sim["acc"], method="ml", prior=cal)
+    with pytest.raises(ValueError, match="the prior is in gauge mag_upper"):
+        fieldcal.calibrate(sim["mag"], sim["acc"], gauge="acc_upper", prior=cal)
+    two_step = fieldcal.calibrate(sim["mag"], sim["acc"], method="two_step")
+    with pytest.raises(ValueError, match="a prior needs 'uncertainty'"):
+        fieldcal.calibrate(sim["mag"], sim["acc"], prior=two_step)
+    with pytest.raises(TypeError, match="prior must be a fieldcal.Calibration, got str"):
+        fieldcal.calibrate(sim["mag"], sim["acc"], prior="prior.json")

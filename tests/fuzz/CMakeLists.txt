@@ -1,6 +1,6 @@
 # libFuzzer targets for the readers of untrusted text: the delimited-table
-# parser, the two-file time alignment and the calibration-file reader; and
-# for the report built from what they read (apps/report, fieldcal/plot). Clang
+# parser, the batch manifest, the two-file time alignment and the
+# calibration-file reader; and for the report built from what they read (apps/report, fieldcal/plot). Clang
 # only: configure a separate build with
 #   -DCMAKE_CXX_COMPILER=clang++ -DFIELDCAL_BUILD_FUZZERS=ON
 # and build the target fieldcal_fuzzers (README, "Reliability"). Each
@@ -14,6 +14,7 @@ endif()
 # (coverage, ASan, UBSan), rather than linked against fieldcal_io, which
 # would compile the whole estimator.
 set(table_fuzzer_sources fieldcal/io/table.cc)
+set(manifest_fuzzer_sources fieldcal/io/manifest.cc)
 set(calibration_file_fuzzer_sources fieldcal/io/calibration_file.cc
     fieldcal/estimator/calibration.cc fieldcal/estimator/parameters.cc)
 set(alignment_fuzzer_sources fieldcal/io/recording.cc fieldcal/io/table.cc)
@@ -26,8 +27,8 @@ set(report_fuzzer_sources apps/report/page.cc fieldcal/plot/svg.cc
     fieldcal/estimator/parallel.cc fieldcal/estimator/robust.cc
     fieldcal/estimator/sample_selection.cc fieldcal/estimator/samples.cc
     fieldcal/estimator/selection.cc)
-set(FIELDCAL_FUZZERS table_fuzzer alignment_fuzzer calibration_file_fuzzer
-    report_fuzzer)
+set(FIELDCAL_FUZZERS table_fuzzer manifest_fuzzer alignment_fuzzer
+    calibration_file_fuzzer report_fuzzer)
 foreach(fuzzer ${FIELDCAL_FUZZERS})
   list(TRANSFORM ${fuzzer}_sources PREPEND ${PROJECT_SOURCE_DIR}/)
   add_executable(${fuzzer} ${fuzzer}.cc ${${fuzzer}_sources})
