@@ -114,7 +114,7 @@ DEFINE_string(truth, "",
 DEFINE_string(scenario, "seed_paper",
               "montecarlo: seed_paper, tilt45, "
               "tilt20, noise05, noise10, outliers, equator, raw_units, "
-              "static_poses");
+              "static_poses, static_poses_scale20");
 DEFINE_int32(runs, 100,
              "montecarlo: seeded simulations (run r uses "
              "--seed + r)");
@@ -150,6 +150,9 @@ DEFINE_double(motion_fraction, 0.0, "simulate: fraction of accelerometer "
               "samples taken in motion");
 DEFINE_bool(random_truth, false, "simulate: random matrices and biases "
             "(from --seed) instead of the default truth");
+DEFINE_string(acc_scale_error, "0,0,0", "simulate: x,y,z: each raw "
+              "accelerometer axis reads (1 + e) times what it would (0.2: "
+              "20 % too much), as an uncalibrated accelerometer does");
 
 // Sample selection: calibrate, report, compare.
 DEFINE_string(manifest, "", "batch: CSV table of the devices, one per row: "

@@ -68,6 +68,7 @@ DECLARE_uint64(seed);
 DECLARE_double(angle_deg);
 DECLARE_double(tilt_limit_deg);
 DECLARE_int32(static_poses);
+DECLARE_string(acc_scale_error);
 DECLARE_double(disturbance_fraction);
 DECLARE_double(motion_fraction);
 DECLARE_bool(random_truth);

@@ -122,7 +122,7 @@ const std::vector<Subcommand>& Subcommands() {
        {"output", "truth_output", "samples", "seed", "mag_noise", "acc_noise",
         "field_norm", "gravity_norm", "angle_deg", "tilt_limit_deg",
         "static_poses", "disturbance_fraction", "motion_fraction",
-        "random_truth"}},
+        "random_truth", "acc_scale_error"}},
       {"crlb",
        "the Cramer-Rao bound of a recording's attitudes for a known truth "
        "(covariance of the 22 parameters)",

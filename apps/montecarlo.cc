@@ -50,6 +50,7 @@ StatusOr<std::pair<Scenario, MonteCarloOptions>> OptionsFromFlags() {
   if (!scenario.ok()) return scenario.status();
   MonteCarloOptions options;
   options.simulation = scenario->simulation;
+  options.method.calibrate_defaults = scenario->calibrate_defaults;
   if (!IsDefault("samples")) options.simulation.samples = FLAGS_samples;
   options.runs = FLAGS_runs;
   options.seed = FLAGS_seed;

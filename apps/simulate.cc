@@ -17,6 +17,18 @@ namespace {
 
 constexpr double kDefaultNoise = 0.01;
 
+// --acc_scale_error: three comma-separated numbers.
+Status ParseScaleError(const std::string& text, Eigen::Vector3d* error) {
+  std::istringstream in(text);
+  char comma[2] = {',', ','};
+  in >> (*error)[0] >> comma[0] >> (*error)[1] >> comma[1] >> (*error)[2];
+  if (in.fail() || comma[0] != ',' || comma[1] != ',' || !(in >> std::ws).eof()) {
+    return InvalidInput("--acc_scale_error '" + text +
+                        "' must be three numbers, x,y,z");
+  }
+  return Status::Ok();
+}
+
 Status ParseSimulationOptions(SimulationOptions* o) {
   o->samples = FLAGS_samples;
   o->seed = FLAGS_seed;
@@ -34,6 +46,10 @@ Status ParseSimulationOptions(SimulationOptions* o) {
   o->disturbance_fraction = FLAGS_disturbance_fraction;
   o->motion_fraction = FLAGS_motion_fraction;
   o->random_truth = FLAGS_random_truth;
+  if (Status s = ParseScaleError(FLAGS_acc_scale_error, &o->acc_scale_error);
+      !s.ok()) {
+    return s;
+  }
   return o->Check();
 }
 

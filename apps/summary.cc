@@ -152,9 +152,9 @@ void PrintSummary(const CalibrationResult& result,
       << selection.intervals.size() << " intervals, "
       << selection.num_saturated << " with clipped readings\n";
   if (result.first_num_still) {
-    out << "  (judged through the first fit's accelerometer; its raw norms "
-           "found "
-        << *result.first_num_still << " still, and the fit was redone)\n";
+    out << "  (judged through the accelerometer's own ellipsoid fit; its raw "
+           "norms found "
+        << *result.first_num_still << " still)\n";
   }
   if (!selection.note.empty()) out << selection.note << "\n";
   if (!result.full_models_failed.empty()) {

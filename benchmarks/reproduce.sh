@@ -15,7 +15,7 @@ mkdir -p "$out"
 
 if [ "$part" = all ] || [ "$part" = montecarlo ]; then
   for scenario in seed_paper tilt45 tilt20 noise05 noise10 outliers equator \
-                  raw_units static_poses; do
+                  raw_units static_poses static_poses_scale20; do
     "$build/apps/fieldcal" montecarlo --scenario "$scenario" --runs 500 \
       --num_threads 2 --output "$out/$scenario.json" \
       --markdown "$out/$scenario.md" > /dev/null

@@ -10,6 +10,7 @@
 #include <pybind11/stl.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <optional>
 #include <string>
@@ -465,6 +466,10 @@ py::dict SimulateArrays(const py::kwargs& kwargs) {
       kw.Number("disturbance_fraction").value_or(o.disturbance_fraction);
   o.motion_fraction = kw.Number("motion_fraction").value_or(o.motion_fraction);
   o.random_truth = kw.Bool("random_truth").value_or(o.random_truth);
+  if (const auto e = kw.Take<std::array<double, 3>>("acc_scale_error",
+                                                     "three numbers")) {
+    o.acc_scale_error = Eigen::Vector3d((*e)[0], (*e)[1], (*e)[2]);
+  }
   kw.Done();
   if (Status s = o.Check(); !s.ok()) Raise(s);
   std::optional<Simulation> sim;
@@ -531,6 +536,7 @@ py::object MonteCarlo(const std::string& scenario_name,
   Keywords kw(kwargs, "monte_carlo");
   MonteCarloOptions o;
   o.simulation = scenario.simulation;
+  o.method.calibrate_defaults = scenario.calibrate_defaults;
   o.simulation.samples =
       kw.Integer("samples").value_or(o.simulation.samples);
   o.runs = kw.Integer("runs").value_or(100);
@@ -725,7 +731,8 @@ mag_noise, acc_noise (raw units).
 Options, named as the tool's flags: samples, seed, mag_noise, acc_noise
 (raw units, default 0.01), field_norm, gravity_norm, angle_deg,
 tilt_limit_deg (degrees), static_poses, disturbance_fraction,
-motion_fraction, random_truth.)");
+motion_fraction, random_truth, acc_scale_error (three numbers e: each raw
+accelerometer axis reads (1 + e) times what it would).)");
 
   m.def("crlb", &Crlb, py::arg("truth"), py::arg("attitudes"), py::kw_only(),
         py::arg("mag_noise"), py::arg("acc_noise"),

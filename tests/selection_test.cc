@@ -239,6 +239,7 @@ TEST(SelectSamples, AveragesIntervalsIntoPoses) {
 struct Kept {
   int first = 0;  ///< still samples of the first (raw) selection
   int still = 0, kept = 0, jolts = 0, jolts_kept = 0;
+  Calibration calibration;
 };
 Kept CalibrateAndCount(const Simulation& sim) {
   fieldcal::Recording recording;
@@ -251,6 +252,7 @@ Kept CalibrateAndCount(const Simulation& sim) {
   Kept k;
   if (!result.ok()) return k;
   k.first = result->first_num_still.value_or(result->selection.num_still);
+  k.calibration = result->calibration;
   // The simulation jumps from pose to pose: a sample whose 11-sample window
   // (the detector's without times) spans two poses cannot be seen still.
   const int n = static_cast<int>(sim.pose.size());
@@ -287,6 +289,30 @@ TEST(Reselection, KeepsStillPosesOfAnUncalibratedAccelerometer) {
   const Kept jolted = CalibrateAndCount(sim);
   EXPECT_EQ(jolted.jolts, 30);
   EXPECT_EQ(jolted.jolts_kept, 0);
+}
+
+// Scales off by 20 % on every axis: so few poses pass the raw norm test
+// that on them the full fit often does not converge, or the model choice
+// holds the accelerometer at K = I. Judged through the accelerometer's own
+// fit to the poses still by the window's spread alone, the full models
+// follow.
+TEST(Reselection, PosesTooFewToFitAreJudgedByTheirSpreadAlone) {
+  for (uint64_t seed = 1; seed <= 10; ++seed) {
+    SCOPED_TRACE("seed " + std::to_string(seed));
+    SimulationOptions options =
+        testing::Sim().Samples(1500).StaticPoses(30).Seed(seed);
+    options.acc_scale_error = Eigen::Vector3d(0.20, -0.20, 0.20);
+    const Simulation sim = Simulate(options);
+    const Kept held = CalibrateAndCount(sim);
+    EXPECT_LT(held.first, 0.8 * held.still);
+    EXPECT_GE(held.kept, 0.95 * held.still) << held.kept << " of " << held.still;
+    EXPECT_EQ(held.calibration.acc_model, SensorModel::kFull);
+    // The scales (of K^-1, raw per output unit) are found to 1 %.
+    const Eigen::Vector3d scales = held.calibration.acc.K.inverse().diagonal();
+    const Eigen::Vector3d truth = sim.truth.acc.K.inverse().diagonal();
+    EXPECT_LT((scales - truth).cwiseAbs().maxCoeff(), 0.01)
+        << scales.transpose() << " against " << truth.transpose();
+  }
 }
 
 }  // namespace

@@ -24,8 +24,9 @@ constexpr int kFailureExamples = 3;
 SimulationOptions SeedPaper() { return SimulationOptions(); }
 
 Scenario Make(const std::string& name, const std::string& description,
-              const std::function<void(SimulationOptions*)>& change) {
-  Scenario scenario{name, description, SeedPaper()};
+              const std::function<void(SimulationOptions*)>& change,
+              bool calibrate_defaults = false) {
+  Scenario scenario{name, description, SeedPaper(), calibrate_defaults};
   change(&scenario.simulation);
   return scenario;
 }
@@ -44,9 +45,11 @@ CalibrationOptions PipelineOptions(const Simulation& simulation,
   o.two_step.field_norm = simulation.truth.field_norm;
   o.two_step.gravity_norm = simulation.truth.gravity_norm;
   o.two_step.gauge = options.gauge;
-  o.selection.select_static = false;
-  o.selection.saturation_repeats = 0;
-  o.robust.mode = RobustInit::kNever;
+  if (!options.calibrate_defaults) {
+    o.selection.select_static = false;
+    o.selection.saturation_repeats = 0;
+    o.robust.mode = RobustInit::kNever;
+  }
   o.refinement.loss = options.loss;
   o.refinement.loss_scale = options.loss_scale;
   if (options.known_noise) {
@@ -190,6 +193,18 @@ const std::vector<Scenario>& Scenarios() {
            }),
       Make("static_poses", "30 static poses, 10 samples at each",
            [](SimulationOptions* o) { o->static_poses = 30; }),
+      // The case the re-selection exists for: the raw norms of these poses
+      // are 0.8-1.2 G, and calibrate's still test judges them.
+      Make("static_poses_scale20",
+           "30 static poses of 50 samples, accelerometer scales off by +20, "
+           "-20 and +20 %, still samples selected as calibrate does by "
+           "default",
+           [](SimulationOptions* o) {
+             o->samples = 1500;  // the still test's window is 11 samples
+             o->static_poses = 30;
+             o->acc_scale_error = Eigen::Vector3d(0.20, -0.20, 0.20);
+           },
+           /*calibrate_defaults=*/true),
   };
   return kScenarios;
 }

@@ -35,10 +35,12 @@ struct Scenario {
   std::string name;         ///< e.g. "seed_paper"
   std::string description;  ///< one line
   SimulationOptions simulation;
+  /// MethodOptions::calibrate_defaults for this scenario.
+  bool calibrate_defaults = false;
 };
 
 /// The presets: seed_paper, tilt45, tilt20, noise05, noise10, outliers,
-/// equator, raw_units, static_poses.
+/// equator, raw_units, static_poses, static_poses_scale20.
 const std::vector<Scenario>& Scenarios();
 /// The preset called `name`; InvalidInput listing the names otherwise.
 StatusOr<Scenario> FindScenario(const std::string& name);
@@ -56,6 +58,11 @@ struct MethodOptions {
   bool correct_bias = true;
   /// Whether joint and ml compute their covariance (needed for the NEES).
   bool compute_covariance = true;
+  /// true: the still-sample selection, the clipping check and the robust
+  /// start run as `calibrate` runs them by default; false: every simulated
+  /// sample is fitted, with no robust start (only poses held still give the
+  /// selection anything to find).
+  bool calibrate_defaults = false;
   int num_threads = 1;  ///< the joint's solver threads within one estimate
 };
 

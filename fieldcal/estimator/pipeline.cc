@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <string>
 #include <tuple>
 #include <utility>
@@ -347,53 +348,67 @@ Status Fit(const Recording& recording, const CalibrationOptions& options,
   return Status::Ok();
 }
 
-// Whether the fitted accelerometer is one to judge stillness through: its
-// own norm does not reject it (the dot products have not pulled it), and it
-// moves the readings' norms relative to gravity by more than half the still
-// test's norm threshold (median over the recording), as an uncalibrated
-// accelerometer's scale errors do. A factory-calibrated one does not, and
-// its raw norms are the better judge.
-bool CorrectsTheNorms(const Recording& recording,
-                      const CalibrationOptions& options,
-                      const CalibrationResult& result) {
-  const SelectedSamples& fit = result.selection.fit;
-  const Calibration& c = result.calibration;
-  const NormPull pull =
-      MeasureNormPull(fit.acc, fit.acc_used, c.acc, c.gravity_norm);
-  if (!(pull.statistic <= kNormPullThreshold)) return false;
+// The accelerometer to judge stillness through, if any: its own ellipsoid
+// fit to the samples still by the window's spread alone (the norm test off:
+// it is what raw scale errors fail), which neither the dot products nor the
+// model choice move. It is trusted where nearly all of those samples
+// (kJudgeConsistent) are then within the norm threshold of gravity, so
+// they are still poses of one mis-scaled accelerometer (hand-held motion,
+// which the norm test is also there to reject, is not), and where it moves
+// the readings' norms by more than half the threshold (median over the
+// recording), as scale errors do; a factory-calibrated accelerometer's raw
+// norms are the better judge.
+std::optional<SensorCalibration> StillnessJudge(
+    const Recording& recording, const CalibrationOptions& options) {
+  constexpr double kJudgeConsistent = 0.95;
+  const double threshold = options.selection.detector.norm_threshold;
+  SelectionOptions spread_only = options.selection;
+  spread_only.detector.norm_threshold = std::numeric_limits<double>::infinity();
+  StatusOr<SampleSelection> wide = SelectFromRecording(recording, spread_only);
+  if (!wide.ok() || wide->fell_back) return std::nullopt;
+  const double gravity = options.two_step.gravity_norm;
+  const Samples3 still = FlaggedColumns(wide->fit.acc, wide->fit.acc_used);
+  StatusOr<SensorCalibration> own = FitEllipsoid(still, gravity);
+  if (!own.ok()) return std::nullopt;
+  const Eigen::ArrayXd off =
+      (own->Apply(still).colwise().norm().transpose().array() / gravity - 1)
+          .abs();
+  if ((off < threshold).count() < kJudgeConsistent * off.size()) {
+    return std::nullopt;
+  }
   const Eigen::VectorXd raw = recording.acc.colwise().norm().transpose();
   const Eigen::VectorXd calibrated =
-      c.acc.Apply(recording.acc).colwise().norm().transpose() /
-      c.gravity_norm;
+      own->Apply(recording.acc).colwise().norm().transpose() / gravity;
   const Eigen::VectorXd change = (calibrated - raw / Median(raw)).cwiseAbs();
-  return Median(change) > 0.5 * options.selection.detector.norm_threshold;
+  if (!(Median(change) > 0.5 * threshold)) return std::nullopt;
+  return *own;
 }
 
-// The still test judges raw norms against gravity, so an uncalibrated
-// accelerometer's scale errors fail still poses. Where the first fit's
-// accelerometer corrects the norms, the test is run again through it; where
-// that changes the still samples the fit is redone on them (once). A second
-// fit that fails leaves the first.
-void Reselect(const Recording& recording, const CalibrationOptions& options,
-              CalibrationResult* result) {
-  if (!options.selection.select_static || result->refinement() == nullptr ||
-      !CorrectsTheNorms(recording, options, *result)) {
-    return;
-  }
+// The still samples. The still test judges raw norms against gravity, so
+// an uncalibrated accelerometer's scale errors fail still poses, and on
+// what is left the fit can fail or choose a model that holds the scales.
+// Where the accelerometer's own fit corrects the norms (StillnessJudge) the
+// test is run again through it, once, and its still samples are the ones
+// fitted.
+Status SelectStill(const Recording& recording,
+                   const CalibrationOptions& options,
+                   CalibrationResult* result) {
+  StageTimer timer("selection", &result->timings);
+  StatusOr<SampleSelection> first =
+      SelectFromRecording(recording, options.selection);
+  if (!first.ok()) return first.status();
+  result->selection = std::move(*first);
+  if (!options.selection.select_static) return Status::Ok();
   SelectionOptions again = options.selection;
-  again.acc_calibration = result->calibration.acc;
-  CalibrationResult redo;
-  redo.method = result->method;
-  redo.timings = result->timings;
-  {
-    StageTimer timer("reselection", &redo.timings);
-    StatusOr<SampleSelection> second = SelectFromRecording(recording, again);
-    if (!second.ok() || second->still == result->selection.still) return;
-    redo.selection = std::move(*second);
+  again.acc_calibration = StillnessJudge(recording, options);
+  if (!again.acc_calibration) return Status::Ok();
+  StatusOr<SampleSelection> second = SelectFromRecording(recording, again);
+  if (!second.ok() || second->still == result->selection.still) {
+    return Status::Ok();
   }
-  if (!Fit(recording, options, &redo).ok()) return;
-  redo.first_num_still = result->selection.num_still;
-  *result = std::move(redo);
+  result->first_num_still = result->selection.num_still;
+  result->selection = std::move(*second);
+  return Status::Ok();
 }
 
 // Rejected samples in the recording's numbering, and where they lie.
@@ -554,13 +569,7 @@ StatusOr<CalibrationResult> Calibrate(const Recording& recording,
   if (Status s = CheckRecording(recording); !s.ok()) return s;
   CalibrationResult result;
   result.method = options.method;
-  {
-    StageTimer timer("selection", &result.timings);
-    StatusOr<SampleSelection> selection =
-        SelectFromRecording(recording, options.selection);
-    if (!selection.ok()) return selection.status();
-    result.selection = std::move(*selection);
-  }
+  if (Status s = SelectStill(recording, options, &result); !s.ok()) return s;
   const SelectedSamples& fit = result.selection.fit;
   if (options.method == Method::kNone || options.method == Method::kSeparate) {
     StageTimer timer(MethodName(options.method), &result.timings);
@@ -573,7 +582,6 @@ StatusOr<CalibrationResult> Calibrate(const Recording& recording,
     result.initialisation.mag_inlier.assign(fit.mag.cols(), true);
   } else {
     if (Status s = Fit(recording, options, &result); !s.ok()) return s;
-    Reselect(recording, options, &result);
   }
   LocateRejections(recording, &result);
   if (options.summarize) Summarize(&result);

@@ -107,9 +107,9 @@ struct CalibrationResult {
   Diagnosis diagnosis;
   std::vector<DerivedQuantity> derived;
   std::vector<StageTime> timings;  ///< in the order run
-  /// Set when the still test, run again through the first fit's
-  /// accelerometer, changed the still samples and the fit was redone on
-  /// them (`selection` is then the second): the first selection's count.
+  /// Set when the still test, run again through the accelerometer's own
+  /// ellipsoid fit, changed the still samples (`selection` is then the
+  /// second): the first selection's count, by raw norms.
   std::optional<int> first_num_still;
 
   /// Set when the joint's accelerometer was pulled from its own norm by the

@@ -29,6 +29,11 @@ Status SimulationOptions::Check() const {
   if (!std::isfinite(mag_noise) || !std::isfinite(acc_noise)) {
     return InvalidInput("noise levels must be finite");
   }
+  if (!(acc_scale_error.array() > -1).all() ||
+      !acc_scale_error.allFinite()) {
+    return InvalidInput("--acc_scale_error must be finite and above -1 on "
+                        "every axis");
+  }
   return Status::Ok();
 }
 

@@ -396,3 +396,15 @@ def test_calibration_options_are_refused_as_the_tool_refuses_them():
         fieldcal.calibrate(sim["mag"], sim["acc"], prior=two_step)
     with pytest.raises(TypeError, match="prior must be a fieldcal.Calibration, got str"):
         fieldcal.calibrate(sim["mag"], sim["acc"], prior="prior.json")
+
+
+def test_simulated_scale_errors_are_the_truths():
+    plain = fieldcal.simulate(samples=50, seed=3)
+    scaled = fieldcal.simulate(samples=50, seed=3, acc_scale_error=[0.2, -0.2, 0.1])
+    # Raw axis i reads (1 + e_i) times what it did: rows of K^-1 scale.
+    np.testing.assert_allclose(
+        np.linalg.inv(scaled["truth"].acc.K),
+        np.diag([1.2, 0.8, 1.1]) @ np.linalg.inv(plain["truth"].acc.K),
+        rtol=1e-12)
+    with pytest.raises(TypeError, match="acc_scale_error must be three numbers"):
+        fieldcal.simulate(acc_scale_error=0.2)
