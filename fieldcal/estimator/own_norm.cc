@@ -51,19 +51,6 @@ OwnNormResidual ResidualAt(const Eigen::Vector3d& u, const double* upper,
           offset ? VectorNormOffset(v.data(), metric, sigma) : 0.0};
 }
 
-// The upper-triangular R of K = Q R (positive diagonal) and b: the norm
-// residuals depend on K only through K^T K, which R keeps.
-void Pack(const SensorCalibration& s, double* upper, double* bias) {
-  Eigen::Matrix3d R =
-      Eigen::HouseholderQR<Eigen::Matrix3d>(s.K).matrixQR().triangularView<Eigen::Upper>();
-  for (int r = 0; r < 3; ++r) {
-    if (R(r, r) < 0) R.row(r) *= -1.0;
-  }
-  for (int r = 0, k = 0; r < 3; ++r) {
-    for (int c = r; c < 3; ++c) upper[k++] = R(r, c);
-  }
-  for (int a = 0; a < 3; ++a) bias[a] = s.b[a];
-}
 
 // The readings' normalised residuals under (upper, bias) at `sigma`, each
 // less its offset (`offsets`), or not: at sigma = 1 and without offsets
@@ -102,12 +89,25 @@ bool Solve(const Samples3& kept, double norm, double sigma,
 
 }  // namespace
 
+Eigen::Matrix<double, 9, 1> OwnNormParameters(const SensorCalibration& s) {
+  Eigen::Matrix3d R = Eigen::HouseholderQR<Eigen::Matrix3d>(s.K)
+                          .matrixQR()
+                          .triangularView<Eigen::Upper>();
+  for (int r = 0; r < 3; ++r) {
+    if (R(r, r) < 0) R.row(r) *= -1.0;
+  }
+  Eigen::Matrix<double, 9, 1> p;
+  p << R(0, 0), R(0, 1), R(0, 2), R(1, 1), R(1, 2), R(2, 2), s.b;
+  return p;
+}
+
 NormPull OwnNormFit::PullOf(const SensorCalibration& other) const {
   const std::unique_ptr<ceres::LossFunction> loss =
       MakeLoss(options.loss, options.loss_scale);
   const auto cost = [&](const SensorCalibration& s) {
-    double upper[6], bias[3];
-    Pack(s, upper, bias);
+    const Eigen::Matrix<double, 9, 1> p = OwnNormParameters(s);
+    const double* upper = p.data();
+    const double* bias = p.data() + 6;
     double sum = 0.0;
     for (double r :
          Residuals(kept, upper, bias, norm, sigma, options.correct_bias)) {
@@ -143,8 +143,9 @@ StatusOr<OwnNormFit> FitOwnNorm(const Samples3& raw,
   fit.options = options;
   StatusOr<SensorCalibration> start = FitEllipsoid(fit.kept, norm);
   if (!start.ok()) return start.status();
-  double upper[6], bias[3];
-  Pack(*start, upper, bias);
+  Eigen::Matrix<double, 9, 1> p = OwnNormParameters(*start);
+  double* upper = p.data();
+  double* bias = p.data() + 6;
   // Solved twice: the noise from the start's residuals, then from the
   // first solution's; the first solve, from
   // the algebraic fit at its larger noise, need only come close.

@@ -34,6 +34,11 @@ struct OwnNormFit {
   NormPull PullOf(const SensorCalibration& other) const;
 };
 
+/// (K00 K01 K02 K11 K12 K22 b0 b1 b2) of R and b, R the upper-triangular
+/// factor of K = Q R with a positive diagonal: the norm depends on K only
+/// through K^T K, which R keeps. The layout of OwnNormFit::covariance.
+Eigen::Matrix<double, 9, 1> OwnNormParameters(const SensorCalibration& s);
+
 /// Fits the joint's norm residual, |K (u - b)| = norm with the second-order
 /// offset, over the columns of `raw` flagged in `used` (empty: all), from
 /// the sensor's ellipsoid fit, with options' loss, the raw noise estimated.

@@ -265,13 +265,7 @@ void DecoupleAccelerometer(const CalibrationOptions& options,
   StatusOr<JointResult> held =
       RefitWithAccelerometer(options, *result, coupled, own->sensor, nullptr);
   if (!held.ok() || held->uncertainty.names.empty()) return;
-  // The accelerometer's nine parameters, and the refit's free ones of them.
-  const auto pack = [](const SensorCalibration& s) {
-    Eigen::VectorXd p(9);
-    p << s.K(0, 0), s.K(0, 1), s.K(0, 2), s.K(1, 1), s.K(1, 2), s.K(2, 2),
-        s.b;
-    return p;
-  };
+  // The refit's free parameters of the accelerometer's nine.
   const auto rest = [&](const Eigen::VectorXd& p) {
     const SensorCalibration acc{ExpandMatrix(MatrixForm::kUpper, p.data()),
                                 p.tail<3>()};
@@ -283,7 +277,8 @@ void DecoupleAccelerometer(const CalibrationOptions& options,
                                                   NAN);
   };
   const Eigen::MatrixXd G = NumericJacobian(
-      rest, pack(own->sensor), own->covariance.diagonal().cwiseSqrt());
+      rest, OwnNormParameters(own->sensor),
+      own->covariance.diagonal().cwiseSqrt());
   if (!G.allFinite()) return;
   // Both in the layout of acc_upper with full models.
   Calibration c = held->calibration;
