@@ -295,7 +295,7 @@ TEST(Reselection, KeepsStillPosesOfAnUncalibratedAccelerometer) {
 // that on them the full fit often does not converge, or the model choice
 // holds the accelerometer at K = I. Judged through the accelerometer's own
 // fit to the poses still by the window's spread alone, the full models
-// follow.
+// follow, and a jolt in each pose is still refused.
 TEST(Reselection, PosesTooFewToFitAreJudgedByTheirSpreadAlone) {
   for (uint64_t seed = 1; seed <= 10; ++seed) {
     SCOPED_TRACE("seed " + std::to_string(seed));
@@ -312,6 +312,16 @@ TEST(Reselection, PosesTooFewToFitAreJudgedByTheirSpreadAlone) {
     const Eigen::Vector3d truth = sim.truth.acc.K.inverse().diagonal();
     EXPECT_LT((scales - truth).cwiseAbs().maxCoeff(), 0.01)
         << scales.transpose() << " against " << truth.transpose();
+    // A jolt in each pose is never let in.
+    Simulation jolted = sim;
+    for (int i = 25; i < jolted.acc.cols(); i += 50) {
+      jolted.acc.col(i) += Eigen::Vector3d(0.3, -0.2, 0.25);
+      jolted.outlier[i] = true;
+    }
+    const Kept with_jolts = CalibrateAndCount(jolted);
+    EXPECT_EQ(with_jolts.jolts, 30);
+    EXPECT_EQ(with_jolts.jolts_kept, 0);
+    EXPECT_EQ(with_jolts.calibration.acc_model, SensorModel::kFull);
   }
 }
 
