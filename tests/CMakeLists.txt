@@ -35,6 +35,10 @@ else()
   target_compile_definitions(safety_test PRIVATE PAPER_FIGURES_BINARY="")
 endif()
 
+# The longest tests under the sanitizers (cli_test's shards, the real
+# recordings) start first under ctest -j, whatever ctest has timed before.
+set_tests_properties(cli_test_0 cli_test_1 real_data_test PROPERTIES COST 100)
+
 option(FIELDCAL_BUILD_FUZZERS "Build the libFuzzer targets (clang only)" OFF)
 if(FIELDCAL_BUILD_FUZZERS)
   add_subdirectory(fuzz)
