@@ -269,6 +269,16 @@ Kept CalibrateAndCount(const Simulation& sim) {
   return k;
 }
 
+// The simulation of 30 poses of 50 samples with one accelerometer sample of
+// each pose, its middle one, jolted (sim.outlier).
+Simulation WithAJoltInEachPose(Simulation sim) {
+  for (int i = 25; i < sim.acc.cols(); i += 50) {
+    sim.acc.col(i) += Eigen::Vector3d(0.3, -0.2, 0.25);
+    sim.outlier[i] = true;
+  }
+  return sim;
+}
+
 // 30 poses held on purpose with an accelerometer whose scales are off by up
 // to 20 %: the raw norm test fails most poses; judged again through the
 // first fit's accelerometer nearly every still sample is kept. With a jolt
@@ -277,16 +287,12 @@ TEST(Reselection, KeepsStillPosesOfAnUncalibratedAccelerometer) {
   SimulationOptions options =
       testing::Sim().Samples(1500).StaticPoses(30).Seed(5);
   options.acc_scale_error = Eigen::Vector3d(0.20, -0.15, 0.10);
-  Simulation sim = Simulate(options);
+  const Simulation sim = Simulate(options);
   const Kept held = CalibrateAndCount(sim);
   EXPECT_LT(held.first, 0.8 * held.still) << held.first << " of " << held.still;
   EXPECT_GE(held.kept, 0.95 * held.still) << held.kept << " of " << held.still;
 
-  for (int i = 25; i < sim.acc.cols(); i += 50) {
-    sim.acc.col(i) += Eigen::Vector3d(0.3, -0.2, 0.25);
-    sim.outlier[i] = true;
-  }
-  const Kept jolted = CalibrateAndCount(sim);
+  const Kept jolted = CalibrateAndCount(WithAJoltInEachPose(sim));
   EXPECT_EQ(jolted.jolts, 30);
   EXPECT_EQ(jolted.jolts_kept, 0);
 }
@@ -313,12 +319,7 @@ TEST(Reselection, PosesTooFewToFitAreJudgedByTheirSpreadAlone) {
     EXPECT_LT((scales - truth).cwiseAbs().maxCoeff(), 0.01)
         << scales.transpose() << " against " << truth.transpose();
     // A jolt in each pose is never let in.
-    Simulation jolted = sim;
-    for (int i = 25; i < jolted.acc.cols(); i += 50) {
-      jolted.acc.col(i) += Eigen::Vector3d(0.3, -0.2, 0.25);
-      jolted.outlier[i] = true;
-    }
-    const Kept with_jolts = CalibrateAndCount(jolted);
+    const Kept with_jolts = CalibrateAndCount(WithAJoltInEachPose(sim));
     EXPECT_EQ(with_jolts.jolts, 30);
     EXPECT_EQ(with_jolts.jolts_kept, 0);
     EXPECT_EQ(with_jolts.calibration.acc_model, SensorModel::kFull);
