@@ -26,6 +26,7 @@
 #include "fieldcal/estimator/joint.h"
 #include "fieldcal/estimator/joint_cost.h"
 #include "fieldcal/estimator/linear.h"
+#include "fieldcal/estimator/own_norm.h"
 #include "fieldcal/estimator/ml.h"
 #include "fieldcal/estimator/pipeline.h"
 #include "fieldcal/estimator/simulate.h"
@@ -155,6 +156,16 @@ void BM_FitEllipsoid(benchmark::State& state) {
   const Simulation& sim = SimulationOf(state.range(0));
   for (auto _ : state) {
     benchmark::DoNotOptimize(FitEllipsoid(sim.mag, 1.0).value().K(0, 0));
+  }
+  SetItems(state);
+}
+
+// The own-norm reference of the norm pull and the decoupling (own_norm.h).
+void BM_FitOwnNorm(benchmark::State& state) {
+  const Simulation& sim = SimulationOf(state.range(0));
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(
+        FitOwnNorm(sim.mag, {}, 1.0, RefinementOptions()).value().sigma);
   }
   SetItems(state);
 }
@@ -319,6 +330,9 @@ BENCHMARK(BM_LoadRecording)->Apply([](auto* b) {
   SampleCounts(b, kLargestCount, false);
 });
 BENCHMARK(BM_FitEllipsoid)->Apply([](auto* b) {
+  SampleCounts(b, kLargestCount, false);
+});
+BENCHMARK(BM_FitOwnNorm)->Apply([](auto* b) {
   SampleCounts(b, kLargestCount, false);
 });
 BENCHMARK(BM_FitProjection)->Apply([](auto* b) {

@@ -136,6 +136,32 @@ TEST(Diagnose, TooFewStillSamplesIsPoor) {
   EXPECT_TRUE(d.weakest.empty()) << "no covariance, no ranking";
 }
 
+// Many noisy samples of an exact model: the ellipsoid fit's O(sigma²) bias,
+// which the joint corrects, alone puts the joint's calibration beyond chance
+// from it (N sigma² = 10 here), so the diagnosis measures the pull against
+// the own-norm fit that shares the correction, and finds none.
+TEST(Diagnose, ManyNoisySamplesOfAnExactModelAreNotPulled) {
+  const Simulation sim = Simulate(
+      testing::Sim().Samples(25000).StaticPoses(100).Noise(0.02, 0.02).Seed(7));
+  Recording recording;
+  recording.mag = sim.mag;
+  recording.acc = sim.acc;
+  CalibrationOptions options;
+  options.two_step.field_norm = options.two_step.gravity_norm = 1.0;
+  StatusOr<CalibrationResult> result = Calibrate(recording, options);
+  ASSERT_TRUE(result.ok()) << result.status().message();
+  const SelectedSamples& fit = result->selection.fit;
+  const Calibration& c = result->calibration;
+  EXPECT_TRUE(NormPullReference(fit.mag, {}, 1.0).Of(c.mag).significant);
+  EXPECT_TRUE(
+      NormPullReference(fit.acc, fit.acc_used, 1.0).Of(c.acc).significant);
+  const Diagnosis& d = result->diagnosis;
+  EXPECT_FALSE(d.mag_pull.significant) << d.mag_pull.statistic;
+  EXPECT_FALSE(d.acc_pull.significant) << d.acc_pull.statistic;
+  EXPECT_FALSE(result->decoupled_acc_pull.has_value());
+  EXPECT_NE(d.verdict, Verdict::kPoor) << Reasons(d);
+}
+
 TEST(RankParameters, NamesTheLargestRelativeUncertaintyWithAdvice) {
   const Calibration truth = DefaultTruth(48.0, 9.81, 1.0);
   Uncertainty u;

@@ -541,7 +541,8 @@ StatusOr<std::string> BuildReport(const nlohmann::json& file,
   if (!rejected.ok()) return rejected.status();
   in.diagnosis =
       DiagnoseFit(*selection, {}, in.calibration,
-                  in.uncertainty ? &*in.uncertainty : nullptr, *rejected);
+                  in.uncertainty ? &*in.uncertainty : nullptr, *rejected,
+                  RefinementOptions());
   return RenderReport(in);
 }
 

@@ -354,42 +354,6 @@ ResidualRms ComputeResidualRms(const Samples3& mag, const Samples3& acc,
   return rms;
 }
 
-NormPullReference::NormPullReference(const Samples3& raw,
-                                     const std::vector<bool>& used,
-                                     double norm)
-    : kept_(3, raw.cols()), norm_(norm) {
-  int n = 0;
-  for (int i = 0; i < raw.cols(); ++i) {
-    if (used.empty() || used[i]) kept_.col(n++) = raw.col(i);
-  }
-  kept_.conservativeResize(3, n);
-  const int dof = NormPull().dof;
-  if (n <= 2 * dof) return;
-  StatusOr<SensorCalibration> alone = FitEllipsoid(kept_, norm);
-  if (!alone.ok()) return;
-  own_ = SumOfSquares(*alone);
-  if (own_ > 0) variance_ = own_ / (n - dof);
-}
-
-double NormPullReference::SumOfSquares(const SensorCalibration& s) const {
-  return (s.Apply(kept_).colwise().norm().array() / norm_ - 1.0)
-      .square()
-      .sum();
-}
-
-NormPull NormPullReference::Of(const SensorCalibration& sensor) const {
-  NormPull pull;
-  if (!(variance_ > 0)) return pull;
-  pull.statistic = (SumOfSquares(sensor) - own_) / variance_;
-  pull.significant = pull.statistic > kNormPullThreshold;
-  return pull;
-}
-
-NormPull MeasureNormPull(const Samples3& raw, const std::vector<bool>& used,
-                         const SensorCalibration& sensor, double norm) {
-  return NormPullReference(raw, used, norm).Of(sensor);
-}
-
 Diagnosis Diagnose(const Samples3& mag, const Samples3& acc,
                    const std::vector<bool>& acc_used,
                    const Calibration& calibration,
@@ -412,10 +376,10 @@ Diagnosis Diagnose(const Samples3& mag, const Samples3& acc,
   d.acc_coverage = ComputeCoverage(still_acc, options);
   d.consistency = ComputeConsistency(v_m, v_a, mag_used, acc_used);
   d.outlier_fraction = d.samples > 0 ? double(num_rejected) / d.samples : 0.0;
-  d.mag_pull =
-      MeasureNormPull(mag, mag_used, calibration.mag, calibration.field_norm);
+  d.mag_pull = MeasureNormPull(mag, mag_used, calibration.mag,
+                               calibration.field_norm, options.norm_fit);
   d.acc_pull = MeasureNormPull(acc, acc_used, calibration.acc,
-                               calibration.gravity_norm);
+                               calibration.gravity_norm, options.norm_fit);
 
   for (const auto& [sensor, pull] :
        {std::pair{"magnetometer", d.mag_pull}, {"accelerometer", d.acc_pull}}) {
@@ -423,8 +387,8 @@ Diagnosis Diagnose(const Samples3& mag, const Samples3& acc,
     d.AddConcern(
         Verdict::kPoor,
         std::string("the ") + sensor +
-            "'s calibration fits its own norm worse than its ellipsoid fit "
-            "does, beyond chance (" +
+            "'s calibration fits its norm worse than a fit of that sensor "
+            "alone does, beyond chance (" +
             Printf("norm pull %.3g on 9 degrees of freedom; %.3g at 0.1 %%",
                    pull.statistic, kNormPullThreshold) +
             "): the dot products pull it (a disturbed magnetometer, "
@@ -501,11 +465,14 @@ Diagnosis Diagnose(const Samples3& mag, const Samples3& acc,
 Diagnosis DiagnoseFit(const SampleSelection& selection,
                       const std::vector<bool>& mag_used,
                       const Calibration& calibration,
-                      const Uncertainty* uncertainty, int num_rejected) {
+                      const Uncertainty* uncertainty, int num_rejected,
+                      const RefinementOptions& norm_fit) {
   const SelectedSamples& fit = selection.fit;
+  DiagnosisOptions options;
+  options.norm_fit = norm_fit;
   Diagnosis diagnosis =
       Diagnose(fit.mag, fit.acc, fit.acc_used, calibration, uncertainty,
-               num_rejected, DiagnosisOptions(), mag_used);
+               num_rejected, options, mag_used);
   if (selection.fell_back) {
     diagnosis.AddConcern(Verdict::kUsable, selection.note,
                          "hold the board still for a second in a dozen or "

@@ -24,6 +24,8 @@
 
 #include "fieldcal/estimator/calibration.h"
 #include "fieldcal/estimator/covariance.h"
+#include "fieldcal/estimator/own_norm.h"
+#include "fieldcal/estimator/refinement.h"
 
 namespace fieldcal {
 
@@ -62,6 +64,9 @@ struct DiagnosisOptions {
   int usable_acc_samples = 30;
   /// Parameters listed as the weakest.
   int weakest_count = 3;
+  /// The fit's loss and second-order correction, which the norm pulls'
+  /// own-norm references share (MeasureNormPull).
+  RefinementOptions norm_fit;
 };
 
 /// Which directions a sensor saw. Cell (band, sector) is index
@@ -127,44 +132,6 @@ struct ResidualRms {
 ResidualRms ComputeResidualRms(const Samples3& mag, const Samples3& acc,
                                const Calibration& calibration);
 
-/// Whether the other sensor (through the dot products) pulls a sensor's
-/// calibration away from what its own norm says: the increase of its
-/// relative norm residuals' sum of squares over its own ellipsoid fit on the
-/// same readings, in units of that fit's residual variance. With the model
-/// right it is at most a chi-square on the 9 parameters of the sensor's
-/// shape and bias; `significant` above its 0.1 % point.
-/// The 0.1 % point of a chi-square on 9 degrees of freedom.
-constexpr double kNormPullThreshold = 27.88;
-
-struct NormPull {
-  double statistic = NAN;  ///< NaN: not measured (too few readings, no fit)
-  int dof = 9;
-  bool significant = false;
-};
-
-/// A sensor's own ellipsoid fit on the columns of `raw` flagged used
-/// (empty: all): what NormPull compares calibrations of those readings
-/// with, fitted once for any number of them.
-class NormPullReference {
- public:
-  NormPullReference(const Samples3& raw, const std::vector<bool>& used,
-                    double norm);
-  NormPull Of(const SensorCalibration& sensor) const;
-
- private:
-  // Relative norm residuals' sum of squares.
-  double SumOfSquares(const SensorCalibration& sensor) const;
-
-  Samples3 kept_;
-  double norm_;
-  double own_ = NAN;       ///< of the ellipsoid fit
-  double variance_ = NAN;  ///< its residual variance; NaN: no fit
-};
-
-/// NormPullReference(raw, used, norm).Of(sensor).
-NormPull MeasureNormPull(const Samples3& raw, const std::vector<bool>& used,
-                         const SensorCalibration& sensor, double norm);
-
 struct Diagnosis {
   NormPull mag_pull;
   NormPull acc_pull;
@@ -206,9 +173,11 @@ Diagnosis Diagnose(const Samples3& mag, const Samples3& acc,
 /// Diagnose() on a selection's fit columns and the magnetometer readings the
 /// fit used (`mag_used`, empty: all), with a concern added when the
 /// selection fell back to every sample. `uncertainty` may be null.
+/// `norm_fit`: DiagnosisOptions::norm_fit.
 Diagnosis DiagnoseFit(const SampleSelection& selection,
                       const std::vector<bool>& mag_used,
                       const Calibration& calibration,
-                      const Uncertainty* uncertainty, int num_rejected);
+                      const Uncertainty* uncertainty, int num_rejected,
+                      const RefinementOptions& norm_fit);
 
 }  // namespace fieldcal

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <memory>
+#include <utility>
 
 #include <Eigen/QR>
 #include <ceres/ceres.h>
@@ -67,18 +68,23 @@ Eigen::VectorXd Residuals(const Samples3& kept, const double* upper,
 }
 
 // One robust solve of the nine parameters at noise `sigma`; false if the
-// solver fails (or, when `converge`, does not converge).
+// solver fails (or, when `converge`, does not converge). `loss` (null:
+// squares) is shared by the readings and outlives `problem`.
 bool Solve(const Samples3& kept, double norm, double sigma,
-           const RefinementOptions& options, bool converge, double* upper,
-           double* bias, ceres::Problem* problem) {
+           const RefinementOptions& options, bool converge,
+           ceres::LossFunction* loss, double* upper, double* bias,
+           ceres::Problem* problem) {
   for (int i = 0; i < kept.cols(); ++i) {
     problem->AddResidualBlock(
         new ceres::AutoDiffCostFunction<OwnNormResidual, 1, 6, 3>(
             new OwnNormResidual(ResidualAt(kept.col(i), upper, bias, norm,
                                            sigma, options.correct_bias))),
-        MakeLoss(options.loss, options.loss_scale).release(), upper, bias);
+        loss, upper, bias);
   }
   ceres::Solver::Options solver;
+  // Nine parameters: dense normal equations (the sparse default would order
+  // a nine-column matrix at every iteration).
+  solver.linear_solver_type = ceres::DENSE_NORMAL_CHOLESKY;
   solver.max_num_iterations = options.max_iterations;
   solver.num_threads = options.num_threads;
   ceres::Solver::Summary summary;
@@ -149,15 +155,19 @@ StatusOr<OwnNormFit> FitOwnNorm(const Samples3& raw,
   // Solved twice: the noise from the start's residuals, then from the
   // first solution's; the first solve, from
   // the algebraic fit at its larger noise, need only come close.
+  const std::unique_ptr<ceres::LossFunction> loss =
+      MakeLoss(options.loss, options.loss_scale);
+  ceres::Problem::Options shared_loss;
+  shared_loss.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
   std::unique_ptr<ceres::Problem> problem;
   double sigma = 1.0;
   for (int pass = 0; pass < 2; ++pass) {
     sigma = std::max(
         MadSigma(Residuals(fit.kept, upper, bias, norm, 1.0, false)),
         1e-12 * norm);
-    problem = std::make_unique<ceres::Problem>();
-    if (!Solve(fit.kept, norm, sigma, options, pass == 1, upper, bias,
-               problem.get())) {
+    problem = std::make_unique<ceres::Problem>(shared_loss);
+    if (!Solve(fit.kept, norm, sigma, options, pass == 1, loss.get(), upper,
+               bias, problem.get())) {
       return FitFailed("the fit of a sensor to its own norm did not converge");
     }
   }
@@ -179,6 +189,50 @@ StatusOr<OwnNormFit> FitOwnNorm(const Samples3& raw,
   fit.covariance = normalised * spread * spread;
   fit.sigma = sigma;
   return fit;
+}
+
+NormPullReference::NormPullReference(const Samples3& raw,
+                                     const std::vector<bool>& used,
+                                     double norm)
+    : kept_(3, raw.cols()), norm_(norm) {
+  int n = 0;
+  for (int i = 0; i < raw.cols(); ++i) {
+    if (used.empty() || used[i]) kept_.col(n++) = raw.col(i);
+  }
+  kept_.conservativeResize(3, n);
+  const int dof = NormPull().dof;
+  if (n <= 2 * dof) return;
+  StatusOr<SensorCalibration> alone = FitEllipsoid(kept_, norm);
+  if (!alone.ok()) return;
+  own_ = SumOfSquares(*alone);
+  if (own_ > 0) variance_ = own_ / (n - dof);
+}
+
+double NormPullReference::SumOfSquares(const SensorCalibration& s) const {
+  return (s.Apply(kept_).colwise().norm().array() / norm_ - 1.0)
+      .square()
+      .sum();
+}
+
+NormPull NormPullReference::Of(const SensorCalibration& sensor) const {
+  NormPull pull;
+  if (!(variance_ > 0)) return pull;
+  pull.statistic = (SumOfSquares(sensor) - own_) / variance_;
+  pull.significant = pull.statistic > kNormPullThreshold;
+  return pull;
+}
+
+NormPull MeasureNormPull(const Samples3& raw, const std::vector<bool>& used,
+                         const SensorCalibration& sensor, double norm,
+                         const RefinementOptions& options,
+                         std::optional<OwnNormFit>* own) {
+  const NormPull algebraic = NormPullReference(raw, used, norm).Of(sensor);
+  if (!algebraic.significant) return algebraic;
+  StatusOr<OwnNormFit> fit = FitOwnNorm(raw, used, norm, options);
+  if (!fit.ok()) return algebraic;
+  const NormPull pull = fit->PullOf(sensor);
+  if (own != nullptr) *own = std::move(*fit);
+  return pull;
 }
 
 }  // namespace fieldcal

@@ -1,18 +1,58 @@
 // One sensor calibrated by its own norm alone: what it determines without
 // the other sensor (the pipeline's fallback where the dot products
-// contradict a sensor's norm, docs/DESIGN.md §3).
+// contradict a sensor's norm, docs/DESIGN.md §3), and the norm pull that
+// measures how far a calibration is from it.
 #pragma once
 
+#include <cmath>
+#include <optional>
 #include <vector>
 
 #include <Eigen/Core>
 
 #include "fieldcal/estimator/calibration.h"
-#include "fieldcal/estimator/diagnosis.h"
 #include "fieldcal/estimator/refinement.h"
 #include "fieldcal/estimator/status.h"
 
 namespace fieldcal {
+
+/// Whether the other sensor (through the dot products) pulls a sensor's
+/// calibration away from what its own norm says: the increase of its
+/// relative norm residuals' sum of squares over the sensor's own fit on the
+/// same readings, in units of that fit's residual variance. With the model
+/// right it is at most a chi-square on the 9 parameters of the sensor's
+/// shape and bias; `significant` above its 0.1 % point.
+/// The 0.1 % point of a chi-square on 9 degrees of freedom.
+constexpr double kNormPullThreshold = 27.88;
+
+struct NormPull {
+  double statistic = NAN;  ///< NaN: not measured (too few readings, no fit)
+  int dof = 9;
+  bool significant = false;
+};
+
+/// A sensor's own ellipsoid fit on the columns of `raw` flagged used
+/// (empty: all): an algebraic reference for NormPull, fitted once for any
+/// number of calibrations of those readings. Cheap, but the ellipsoid fit's
+/// O(sigma²) bias, which the joint corrects, grows the statistic with
+/// N sigma²: differences between calibrations are right at any N, a single
+/// pull only where it is within chance.
+class NormPullReference {
+ public:
+  NormPullReference(const Samples3& raw, const std::vector<bool>& used,
+                    double norm);
+  NormPull Of(const SensorCalibration& sensor) const;
+
+ private:
+  // Relative norm residuals' sum of squares.
+  double SumOfSquares(const SensorCalibration& sensor) const;
+
+  Samples3 kept_;
+  double norm_;
+  double own_ = NAN;       ///< of the ellipsoid fit
+  double variance_ = NAN;  ///< its residual variance; NaN: no fit
+};
+
 
 struct OwnNormFit {
   /// K upper triangular with a positive diagonal (the sensor's own frame)
@@ -25,7 +65,7 @@ struct OwnNormFit {
   double norm = 1.0;
   RefinementOptions options;
 
-  /// The norm pull (diagnosis.h) of `other` against this fit: the increase
+  /// The norm pull of `other` against this fit: the increase
   /// of the robust loss of their normalised norm residuals, each less its
   /// second-order offset (the joint's residual), over this fit's on the same
   /// readings at the same noise. Unlike NormPullReference's algebraic
@@ -47,5 +87,14 @@ Eigen::Matrix<double, 9, 1> OwnNormParameters(const SensorCalibration& s);
 StatusOr<OwnNormFit> FitOwnNorm(const Samples3& raw,
                                 const std::vector<bool>& used, double norm,
                                 const RefinementOptions& options);
+
+/// The norm pull of `sensor` on the columns of `raw` flagged used: against
+/// the ellipsoid fit (NormPullReference) where that is within chance, else
+/// against FitOwnNorm's with `options`, which then fills `own` (when not
+/// null). Where the own fit fails the ellipsoid's pull is kept.
+NormPull MeasureNormPull(const Samples3& raw, const std::vector<bool>& used,
+                         const SensorCalibration& sensor, double norm,
+                         const RefinementOptions& options,
+                         std::optional<OwnNormFit>* own = nullptr);
 
 }  // namespace fieldcal

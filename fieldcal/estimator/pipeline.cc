@@ -228,9 +228,8 @@ Uncertainty CombineCovariance(const Eigen::MatrixXd& C_acc,
 }
 
 // Where the dot products pull the joint's accelerometer away from what its
-// own norm says (its NormPull significant against the ellipsoid fit and
-// against FitOwnNorm's; both models full), the accelerometer is taken from
-// its own norm (FitOwnNorm) and held, and the
+// own norm says (MeasureNormPull significant; both models full), the
+// accelerometer is taken from its own norm (FitOwnNorm) and held, and the
 // magnetometer and the angle are refitted: a disturbed magnetometer or
 // unsynchronised sensors then cost the rotation between the sensors and the
 // angle, not the accelerometer. The result is in the gauge acc_upper. The
@@ -247,21 +246,12 @@ void DecoupleAccelerometer(const CalibrationOptions& options,
       coupled.acc_model != SensorModel::kFull) {
     return;
   }
-  // The ellipsoid fit's pull first (cheap); where it is beyond chance, the
-  // pull against the own fit, which shares the joint's second-order
-  // correction where the algebraic fit's O(sigma²) bias does not (at large
-  // N sigma² that bias alone would pass the first test).
-  if (!MeasureNormPull(fit.acc, fit.acc_used, coupled.acc,
-                       coupled.gravity_norm)
-           .significant) {
-    return;
-  }
   StageTimer timer("decoupling", &result->timings);
-  StatusOr<OwnNormFit> own = FitOwnNorm(fit.acc, fit.acc_used,
-                                        coupled.gravity_norm, options.refinement);
-  if (!own.ok()) return;
-  const NormPull pull = own->PullOf(coupled.acc);
-  if (!pull.significant) return;
+  std::optional<OwnNormFit> own;
+  const NormPull pull =
+      MeasureNormPull(fit.acc, fit.acc_used, coupled.acc, coupled.gravity_norm,
+                      options.refinement, &own);
+  if (!pull.significant || !own) return;
   StatusOr<JointResult> held =
       RefitWithAccelerometer(options, *result, coupled, own->sensor, nullptr);
   if (!held.ok() || held->uncertainty.names.empty()) return;
@@ -426,7 +416,7 @@ void LocateRejections(const Recording& recording, CalibrationResult* result) {
   result->rejected_ranges = FlaggedRanges(rejected, origin);
 }
 
-void Summarize(CalibrationResult* result) {
+void Summarize(const CalibrationOptions& options, CalibrationResult* result) {
   StageTimer timer("summary", &result->timings);
   const SelectedSamples& fit = result->selection.fit;
   result->before = ComputeResidualRms(fit, result->initialisation.calibration);
@@ -439,7 +429,8 @@ void Summarize(CalibrationResult* result) {
   result->diagnosis = DiagnoseFit(
       result->selection, start.robust ? start.mag_inlier : std::vector<bool>(),
       result->calibration, result->uncertainty(),
-      static_cast<int>(result->rejected.size()) + result->num_init_rejected);
+      static_cast<int>(result->rejected.size()) + result->num_init_rejected,
+      options.refinement);
   if (const std::optional<NormPull>& pull = result->decoupled_acc_pull) {
     char statistic[32];
     std::snprintf(statistic, sizeof statistic, "%.3g", pull->statistic);
@@ -579,7 +570,7 @@ StatusOr<CalibrationResult> Calibrate(const Recording& recording,
     if (Status s = Fit(recording, options, &result); !s.ok()) return s;
   }
   LocateRejections(recording, &result);
-  if (options.summarize) Summarize(&result);
+  if (options.summarize) Summarize(options, &result);
   return result;
 }
 

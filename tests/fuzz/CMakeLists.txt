@@ -23,7 +23,8 @@ set(report_fuzzer_sources apps/report/page.cc fieldcal/plot/svg.cc
     fieldcal/estimator/compressed_cost.cc
     fieldcal/estimator/covariance.cc fieldcal/estimator/derived.cc
     fieldcal/estimator/diagnosis.cc fieldcal/estimator/joint_cost.cc
-    fieldcal/estimator/linear.cc fieldcal/estimator/sample_ranges.cc
+    fieldcal/estimator/linear.cc fieldcal/estimator/own_norm.cc
+    fieldcal/estimator/sample_ranges.cc
     fieldcal/estimator/parallel.cc fieldcal/estimator/robust.cc
     fieldcal/estimator/sample_selection.cc fieldcal/estimator/samples.cc
     fieldcal/estimator/selection.cc)
