@@ -2,6 +2,9 @@
 // The estimator knows no files; fieldcal/io/recording.h reads one.
 #pragma once
 
+#include <string>
+#include <vector>
+
 #include <Eigen/Core>
 
 #include "fieldcal/estimator/calibration.h"
@@ -24,6 +27,11 @@ struct Recording {
   Eigen::VectorXd time;
   /// Empty `inertial.acc`: the still test runs on `acc` and `time` above.
   InertialStream inertial;
+  /// Survey shots: per pair, the index into group_names of the group of
+  /// shots pointed in one direction it belongs to, -1 for none; empty: not
+  /// a survey. Each pair is then a still shot.
+  std::vector<int> group;
+  std::vector<std::string> group_names;
 };
 
 }  // namespace fieldcal

@@ -137,17 +137,8 @@ Status OrderInTime(const InputOptions& options, Table* table,
   const Status increasing = CheckIncreasing(*table, *time);
   if (increasing.ok() || options.strict_time) return increasing;
   const std::vector<size_t> kept = IncreasingRows(*time);
-  Table ordered;
-  ordered.path = table->path;
-  ordered.header = table->header;
-  ordered.width = table->width;
-  for (size_t row : kept) {
-    ordered.values.insert(ordered.values.end(), table->row(row),
-                          table->row(row) + table->width);
-    ordered.line_numbers.push_back(table->line_numbers[row]);
-  }
   const int dropped = static_cast<int>(table->num_rows() - kept.size());
-  *table = std::move(ordered);
+  *table = table->Rows(kept);
   recording->dropped_time_order += dropped;
   const std::string& first = increasing.message();
   std::string& note = recording->time_order_note;
@@ -224,20 +215,74 @@ StatusOr<Recording> Align(const Stream& mag, Stream acc) {
   return recording;
 }
 
+// The text columns the survey options name: the group column, then the
+// --where column.
+StatusOr<std::vector<std::string>> TextColumns(const InputOptions& options) {
+  std::vector<std::string> names;
+  if (!options.group_column.empty()) names.push_back(options.group_column);
+  if (options.where.empty()) return names;
+  const size_t equals = options.where.find('=');
+  if (equals == 0 || equals == std::string::npos) {
+    return InvalidInput("--where '" + options.where +
+                        "' is not COLUMN=VALUE (e.g. device=BB)");
+  }
+  names.push_back(options.where.substr(0, equals));
+  return names;
+}
+
+// Keeps the rows whose --where column (the table's last text column) is
+// its value.
+Status KeepWhere(const InputOptions& options, Table* table) {
+  if (options.where.empty()) return Status::Ok();
+  const std::string value = options.where.substr(options.where.find('=') + 1);
+  const size_t column = table->text_columns.size() - 1;
+  std::vector<size_t> rows;
+  std::vector<std::string> seen;
+  for (size_t r = 0; r < table->num_rows(); ++r) {
+    const std::string& field = table->text_field(r, column);
+    if (field == value) rows.push_back(r);
+    if (seen.size() < 10 &&
+        std::find(seen.begin(), seen.end(), field) == seen.end()) {
+      seen.push_back(field);
+    }
+  }
+  if (rows.empty()) {
+    std::string values;
+    for (const std::string& v : seen) values += (values.empty() ? "" : ", ") + v;
+    return InvalidInput(table->path + ": no row matches --where '" +
+                        options.where + "' (values: " + values + ")");
+  }
+  *table = table->Rows(rows);
+  return Status::Ok();
+}
+
 }  // namespace
 
 StatusOr<Streams> ReadStreams(const InputOptions& options) {
   Streams streams;
-  StatusOr<Table> mag_table = ReadTable(options.mag_path);
+  const bool one_file =
+      options.acc_path.empty() || options.acc_path == options.mag_path;
+  if (!one_file && !(options.group_column.empty() && options.where.empty())) {
+    return InvalidInput("--group_column and --where need both sensors in one "
+                        "file (survey shots), not --acc_input");
+  }
+  StatusOr<std::vector<std::string>> text = TextColumns(options);
+  if (!text.ok()) return text.status();
+  StatusOr<Table> mag_table = ReadTable(options.mag_path, *text);
   if (!mag_table.ok()) return mag_table.status();
+  if (Status s = KeepWhere(options, &*mag_table); !s.ok()) return s;
   Recording order;  // what ordering the tables in time dropped
   if (Status s = OrderInTime(options, &*mag_table, &order); !s.ok()) return s;
   StatusOr<Stream> mag = ExtractStream(*mag_table, options.mag_columns,
                                        "--mag_columns", options.time_column);
   if (!mag.ok()) return mag.status();
   streams.mag = std::move(*mag);
-  const bool one_file =
-      options.acc_path.empty() || options.acc_path == options.mag_path;
+  if (!options.group_column.empty()) {
+    for (size_t r = 0; r < mag_table->num_rows(); ++r) {
+      const std::string& group = mag_table->text_field(r, 0);
+      streams.group.push_back(group == options.free_group ? "" : group);
+    }
+  }
   if (!one_file && options.time_column.empty()) {
     return InvalidInput(options.mag_path + " and " + options.acc_path +
                         " are separate files; pass --time_column (a name or "
@@ -299,6 +344,16 @@ StatusOr<Recording> PairStreams(Streams streams) {
   }
   recording->dropped_time_order = streams.dropped_time_order;
   recording->time_order_note = std::move(streams.time_order_note);
+  for (const std::string& name : streams.group) {
+    std::vector<std::string>& names = recording->group_names;
+    if (name.empty()) {
+      recording->group.push_back(-1);
+      continue;
+    }
+    const auto at = std::find(names.begin(), names.end(), name);
+    recording->group.push_back(static_cast<int>(at - names.begin()));
+    if (at == names.end()) names.push_back(name);
+  }
   return recording;
 }
 

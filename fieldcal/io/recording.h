@@ -35,6 +35,14 @@ struct InputOptions {
   /// true: a row whose time is not after the one before is an error; false:
   /// the fewest rows are dropped that leave the times increasing.
   bool strict_time = false;
+  /// Survey shots (one file, both sensors): the column whose equal values
+  /// mark shots pointed in one direction; empty: none. Its value
+  /// `free_group`, or an empty field, marks a shot of no group.
+  std::string group_column;
+  std::string free_group = "free";
+  /// "COLUMN=VALUE": only the rows whose text COLUMN is VALUE (one file of
+  /// several devices); empty: every row.
+  std::string where;
 };
 
 /// The readings (fieldcal/estimator/recording.h) and where they came from.
@@ -67,6 +75,8 @@ struct Streams {
   Stream mag;
   Stream acc;
   Samples3 gyro;  ///< the accelerometer's table's gyroscope; empty: none
+  /// Per magnetometer row, its group_column field; empty: no such column.
+  std::vector<std::string> group;
   /// What ReadStreams dropped to keep the times increasing (as in
   /// Recording).
   int dropped_time_order = 0;

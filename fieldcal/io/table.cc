@@ -168,8 +168,9 @@ class TableParser {
  public:
   /// `size_hint`: the bytes the text will have in all (0: unknown), to
   /// reserve the rows once.
-  TableParser(const std::string& path, size_t size_hint)
-      : size_hint_(size_hint) {
+  TableParser(const std::string& path, size_t size_hint,
+              const std::vector<std::string>& text_columns)
+      : size_hint_(size_hint), text_names_(text_columns) {
     table_.path = path;
   }
 
@@ -188,6 +189,8 @@ class TableParser {
 
  private:
   Status AddLine(std::string_view line);
+  // The text columns' indices from the header, or why not.
+  Status FindTextColumns();
   // Room for the rows expected after the first, `line_size` bytes each.
   void ReserveRows(size_t line_size);
   // A data line field by field: its values into `row`, or the error.
@@ -195,6 +198,7 @@ class TableParser {
 
   Table table_;
   const size_t size_hint_;
+  const std::vector<std::string> text_names_;
   size_t bytes_seen_ = 0;
   int line_number_ = 0;
   char delimiter_ = 0;  // 0 until the first content line
@@ -234,17 +238,34 @@ Status TableParser::AddLine(std::string_view line) {
     table_.width = fields_.size();
     if (!AllNumbers(fields_)) {
       table_.header.assign(fields_.begin(), fields_.end());
-      return Status::Ok();
+      return FindTextColumns();
     }
+    if (Status s = FindTextColumns(); !s.ok()) return s;
   }
   std::vector<double>& values = table_.values;
   if (values.empty()) ReserveRows(line.size());
   values.resize(values.size() + table_.width);
   double* const row = values.data() + values.size() - table_.width;
-  if (!ParsePlainRow(content, delimiter_, table_.width, row)) {
+  if (!table_.text_columns.empty() ||
+      !ParsePlainRow(content, delimiter_, table_.width, row)) {
     if (Status s = ParseFields(content, row); !s.ok()) return s;
   }
   table_.line_numbers.push_back(line_number_);
+  return Status::Ok();
+}
+
+Status TableParser::FindTextColumns() {
+  for (const std::string& name : text_names_) {
+    const auto at =
+        std::find(table_.header.begin(), table_.header.end(), name);
+    if (at == table_.header.end()) {
+      return InvalidInput(
+          table_.path + ": no column named '" + name + "'" +
+          (table_.header.empty() ? " (the file has no header row)"
+                                 : " (columns: " + Join(table_.header) + ")"));
+    }
+    table_.text_columns.push_back(static_cast<int>(at - table_.header.begin()));
+  }
   return Status::Ok();
 }
 
@@ -257,10 +278,19 @@ Status TableParser::ParseFields(std::string_view content, double* row) {
                         std::to_string(table_.width) + " fields, found " +
                         std::to_string(fields_.size()));
   }
+  for (const int column : table_.text_columns) {
+    table_.text.emplace_back(fields_[column]);
+  }
   for (size_t i = 0; i < table_.width; ++i) {
     const auto field = [&] {
       return At(path, line_number) + "field " + std::to_string(i + 1);
     };
+    const std::vector<int>& text = table_.text_columns;
+    if (std::find(text.begin(), text.end(), static_cast<int>(i)) !=
+        text.end()) {
+      row[i] = NAN;
+      continue;
+    }
     if (!ParseNumber(fields_[i], &row[i])) {
       return InvalidInput(field() + " " + Quoted(fields_[i]) +
                           " is not a number");
@@ -274,12 +304,29 @@ Status TableParser::ParseFields(std::string_view content, double* row) {
 
 }  // namespace
 
-StatusOr<Table> ReadTable(const std::string& path) {
+Table Table::Rows(const std::vector<size_t>& rows) const {
+  Table kept;
+  kept.path = path;
+  kept.header = header;
+  kept.width = width;
+  kept.text_columns = text_columns;
+  for (size_t r : rows) {
+    kept.values.insert(kept.values.end(), row(r), row(r) + width);
+    kept.line_numbers.push_back(line_numbers[r]);
+    for (size_t k = 0; k < text_columns.size(); ++k) {
+      kept.text.push_back(text_field(r, k));
+    }
+  }
+  return kept;
+}
+
+StatusOr<Table> ReadTable(const std::string& path,
+                          const std::vector<std::string>& text_columns) {
   StatusOr<File> file = Open(path);
   if (!file.ok()) return file.status();
   std::error_code unknown;
   const std::uintmax_t size = std::filesystem::file_size(path, unknown);
-  TableParser parser(path, unknown ? 0 : size);
+  TableParser parser(path, unknown ? 0 : size, text_columns);
   // Block by block; a line cut by a block's end is carried to the next one
   // (the buffer grows for a line longer than itself).
   std::string buffer(kReadBlock, '\0');
@@ -300,9 +347,10 @@ StatusOr<Table> ReadTable(const std::string& path) {
   }
 }
 
-StatusOr<Table> ParseTable(std::string_view contents, const std::string& path) {
+StatusOr<Table> ParseTable(std::string_view contents, const std::string& path,
+                           const std::vector<std::string>& text_columns) {
   if (contents.substr(0, 3) == kUtf8ByteOrderMark) contents.remove_prefix(3);
-  TableParser parser(path, contents.size());
+  TableParser parser(path, contents.size(), text_columns);
   if (StatusOr<size_t> used = parser.AddLines(contents, true); !used.ok()) {
     return used.status();
   }
@@ -363,6 +411,13 @@ StatusOr<std::vector<int>> ResolveColumns(const Table& table,
                           "'; give columns by 0-based index");
     }
     columns.push_back(matches[0]);
+  }
+  for (const int column : columns) {
+    const std::vector<int>& text = table.text_columns;
+    if (std::find(text.begin(), text.end(), column) != text.end()) {
+      return InvalidInput(table.path + ": " + source + " names column " +
+                          std::to_string(column) + ", which holds text");
+    }
   }
   for (size_t i = 1; i < columns.size(); ++i) {
     if (std::find(columns.begin(), columns.begin() + i, columns[i]) !=
