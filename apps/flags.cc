@@ -203,8 +203,66 @@ DEFINE_int32(saturation_repeats, 5,
              "A reading counts as clipped when its "
              "axis' extreme value repeats at least this often (0: off)");
 
+DEFINE_string(group_column, "",
+              "Survey shots: the column (a header name) whose equal values "
+              "mark shots pointed in one direction, each row one still shot; "
+              "needs --pointing_axis");
+DEFINE_string(free_group, "free",
+              "The --group_column value of a shot in no group (an empty "
+              "field is one too)");
+DEFINE_string(where, "",
+              "COLUMN=VALUE: only the rows whose COLUMN (a header name) is "
+              "VALUE, e.g. device=BB in a file of several instruments");
+DEFINE_string(pointing_axis, "",
+              "Survey shots: the instrument's pointing axis (its laser) in "
+              "the accelerometer's frame: x, y, z, -x, -y or -z; the gauge "
+              "is then acc_upper and --robust_init never, unless given");
+DEFINE_bool(acc_reads_gravity, false,
+            "Survey shots: the still accelerometer reads gravity itself "
+            "(pointing down, as some survey instruments store it), not the "
+            "specific force (up); only the reported angles change");
+DEFINE_bool(estimate_pointing_axis, true,
+            "Survey shots: estimate the pointing axis from the groups, as "
+            "two small tilts of --pointing_axis (the laser's misalignment)");
+DEFINE_bool(fit_groups, true,
+            "Survey shots: fit the groups' common directions (false: score "
+            "them only, the joint without groups)");
+DEFINE_bool(hold_out_groups, true,
+            "Survey shots: also score each group under a fit without its "
+            "shots (one more joint fit per group)");
+
 namespace fieldcal::apps {
 namespace {
+
+// --pointing_axis, --acc_reads_gravity, --fit_groups, --hold_out_groups;
+// the gauge acc_upper unless --gauge is given.
+Status SurveyFromFlags(CalibrationOptions* o) {
+  if (FLAGS_pointing_axis.empty()) return Status::Ok();
+  const std::string& axis = FLAGS_pointing_axis;
+  const bool negative = axis.size() == 2 && axis[0] == '-';
+  const std::string name = axis.substr(negative ? 1 : 0);
+  const size_t index = std::string("xyz").find(name);
+  if (name.size() != 1 || index == std::string::npos) {
+    return InvalidInput("unknown --pointing_axis '" + axis +
+                        "' (x, y, z, -x, -y, -z)");
+  }
+  SurveyOptions& s = o->survey;
+  s.pointing_axis = Eigen::Vector3d::Unit(static_cast<int>(index));
+  if (negative) s.pointing_axis *= -1.0;
+  s.reads_gravity = FLAGS_acc_reads_gravity;
+  s.estimate_axis = FLAGS_estimate_pointing_axis;
+  s.fit_groups = FLAGS_fit_groups;
+  s.hold_out = FLAGS_hold_out_groups;
+  if (gflags::GetCommandLineFlagInfoOrDie("gauge").is_default) {
+    o->two_step.gauge = Gauge::kAccUpper;
+  }
+  // A few careful shots, a group of them in one direction: a consensus of
+  // subsets would take the group for the field.
+  if (gflags::GetCommandLineFlagInfoOrDie("robust_init").is_default) {
+    o->robust.mode = RobustInit::kNever;
+  }
+  return Status::Ok();
+}
 
 Status ReadGiven(const std::string& path, bool magnetometer,
                  std::optional<SensorCalibration>* given) {
@@ -352,6 +410,9 @@ io::InputOptions InputOptionsFromFlags() {
   options.gyro_columns = FLAGS_gyro_columns;
   options.strict_time = FLAGS_strict_time;
   options.acc_time_offset = FLAGS_acc_time_offset;
+  options.group_column = FLAGS_group_column;
+  options.free_group = FLAGS_free_group;
+  options.where = FLAGS_where;
   return options;
 }
 
@@ -392,6 +453,7 @@ StatusOr<CalibrationOptions> CalibrationOptionsFromFlags() {
   o.selection = *selection;
   if (Status s = ModelsFromFlags(&o); !s.ok()) return s;
   if (Status s = StartFromFlags(&o); !s.ok()) return s;
+  if (Status s = SurveyFromFlags(&o); !s.ok()) return s;
   // Whether a prior fits the method and models is checked before its file
   // is read.
   if (!FLAGS_prior.empty()) o.prior = ParameterPrior();

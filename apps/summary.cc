@@ -139,6 +139,38 @@ void PrintRefinement(const CalibrationResult& result,
       << Format(" (covariance %.3f s)\n", r.covariance_seconds);
 }
 
+// The groups' spreads, the figure survey instruments are judged by.
+void PrintSurvey(const Survey& survey, std::ostream& out) {
+  out << "survey: within-group spread (deg; norm of the per-axis std of the "
+         "pointing direction), groups "
+      << (survey.groups_fitted ? "fitted" : "scored only") << "\n";
+  if (std::isfinite(survey.tilt_deg[0])) {
+    const Eigen::Vector3d& p = survey.pointing_axis;
+    out << "  pointing axis (accelerometer frame): " << Format("%.5f", p[0])
+        << " " << Format("%.5f", p[1]) << " " << Format("%.5f", p[2])
+        << ", tilted from the named axis by "
+        << Format("%.3f +- %.3f", survey.tilt_deg[0], survey.tilt_sigma_deg[0])
+        << " and "
+        << Format("%.3f +- %.3f", survey.tilt_deg[1], survey.tilt_sigma_deg[1])
+        << " deg\n";
+  }
+  const auto figure = [](double v) {
+    return std::isfinite(v) ? Format("%.3f", v) : std::string("-");
+  };
+  for (const SurveyGroup& g : survey.groups) {
+    out << "  " << g.name << " (" << g.shots << " shots): "
+        << figure(g.spread_deg) << ", held out " << figure(g.held_out_spread_deg)
+        << "\n";
+  }
+  out << "  mean: " << figure(survey.spread_deg) << ", held out "
+      << figure(survey.held_out_spread_deg);
+  if (std::isfinite(survey.group_misfit)) {
+    out << "; group residuals " << Format("%.3g", survey.group_misfit)
+        << " x their noise (sum of squares per degree of freedom)";
+  }
+  out << "\n\n";
+}
+
 }  // namespace
 
 void PrintSummary(const CalibrationResult& result,
@@ -172,6 +204,7 @@ void PrintSummary(const CalibrationResult& result,
   PrintResiduals(result, out);
   if (result.refinement()) PrintRefinement(result, options, out);
   if (result.model_choice) PrintChoice(*result.model_choice, out);
+  if (result.survey) PrintSurvey(*result.survey, out);
   PrintDiagnosis(result.diagnosis, out);
 }
 

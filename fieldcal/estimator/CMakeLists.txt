@@ -23,7 +23,8 @@ add_library(fieldcal_estimator
   sample_selection.cc
   samples.cc
   selection.cc
-  simulate.cc)
+  simulate.cc
+  survey.cc)
 add_library(fieldcal::estimator ALIAS fieldcal_estimator)
 target_include_directories(fieldcal_estimator PUBLIC
   $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}>

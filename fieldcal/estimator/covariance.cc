@@ -9,6 +9,7 @@
 #include <utility>
 #include <vector>
 
+#include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 
 #include "fieldcal/estimator/compressed_cost.h"
@@ -69,8 +70,12 @@ std::string DescribeUndetermined(
 // chunks (ParallelForChunks), the chunks' sums then added in chunk order: the
 // result is the same on any number of threads.
 Eigen::MatrixXd Information(ceres::Problem* problem, CalibrationBlocks* blocks,
-                            int num_threads) {
-  const std::vector<double*> free = blocks->FreePointers();
+                            int num_threads,
+                            const std::vector<double*>& nuisance,
+                            Eigen::MatrixXd* nuisance_information) {
+  std::vector<double*> free = blocks->FreePointers();
+  const int calibration_blocks = static_cast<int>(free.size());
+  free.insert(free.end(), nuisance.begin(), nuisance.end());
   std::map<const double*, int> column;  // first column of each free block
   int columns = 0;
   for (double* block : free) {
@@ -126,9 +131,32 @@ Eigen::MatrixXd Information(ceres::Problem* problem, CalibrationBlocks* blocks,
     }
   };
   ParallelForChunks(count, num_threads, accumulate, kResidualBlocksPerChunk);
-  Eigen::MatrixXd information = Eigen::MatrixXd::Zero(columns, columns);
-  for (const Eigen::MatrixXd& p : partial) information += p;
-  return information.selfadjointView<Eigen::Lower>();
+  Eigen::MatrixXd sum = Eigen::MatrixXd::Zero(columns, columns);
+  for (const Eigen::MatrixXd& p : partial) sum += p;
+  const Eigen::MatrixXd information = sum.selfadjointView<Eigen::Lower>();
+  int c = 0;
+  for (int b = 0; b < calibration_blocks; ++b) {
+    c += problem->ParameterBlockSize(free[b]);
+  }
+  const int n = columns - c;
+  if (n == 0) return information;
+  const Eigen::MatrixXd H_cc = information.topLeftCorner(c, c);
+  const Eigen::MatrixXd H_cn = information.topRightCorner(c, n);
+  const Eigen::MatrixXd H_nn = information.bottomRightCorner(n, n);
+  // Nuisance parameters the data do not determine: no finite information.
+  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> nuisance_eigen(H_nn);
+  if (!(nuisance_eigen.eigenvalues().minCoeff() >
+        kUndeterminedRatio * information.diagonal().maxCoeff())) {
+    if (nuisance_information != nullptr) {
+      *nuisance_information = Eigen::MatrixXd::Constant(n, n, NAN);
+    }
+    return Eigen::MatrixXd::Constant(c, c, NAN);
+  }
+  if (nuisance_information != nullptr) {
+    *nuisance_information =
+        H_nn - H_cn.transpose() * H_cc.ldlt().solve(H_cn);
+  }
+  return H_cc - H_cn * H_nn.ldlt().solve(H_cn.transpose());
 }
 
 Uncertainty SandwichCovariance(const Uncertainty& weighted,

@@ -32,9 +32,16 @@ StatusOr<Uncertainty> ComputeCovariance(ceres::Problem* problem,
                                         int num_threads);
 
 /// The information J^T J over the free blocks of such a problem, in the
-/// blocks' parameter order (ComputeCovariance inverts it).
+/// blocks' parameter order (ComputeCovariance inverts it), with the
+/// `nuisance` blocks (further parameter blocks estimated with the
+/// calibration: a survey's pointing axis) eliminated: H_cc - H_cn H_nn^-1 H_nc, the information
+/// of the calibration with them estimated too (`nuisance_information`, when
+/// not null, receives H_nn - H_nc H_cc^-1 H_cn, theirs). NaN where the
+/// nuisance blocks are undetermined.
 Eigen::MatrixXd Information(ceres::Problem* problem, CalibrationBlocks* blocks,
-                            int num_threads);
+                            int num_threads,
+                            const std::vector<double*>& nuisance = {},
+                            Eigen::MatrixXd* nuisance_information = nullptr);
 
 /// The covariance of an estimate weighted with the information H whose
 /// inverse is `weighted`, when its residuals' actual information is

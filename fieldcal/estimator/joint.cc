@@ -96,6 +96,7 @@ class JointProblem {
     }
     ceres::Problem::Options problem_options;
     problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+    group_costs_.clear();
     problem_ = std::make_unique<ceres::Problem>(problem_options);
     const std::vector<double*> pointers = blocks_.Pointers();
     const std::vector<int> sizes = blocks_.Sizes();
@@ -120,6 +121,77 @@ class JointProblem {
       cost->SetNumResiduals(prior_->size());
       problem_->AddResidualBlock(cost, nullptr, pointers);
     }
+    AddGroups(noise);
+  }
+
+  // A GroupResidual per group of two or more shots both sensors' residuals
+  // use, weighted at the current estimate and noise levels.
+  void AddGroups(const NoiseModel& noise) {
+    group_dof_ = 0;
+    if (options_.group.empty()) return;
+    std::vector<bool> used(mag_.cols());
+    for (int i = 0; i < mag_.cols(); ++i) {
+      used[i] = use_.Uses(kFieldNorm, i) && use_.Uses(kGravityNorm, i);
+    }
+    const Calibration c = calibration();
+    SurveyOptions current = options_.survey;
+    current.pointing_axis = PointingAxis();
+    std::vector<double*> pointers = blocks_.Pointers();
+    std::vector<int> sizes = blocks_.Sizes();
+    if (options_.survey.estimate_axis) {
+      pointers.push_back(axis_tilt_.data());
+      sizes.push_back(2);
+    }
+    for (const std::vector<int>& members :
+         GroupMembers(options_.group, options_.num_groups, used)) {
+      Eigen::Matrix<double, 2, 3> whitening;
+      if (members.size() < 2 ||
+          !GroupWhitening(c, mag_, acc_, members, noise.mag_sigma,
+                          noise.acc_sigma, current, &whitening)) {
+        continue;
+      }
+      Samples3 mag(3, members.size()), acc(3, members.size());
+      for (size_t k = 0; k < members.size(); ++k) {
+        mag.col(k) = mag_.col(members[k]);
+        acc.col(k) = acc_.col(members[k]);
+      }
+      auto* residual =
+          new GroupResidual(std::move(mag), std::move(acc), blocks_.mag_form,
+                            blocks_.acc_form, options_.survey, whitening);
+      auto* cost =
+          new ceres::DynamicAutoDiffCostFunction<GroupResidual, 4>(residual);
+      for (int size : sizes) cost->AddParameterBlock(size);
+      cost->SetNumResiduals(residual->size());
+      problem_->AddResidualBlock(cost, nullptr, pointers);
+      group_dof_ += 2 * (static_cast<int>(members.size()) - 1);
+      group_costs_.push_back(cost);
+    }
+  }
+
+  // The pointing axis in use (survey.h, TiltedAxis).
+  Eigen::Vector3d PointingAxis() const {
+    return TiltedAxis<double>(options_.survey.pointing_axis, axis_tilt_.data());
+  }
+  // The parameter blocks estimated beside the calibration's: the pointing
+  // axis's tilt where it is in the problem.
+  std::vector<double*> Nuisance() {
+    if (group_dof_ == 0 || !options_.survey.estimate_axis) return {};
+    return {axis_tilt_.data()};
+  }
+  const std::array<double, 2>& axis_tilt() const { return axis_tilt_; }
+
+  // The group residuals' sum of squares per degree of freedom.
+  double GroupMisfit() {
+    if (group_dof_ == 0) return NAN;
+    double sum = 0.0;
+    std::vector<double*> pointers = blocks_.Pointers();
+    pointers.push_back(axis_tilt_.data());
+    for (const ceres::CostFunction* cost : group_costs_) {
+      Eigen::VectorXd r(cost->num_residuals());
+      cost->Evaluate(pointers.data(), r.data(), nullptr);
+      sum += r.squaredNorm();
+    }
+    return sum / group_dof_;
   }
 
   // The residuals the problem fits (offsets subtracted) at the current
@@ -171,6 +243,9 @@ class JointProblem {
   std::unique_ptr<GaussianPriorResidual> prior_;
   std::unique_ptr<ceres::Problem> problem_;
   Eigen::Matrix<double, 3, Eigen::Dynamic> offsets_;  // ResidualOffsets
+  std::vector<const ceres::CostFunction*> group_costs_;  // owned by problem_
+  int group_dof_ = 0;
+  std::array<double, 2> axis_tilt_{0.0, 0.0};
 };
 
 // Free parameters of one sensor's blocks, for the degrees of freedom.
@@ -256,8 +331,8 @@ Uncertainty WidenForMisfit(const Uncertainty& weighted,
     noise.family_scale[f] = std::isfinite(s) ? std::max(1.0, s) : 1.0;
   }
   joint->Build(noise);
-  const Eigen::MatrixXd actual =
-      Information(joint->problem(), joint->blocks(), num_threads);
+  const Eigen::MatrixXd actual = Information(
+      joint->problem(), joint->blocks(), num_threads, joint->Nuisance());
   joint->Build(fitted);
   return SandwichCovariance(weighted, actual);
 }
@@ -312,11 +387,29 @@ StatusOr<JointResult> CalibrateJoint(const Samples3& mag, const Samples3& acc,
   }
   result.misfit =
       MeasureMisfit(r, options.loss != LossType::kNone, *joint.blocks());
+  result.group_misfit = joint.GroupMisfit();
+  if (!joint.Nuisance().empty()) {
+    result.axis_tilt = Eigen::Vector2d(joint.axis_tilt()[0], joint.axis_tilt()[1]);
+  }
   if (options.compute_covariance) {
     const auto covariance_start = std::chrono::steady_clock::now();
-    StatusOr<Uncertainty> uncertainty = ComputeCovariance(
-        joint.problem(), joint.blocks(), options.num_threads);
+    const std::vector<double*> nuisance = joint.Nuisance();
+    Eigen::MatrixXd tilt_information;
+    StatusOr<Uncertainty> uncertainty =
+        CovarianceFromInformation(Information(joint.problem(), joint.blocks(),
+                                              options.num_threads, nuisance,
+                                              &tilt_information),
+                                  joint.blocks()->Names());
+    if (!nuisance.empty() && !tilt_information.allFinite()) {
+      return Degenerate(
+          "the groups do not determine the pointing axis: roll the "
+          "instrument about it between the shots of a group (or give "
+          "--estimate_pointing_axis=false)");
+    }
     if (!uncertainty.ok()) return uncertainty.status();
+    if (!nuisance.empty()) {
+      result.axis_tilt_covariance = tilt_information.inverse();
+    }
     if (result.misfit.covariance_widened) {
       *uncertainty = WidenForMisfit(*uncertainty, result.misfit, noise,
                                     options.num_threads, &joint);

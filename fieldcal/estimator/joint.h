@@ -15,6 +15,7 @@
 #include "fieldcal/estimator/refinement.h"
 #include "fieldcal/estimator/robust.h"
 #include "fieldcal/estimator/status.h"
+#include "fieldcal/estimator/survey.h"
 
 namespace fieldcal {
 
@@ -31,6 +32,12 @@ struct JointOptions : RefinementOptions {
   /// Optional prior, added as residuals to the same problem; its names must
   /// be free parameters of the initial calibration's gauge and models.
   std::optional<ParameterPrior> prior;
+  /// Survey shots: per sample its group (-1: none; empty: no groups), each
+  /// group of two or more used shots adding a GroupResidual (survey.h),
+  /// weighted by the noise levels of the solve.
+  std::vector<int> group;
+  int num_groups = 0;
+  SurveyOptions survey;
 };
 
 /// How far each residual family spreads beyond the noise model.
@@ -58,6 +65,13 @@ struct JointResult : RefinementResult {
   /// do not make the dot products, and the rotation between the sensors
   /// that they determine, more certain than their scatter allows.
   ResidualMisfit misfit;
+  /// The group residuals' sum of squares per degree of freedom (2 (n - 1)
+  /// per group); NaN without groups.
+  double group_misfit = NAN;
+  /// With SurveyOptions::estimate_axis and groups: the pointing axis's tilt
+  /// (radians) and its covariance, the calibration's marginalised over it.
+  Eigen::Vector2d axis_tilt{NAN, NAN};
+  Eigen::Matrix2d axis_tilt_covariance = Eigen::Matrix2d::Constant(NAN);
 };
 
 /// Refines `initial` (e.g. the two-step result, any gauge) in

@@ -141,7 +141,19 @@ Status StartRefinement(const Recording& recording,
 }
 
 // The joint from the start, and the ML from the joint when asked.
-Status Refine(const CalibrationOptions& options, CalibrationResult* result) {
+// The joint's survey groups: each fit sample's group, where they are fitted.
+void SetGroups(const Recording& recording, const CalibrationOptions& options,
+               const CalibrationResult& result, JointOptions* joint) {
+  if (recording.group.empty() || !options.survey.fit_groups) return;
+  joint->survey = options.survey;
+  joint->num_groups = static_cast<int>(recording.group_names.size());
+  for (int source : result.selection.fit.source) {
+    joint->group.push_back(recording.group[source]);
+  }
+}
+
+Status Refine(const Recording& recording, const CalibrationOptions& options,
+              CalibrationResult* result) {
   const SelectedSamples& fit = result->selection.fit;
   const bool ml = options.method == Method::kMl;
   if (result->model_choice && result->model_choice->chosen_fit) {
@@ -151,6 +163,7 @@ Status Refine(const CalibrationOptions& options, CalibrationResult* result) {
     StageTimer timer("joint", &result->timings);
     JointOptions joint = RefinementFor<JointOptions>(options, *result, !ml);
     joint.prior = options.prior;
+    SetGroups(recording, options, *result, &joint);
     StatusOr<JointResult> fitted =
         CalibrateJoint(fit.mag, fit.acc, result->start, joint);
     if (!fitted.ok()) return fitted.status();
@@ -241,7 +254,10 @@ void DecoupleAccelerometer(const CalibrationOptions& options,
                            CalibrationResult* result) {
   const Calibration& coupled = result->calibration;
   const SelectedSamples& fit = result->selection.fit;
-  if (options.method != Method::kJoint || !result->joint ||
+  // Fitted survey groups tie the accelerometer to the magnetometer through
+  // more than the dot products; the refit would drop them.
+  const bool groups = options.survey.enabled() && options.survey.fit_groups;
+  if (options.method != Method::kJoint || !result->joint || groups ||
       coupled.mag_model != SensorModel::kFull ||
       coupled.acc_model != SensorModel::kFull) {
     return;
@@ -326,7 +342,7 @@ Status Fit(const Recording& recording, const CalibrationOptions& options,
   }
   result->calibration = result->start;
   if (options.method == Method::kTwoStep) return Status::Ok();
-  if (Status s = Refine(options, result); !s.ok()) {
+  if (Status s = Refine(recording, options, result); !s.ok()) {
     return ChooseInstead(recording, options, s, result);
   }
   DecoupleAccelerometer(options, result);
@@ -379,11 +395,17 @@ Status SelectStill(const Recording& recording,
                    const CalibrationOptions& options,
                    CalibrationResult* result) {
   StageTimer timer("selection", &result->timings);
-  StatusOr<SampleSelection> first =
-      SelectFromRecording(recording, options.selection);
+  SelectionOptions selection = options.selection;
+  // Survey shots are each a still reading of their own; a group rolled
+  // about one axis repeats that axis' extreme reading without clipping it.
+  if (!recording.group.empty()) {
+    selection.select_static = false;
+    selection.saturation_repeats = 0;
+  }
+  StatusOr<SampleSelection> first = SelectFromRecording(recording, selection);
   if (!first.ok()) return first.status();
   result->selection = std::move(*first);
-  if (!options.selection.select_static) return Status::Ok();
+  if (!selection.select_static) return Status::Ok();
   SelectionOptions again = options.selection;
   again.acc_calibration = StillnessJudge(recording, options);
   if (!again.acc_calibration) return Status::Ok();
@@ -448,6 +470,141 @@ void Summarize(const CalibrationOptions& options, CalibrationResult* result) {
   }
   result->derived =
       DeriveQuantities(result->calibration, result->uncertainty());
+}
+
+// The spread of the shots `members` of the fit's samples under `c`, with
+// the pointing axis `options.pointing_axis`.
+double SpreadOf(const Calibration& c, const SelectedSamples& fit,
+                const std::vector<int>& members, const SurveyOptions& options) {
+  std::vector<Eigen::Vector3d> directions;
+  for (int i : members) {
+    directions.push_back(
+        ShotDirection(c, fit.mag.col(i), fit.acc.col(i), options));
+  }
+  return GroupSpreadDeg(directions);
+}
+
+// The pointing axis's tilt under `joint`'s calibration: the joint's own
+// where it fitted the groups with the axis, else fitted to the groups
+// `members` with the calibration held; none unless it is estimated.
+StatusOr<AxisTilt> TiltOf(const JointResult* joint, const Calibration& c,
+                          const SelectedSamples& fit,
+                          const std::vector<std::vector<int>>& members,
+                          const SurveyOptions& options) {
+  if (!options.estimate_axis) return AxisTilt();
+  if (joint != nullptr && joint->axis_tilt.allFinite()) {
+    return AxisTilt{joint->axis_tilt, joint->axis_tilt_covariance};
+  }
+  return FitAxisTilt(c, fit.mag, fit.acc, members,
+                     joint ? joint->mag_noise : NAN,
+                     joint ? joint->acc_noise : NAN, options);
+}
+
+// `options` with the pointing axis tilted by `tilt`.
+SurveyOptions Tilted(SurveyOptions options, const AxisTilt& tilt) {
+  options.pointing_axis =
+      TiltedAxis<double>(options.pointing_axis, tilt.tilt.data());
+  return options;
+}
+
+// The spread of group `g` under a joint fit without its shots (the other
+// groups fitted as the estimate's were, the axis found from them); NaN if
+// that fit fails or no other group finds the axis.
+double HeldOutSpread(const Recording& recording,
+                     const CalibrationOptions& options,
+                     const CalibrationResult& result,
+                     std::vector<std::vector<int>> members, size_t g) {
+  const SelectedSamples& fit = result.selection.fit;
+  JointOptions joint = RefinementFor<JointOptions>(options, result, false);
+  joint.compute_covariance = false;
+  joint.prior = options.prior;
+  SetGroups(recording, options, result, &joint);
+  const size_t n = fit.mag.cols();
+  if (joint.mag_used.empty()) joint.mag_used.assign(n, true);
+  if (joint.acc_used.empty()) joint.acc_used.assign(n, true);
+  const std::vector<int> held_out = std::move(members[g]);
+  members[g].clear();
+  for (int i : held_out) {
+    joint.mag_used[i] = joint.acc_used[i] = false;
+    if (!joint.group.empty()) joint.group[i] = -1;
+  }
+  StatusOr<JointResult> held =
+      CalibrateJoint(fit.mag, fit.acc, result.start, joint);
+  if (!held.ok()) return NAN;
+  StatusOr<AxisTilt> tilt =
+      TiltOf(&*held, held->calibration, fit, members, options.survey);
+  if (!tilt.ok()) return NAN;
+  return SpreadOf(held->calibration, fit, held_out,
+                  Tilted(options.survey, *tilt));
+}
+
+// Each shot's azimuth and inclination and each group's spread under the
+// estimate, and held out (options.survey.hold_out, the joint).
+Status MeasureSurvey(const Recording& recording,
+                     const CalibrationOptions& options,
+                     CalibrationResult* result) {
+  StageTimer timer("survey", &result->timings);
+  const Calibration& c = result->calibration;
+  if (c.gauge != Gauge::kAccUpper && c.gauge != Gauge::kAccFrame) {
+    return InvalidInput(
+        std::string("the calibration came out in the magnetometer's frame "
+                    "(gauge ") +
+        GaugeName(c.gauge) +
+        "); the pointing axis is in the accelerometer's: give "
+        "--gauge acc_upper with full or accelerometer-restricted models");
+  }
+  const SelectedSamples& fit = result->selection.fit;
+  std::vector<int> group;
+  for (int source : fit.source) group.push_back(recording.group[source]);
+  const std::vector<std::vector<int>> members = GroupMembers(
+      group, static_cast<int>(recording.group_names.size()), {});
+  const JointResult* joint = result->joint ? &*result->joint : nullptr;
+  StatusOr<AxisTilt> tilt = TiltOf(joint, c, fit, members, options.survey);
+  if (!tilt.ok()) return tilt.status();
+  const SurveyOptions so = Tilted(options.survey, *tilt);
+  Survey survey;
+  survey.named_axis = options.survey.pointing_axis;
+  survey.pointing_axis = so.pointing_axis;
+  if (options.survey.estimate_axis) {
+    constexpr double kDeg = 180.0 / M_PI;
+    survey.tilt_deg = kDeg * tilt->tilt;
+    survey.tilt_sigma_deg = kDeg * tilt->covariance.diagonal().cwiseSqrt();
+  }
+  survey.reads_gravity = so.reads_gravity;
+  survey.groups_fitted = so.fit_groups && joint != nullptr;
+  const RefinementResult* refinement = result->refinement();
+  const double sigma_m = refinement ? refinement->mag_noise : NAN;
+  const double sigma_a = refinement ? refinement->acc_noise : NAN;
+  for (size_t i = 0; i < fit.source.size(); ++i) {
+    SurveyShot shot =
+        MeasureShot(c, result->uncertainty(), fit.mag.col(i), fit.acc.col(i),
+                    sigma_m, sigma_a, so);
+    shot.sample = fit.source[i];
+    shot.group = group[i];
+    survey.shots.push_back(shot);
+  }
+  double spread = 0.0, held_out = 0.0;
+  int spread_count = 0, held_out_count = 0;
+  for (size_t g = 0; g < members.size(); ++g) {
+    SurveyGroup out;
+    out.name = recording.group_names[g];
+    out.shots = static_cast<int>(members[g].size());
+    out.spread_deg = SpreadOf(c, fit, members[g], so);
+    if (so.hold_out && joint != nullptr && members[g].size() >= 2) {
+      out.held_out_spread_deg =
+          HeldOutSpread(recording, options, *result, members, g);
+    }
+    if (std::isfinite(out.spread_deg)) spread += out.spread_deg, ++spread_count;
+    if (std::isfinite(out.held_out_spread_deg)) {
+      held_out += out.held_out_spread_deg, ++held_out_count;
+    }
+    survey.groups.push_back(out);
+  }
+  if (spread_count > 0) survey.spread_deg = spread / spread_count;
+  if (held_out_count > 0) survey.held_out_spread_deg = held_out / held_out_count;
+  if (survey.groups_fitted) survey.group_misfit = joint->group_misfit;
+  result->survey = std::move(survey);
+  return Status::Ok();
 }
 
 }  // namespace
@@ -526,6 +683,21 @@ Status CalibrationOptions::Check() const {
     }
   }
   if (Status s = selection.Check(); !s.ok()) return s;
+  if (survey.enabled()) {
+    if (method != Method::kJoint && method != Method::kTwoStep) {
+      return InvalidInput("survey groups need --method joint or two_step");
+    }
+    if (std::abs(survey.pointing_axis.norm() - 1.0) > 1e-9) {
+      return InvalidInput("the pointing axis must be a unit vector");
+    }
+    const Gauge gauge =
+        ModelGauge(two_step.gauge, models.mag_model, models.acc_model);
+    if (gauge != Gauge::kAccUpper && gauge != Gauge::kAccFrame) {
+      return InvalidInput("the pointing axis is in the accelerometer's frame: "
+                          "give --gauge acc_upper (or a restricted "
+                          "--acc_model)");
+    }
+  }
   return refinement.Check(0);
 }
 
@@ -553,6 +725,24 @@ StatusOr<CalibrationResult> Calibrate(const Recording& recording,
                                       const CalibrationOptions& options) {
   if (Status s = options.Check(); !s.ok()) return s;
   if (Status s = CheckRecording(recording); !s.ok()) return s;
+  if (recording.group.empty() == options.survey.enabled()) {
+    return InvalidInput(
+        recording.group.empty()
+            ? "a pointing axis needs survey shots in groups (--group_column)"
+            : "survey shots in groups need the pointing axis "
+              "(--pointing_axis)");
+  }
+  const std::vector<std::vector<int>> groups = GroupMembers(
+      recording.group, static_cast<int>(recording.group_names.size()), {});
+  for (size_t g = 0; g < groups.size(); ++g) {
+    if (groups[g].size() < 2) {
+      return InvalidInput("survey group '" + recording.group_names[g] +
+                          "' has one shot (sample " +
+                          std::to_string(groups[g][0]) +
+                          "); a group is two or more shots pointed in one "
+                          "direction");
+    }
+  }
   CalibrationResult result;
   result.method = options.method;
   if (Status s = SelectStill(recording, options, &result); !s.ok()) return s;
@@ -568,6 +758,11 @@ StatusOr<CalibrationResult> Calibrate(const Recording& recording,
     result.initialisation.mag_inlier.assign(fit.mag.cols(), true);
   } else {
     if (Status s = Fit(recording, options, &result); !s.ok()) return s;
+  }
+  if (!recording.group.empty()) {
+    if (Status s = MeasureSurvey(recording, options, &result); !s.ok()) {
+      return s;
+    }
   }
   LocateRejections(recording, &result);
   if (options.summarize) Summarize(options, &result);

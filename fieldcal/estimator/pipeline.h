@@ -29,6 +29,7 @@
 #include "fieldcal/estimator/sample_ranges.h"
 #include "fieldcal/estimator/sample_selection.h"
 #include "fieldcal/estimator/status.h"
+#include "fieldcal/estimator/survey.h"
 #include "fieldcal/estimator/timing.h"
 
 namespace fieldcal {
@@ -70,6 +71,10 @@ struct CalibrationOptions {
   bool covariance_of_every_stage = false;
   /// false: no residual RMS, diagnosis or derived quantities (Monte Carlo).
   bool summarize = true;
+  /// Survey shots (a recording with groups): the pointing axis, in the
+  /// accelerometer's frame (gauge acc_upper or a restricted accelerometer),
+  /// and whether the groups are fitted (joint) or only scored.
+  SurveyOptions survey;
 
   bool choosing() const { return choice.choose_mag || choice.choose_acc; }
   /// Whether a sensor's model is restricted or chosen.
@@ -116,6 +121,9 @@ struct CalibrationResult {
   /// dot products (this pull) and was taken from its own norm instead, the
   /// rest refitted (gauge acc_upper; docs/DESIGN.md §3).
   std::optional<NormPull> decoupled_acc_pull;
+  /// A recording with survey groups: each shot's azimuth and inclination,
+  /// each group's spread.
+  std::optional<Survey> survey;
   /// Why the full models did not fit, when the models were chosen instead
   /// (CalibrationOptions::choose_when_full_fails); empty otherwise.
   std::string full_models_failed;

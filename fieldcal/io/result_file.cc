@@ -116,6 +116,46 @@ nlohmann::json DiagnosisToJson(const Diagnosis& d) {
           {"acc_samples", d.acc_samples}};
 }
 
+// A finite number, or null.
+nlohmann::json Number(double value) {
+  return std::isfinite(value) ? nlohmann::json(value) : nlohmann::json();
+}
+
+nlohmann::json SurveyToJson(const Survey& survey,
+                            const std::vector<std::string>& group_names) {
+  nlohmann::json shots = nlohmann::json::array();
+  for (const SurveyShot& s : survey.shots) {
+    shots.push_back({{"sample", s.sample},
+                     {"group", s.group < 0 ? nlohmann::json()
+                                           : nlohmann::json(group_names[s.group])},
+                     {"azimuth_deg", s.azimuth_deg},
+                     {"inclination_deg", s.inclination_deg},
+                     {"azimuth_sigma_deg", Number(s.azimuth_sigma_deg)},
+                     {"inclination_sigma_deg", Number(s.inclination_sigma_deg)}});
+  }
+  nlohmann::json groups = nlohmann::json::array();
+  for (const SurveyGroup& g : survey.groups) {
+    groups.push_back({{"name", g.name},
+                      {"shots", g.shots},
+                      {"spread_deg", Number(g.spread_deg)},
+                      {"held_out_spread_deg", Number(g.held_out_spread_deg)}});
+  }
+  const Eigen::Vector3d& p = survey.pointing_axis;
+  const Eigen::Vector3d& a = survey.named_axis;
+  return {{"named_axis", {a[0], a[1], a[2]}},
+          {"pointing_axis", {p[0], p[1], p[2]}},
+          {"axis_tilt_deg", {Number(survey.tilt_deg[0]), Number(survey.tilt_deg[1])}},
+          {"axis_tilt_sigma_deg",
+           {Number(survey.tilt_sigma_deg[0]), Number(survey.tilt_sigma_deg[1])}},
+          {"acc_reads_gravity", survey.reads_gravity},
+          {"groups_fitted", survey.groups_fitted},
+          {"spread_deg", Number(survey.spread_deg)},
+          {"held_out_spread_deg", Number(survey.held_out_spread_deg)},
+          {"group_misfit", Number(survey.group_misfit)},
+          {"groups", groups},
+          {"shots", shots}};
+}
+
 nlohmann::json ResultToJson(const CalibrationResult& result,
                             const CalibrationOptions& options) {
   nlohmann::json out = CalibrationToJson(result.calibration);
@@ -143,6 +183,11 @@ nlohmann::json ResultToJson(const CalibrationResult& result,
   }
   if (result.model_choice) {
     out["model_choice"] = ChoiceToJson(*result.model_choice);
+  }
+  if (result.survey) {
+    std::vector<std::string> names;
+    for (const SurveyGroup& g : result.survey->groups) names.push_back(g.name);
+    out["survey"] = SurveyToJson(*result.survey, names);
   }
   out["initialisation"] = result.initialisation.reason;
   if (options.summarize) {
