@@ -51,9 +51,15 @@ std::vector<std::string> Concat(std::vector<std::string> a,
   return a;
 }
 
+// Survey shots (README, "Survey instruments").
+const std::vector<std::string> kSurveyFlags = {
+    "group_column", "free_group", "where", "pointing_axis",
+    "acc_reads_gravity", "estimate_pointing_axis", "fit_groups",
+    "hold_out_groups"};
+
 const std::vector<std::string>& CalibrateFlags() {
   static const std::vector<std::string> kFlags = Concat(
-      Concat(kInputFlags,
+      Concat(Concat(kInputFlags, kSurveyFlags),
              {"output", "method", "gauge", "field_norm", "gravity_norm",
               "loss", "loss_scale", "mag_noise", "acc_noise",
               "rejected_output", "num_threads", "model", "mag_model",

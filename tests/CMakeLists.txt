@@ -18,6 +18,7 @@ fieldcal_add_test(report_test report_test.cc LIBS fieldcal_report)
 fieldcal_add_test(attitude_test attitude_test.cc)
 fieldcal_add_test(real_data_test real_data_test.cc LIBS fieldcal::io)
 fieldcal_add_test(export_test export_test.cc LIBS fieldcal::io)
+fieldcal_add_test(survey_test survey_test.cc)
 
 # Data safety and resource limits of the tool; the shim fakes a full disk.
 add_library(enospc_shim MODULE enospc_shim.cc)

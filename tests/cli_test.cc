@@ -412,6 +412,17 @@ std::vector<std::string> MonteCarlo(std::vector<std::string> extra) {
       extra);
 }
 
+// The bundled survey instruments' shots (data/sap6) and the flags that read
+// one instrument's, the groups fitted.
+const std::string kSurveyShots =
+    std::string(FIELDCAL_SOURCE_DIR) + "/data/sap6/shots.csv";
+std::vector<std::string> SurveyFlags(const std::string& where) {
+  return {"--where",         where,          "--group_column",
+          "group",           "--pointing_axis", "-x",
+          "--acc_reads_gravity", "--mag_columns", "mag_x,mag_y,mag_z",
+          "--acc_columns",   "grav_x,grav_y,grav_z"};
+}
+
 std::vector<CliCase> Cases() {
   const std::vector<std::string> two_files = {"--acc_input", "acc_late.csv",
                                               "--time_column", "t"};
@@ -466,6 +477,35 @@ std::vector<CliCase> Cases() {
        Calibrate("mag.csv", {"--acc_input", "acc_late.csv"}),
        kBadInput,
        {"--time_column"}},
+      // calibrate: survey shots (data/sap6).
+      {"CalibrateWhereMatchesNothing",
+       Calibrate(kSurveyShots, SurveyFlags("device=XX")),
+       kBadInput,
+       {"no row matches --where 'device=XX'", "HC_improved"}},
+      {"CalibrateWhereWithoutValue",
+       Calibrate(kSurveyShots, SurveyFlags("device")),
+       kBadInput,
+       {"--where 'device'", "COLUMN=VALUE"}},
+      {"CalibrateGroupColumnMissing",
+       Calibrate(kSurveyShots,
+                 Joined(SurveyFlags("device=HC"), {"--group_column", "nosuch"})),
+       kBadInput,
+       {"no column named 'nosuch'"}},
+      {"CalibrateUnknownPointingAxis",
+       Calibrate(kSurveyShots,
+                 Joined(SurveyFlags("device=HC"), {"--pointing_axis", "w"})),
+       kBadInput,
+       {"unknown --pointing_axis 'w'"}},
+      {"CalibrateGroupsWithoutPointingAxis",
+       Calibrate(kSurveyShots,
+                 Joined(SurveyFlags("device=HC"), {"--pointing_axis", ""})),
+       kBadInput,
+       {"need the pointing axis", "--pointing_axis"}},
+      {"CalibrateSurveyWithMl",
+       Calibrate(kSurveyShots,
+                 Joined(SurveyFlags("device=HC"), {"--method", "ml"})),
+       kBadInput,
+       {"survey groups need --method joint or two_step"}},
       // calibrate: recordings that cannot determine a calibration.
       {"CalibrateHugeValue",
        Calibrate("huge.csv"),
@@ -1896,6 +1936,42 @@ TEST_F(CliPipeline, DisturbedRecordingSaysTheAccelerometerWasDecoupled) {
                 "and the angle refitted with it held\n",
                 pull);
   EXPECT_NE(run.out.find(line), std::string::npos) << run.out;
+}
+
+// The survey block and summary of a bundled instrument (README's survey
+// example): every shot's angles, each group's spread fitted and held out,
+// and the shots of a group pointing one way.
+TEST_F(CliPipeline, SurveyShotsGiveAnglesAndGroupSpreads) {
+  const ProcessResult run = Succeed(Joined(
+      {"calibrate", "--input", kSurveyShots, "--output", "hc.json"},
+      SurveyFlags("device=HC")));
+  EXPECT_NE(run.out.find("survey: within-group spread"), std::string::npos)
+      << run.out;
+  const json survey = json::parse(ReadFile(dir_ / "hc.json"))["survey"];
+  EXPECT_EQ(survey["named_axis"], json::array({-1.0, 0.0, 0.0}));
+  EXPECT_TRUE(survey["groups_fitted"].get<bool>());
+  ASSERT_EQ(survey["groups"].size(), 2u);
+  for (const json& group : survey["groups"]) {
+    EXPECT_EQ(group["shots"], 8);
+    EXPECT_GT(group["spread_deg"].get<double>(), 0.0);
+    EXPECT_GT(group["held_out_spread_deg"].get<double>(), 0.0);
+  }
+  ASSERT_EQ(survey["shots"].size(), 24u);
+  std::map<std::string, std::vector<double>> azimuths;
+  for (const json& shot : survey["shots"]) {
+    const double azimuth = shot["azimuth_deg"].get<double>();
+    EXPECT_GE(azimuth, 0.0);
+    EXPECT_LT(azimuth, 360.0);
+    EXPECT_GT(shot["azimuth_sigma_deg"].get<double>(), 0.0);
+    if (!shot["group"].is_null()) {
+      azimuths[shot["group"].get<std::string>()].push_back(azimuth);
+    }
+  }
+  ASSERT_EQ(azimuths.size(), 2u);
+  for (const auto& [name, values] : azimuths) {
+    const auto [low, high] = std::minmax_element(values.begin(), values.end());
+    EXPECT_LT(*high - *low, 2.0) << name;
+  }
 }
 
 }  // namespace

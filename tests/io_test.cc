@@ -113,6 +113,34 @@ TEST_F(IoTest, FieldNotANumber) {
   }
 }
 
+// Named columns kept as text (survey groups, a device column); the rest
+// numbers as ever, and a numeric column spec may not name a text one.
+TEST_F(IoTest, TextColumnsAreKeptAsText) {
+  const std::string text = "device,group,mx\nBB,free,1\nCF,,2\nBB,A,abc\n";
+  ExpectError(ParseTable(text, "s.csv", {"device", "group"}).status(),
+              StatusCode::kInvalidInput, {"s.csv:4: field 3 'abc'"});
+  const StatusOr<Table> table =
+      ParseTable("device,group,mx\nBB,free,1\nCF,,2\nBB,A,3\n", "s.csv",
+                 {"group", "device"});
+  ASSERT_TRUE(table.ok()) << table.status().message();
+  EXPECT_EQ(table->text_columns, (std::vector<int>{1, 0}));
+  EXPECT_EQ(table->text_field(0, 0), "free");
+  EXPECT_EQ(table->text_field(1, 0), "");
+  EXPECT_EQ(table->text_field(2, 1), "BB");
+  EXPECT_EQ(table->row(2)[2], 3.0);
+  const Table rows = table->Rows({2, 0});
+  EXPECT_EQ(rows.line_numbers, (std::vector<int>{4, 2}));
+  EXPECT_EQ(rows.text_field(0, 0), "A");
+  EXPECT_EQ(rows.row(1)[2], 1.0);
+  ExpectError(ResolveColumns(*table, "mx,group", 2, "--mag_columns").status(),
+              StatusCode::kInvalidInput, {"names column 1, which holds text"});
+  ExpectError(ParseTable("a,b\n1,2\n", "n.csv", {"group"}).status(),
+              StatusCode::kInvalidInput, {"n.csv: no column named 'group'"});
+  ExpectError(ParseTable("1,2\n3,4\n", "h.csv", {"group"}).status(),
+              StatusCode::kInvalidInput, {"no column named 'group'",
+                                          "no header row"});
+}
+
 TEST_F(IoTest, WrongFieldCount) {
   const std::string data = Write("d.txt", "1 2 3\n4 5\n");
   ExpectError(ReadTable(data).status(), StatusCode::kInvalidInput,

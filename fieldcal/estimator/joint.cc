@@ -401,10 +401,7 @@ StatusOr<JointResult> CalibrateJoint(const Samples3& mag, const Samples3& acc,
                                               &tilt_information),
                                   joint.blocks()->Names());
     if (!nuisance.empty() && !tilt_information.allFinite()) {
-      return Degenerate(
-          "the groups do not determine the pointing axis: roll the "
-          "instrument about it between the shots of a group (or give "
-          "--estimate_pointing_axis=false)");
+      return Degenerate(kAxisUndetermined);
     }
     if (!uncertainty.ok()) return uncertainty.status();
     if (!nuisance.empty()) {

@@ -487,17 +487,23 @@ double SpreadOf(const Calibration& c, const SelectedSamples& fit,
 // The pointing axis's tilt under `joint`'s calibration: the joint's own
 // where it fitted the groups with the axis, else fitted to the groups
 // `members` with the calibration held; none unless it is estimated.
+// Degenerate where its one sigma exceeds 0.1 rad, beyond the small tilts
+// it stands for (a group held without rolling).
 StatusOr<AxisTilt> TiltOf(const JointResult* joint, const Calibration& c,
                           const SelectedSamples& fit,
                           const std::vector<std::vector<int>>& members,
                           const SurveyOptions& options) {
   if (!options.estimate_axis) return AxisTilt();
-  if (joint != nullptr && joint->axis_tilt.allFinite()) {
-    return AxisTilt{joint->axis_tilt, joint->axis_tilt_covariance};
+  StatusOr<AxisTilt> tilt =
+      joint != nullptr && joint->axis_tilt.allFinite()
+          ? AxisTilt{joint->axis_tilt, joint->axis_tilt_covariance}
+          : FitAxisTilt(c, fit.mag, fit.acc, members,
+                        joint ? joint->mag_noise : NAN,
+                        joint ? joint->acc_noise : NAN, options);
+  if (tilt.ok() && tilt->covariance.diagonal().maxCoeff() > 0.01) {
+    return Degenerate(kAxisUndetermined);
   }
-  return FitAxisTilt(c, fit.mag, fit.acc, members,
-                     joint ? joint->mag_noise : NAN,
-                     joint ? joint->acc_noise : NAN, options);
+  return tilt;
 }
 
 // `options` with the pointing axis tilted by `tilt`.

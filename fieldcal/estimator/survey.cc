@@ -247,10 +247,7 @@ StatusOr<AxisTilt> FitAxisTilt(const Calibration& calibration,
   const std::vector<std::pair<const double*, const double*>> tilt = {
       {out.tilt.data(), out.tilt.data()}};
   if (!covariance.Compute(tilt, &problem)) {
-    return Degenerate(
-        "the groups do not determine the pointing axis: roll the instrument "
-        "about it between the shots of a group (or give "
-        "--estimate_pointing_axis=false)");
+    return Degenerate(kAxisUndetermined);
   }
   if (noise) {
     covariance.GetCovarianceBlock(out.tilt.data(), out.tilt.data(),

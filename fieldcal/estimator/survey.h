@@ -193,6 +193,12 @@ struct Survey {
   double group_misfit = NAN;
 };
 
+/// Why the pointing axis cannot be estimated.
+inline constexpr char kAxisUndetermined[] =
+    "the groups do not determine the pointing axis: roll the instrument "
+    "about it between the shots of a group (or give "
+    "--estimate_pointing_axis=false)";
+
 /// The pointing axis's tilt (SurveyOptions::estimate_axis, radians) that
 /// best fits the groups `members` of (mag, acc) under a calibration held as
 /// it is, and its covariance (raw noise sigma_m, sigma_a; NaN where not

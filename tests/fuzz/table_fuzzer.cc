@@ -1,8 +1,10 @@
 // libFuzzer target: the delimited-table parser (fieldcal/io/table.h) on
-// arbitrary bytes, then column specs resolved against what it parsed. A
+// arbitrary bytes, as numbers and with a text column ("group", as survey
+// shots have), then column specs resolved against what it parsed. A
 // crash, a sanitizer report or a table that breaks the parser's promises
 // (rows of one width, finite values, increasing line numbers, one-line
 // errors) aborts.
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <string>
@@ -29,7 +31,15 @@ void CheckTable(const Table& table) {
   for (size_t r = 1; r < table.num_rows(); ++r) {
     Require(table.line_numbers[r] > table.line_numbers[r - 1]);
   }
-  for (double value : table.values) Require(std::isfinite(value));
+  const std::vector<int>& text = table.text_columns;
+  Require(table.text.size() == table.num_rows() * text.size());
+  for (size_t i = 0; i < table.values.size(); ++i) {
+    const int column = static_cast<int>(i % width);
+    const bool is_text =
+        std::find(text.begin(), text.end(), column) != text.end();
+    Require(is_text ? std::isnan(table.values[i])
+                    : std::isfinite(table.values[i]));
+  }
   // Column specs as the apps pass them, and the header's own names.
   std::string names;
   for (size_t i = 0; i < table.header.size() && i < 3; ++i) {
@@ -52,12 +62,15 @@ void CheckTable(const Table& table) {
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   using fieldcal::io::ParseTable;
   const std::string contents(reinterpret_cast<const char*>(data), size);
-  const fieldcal::StatusOr<fieldcal::io::Table> table =
-      ParseTable(contents, "fuzz.csv");
-  if (table.ok()) {
-    fieldcal::io::CheckTable(*table);
-  } else {
-    fieldcal::io::RequireOneLine(table.status());
+  for (const std::vector<std::string>& text :
+       {std::vector<std::string>{}, std::vector<std::string>{"group"}}) {
+    const fieldcal::StatusOr<fieldcal::io::Table> table =
+        ParseTable(contents, "fuzz.csv", text);
+    if (table.ok()) {
+      fieldcal::io::CheckTable(*table);
+    } else {
+      fieldcal::io::RequireOneLine(table.status());
+    }
   }
   return 0;
 }
