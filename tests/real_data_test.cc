@@ -199,5 +199,61 @@ TEST(RealData, WalkCalibratesByDefault) {
   EXPECT_NE(result.diagnosis.verdict, Verdict::kPoor);
 }
 
+// One survey instrument of data/sap6 (README there) as benchmarks/survey.sh
+// calibrates it: its groups fitted or only scored.
+Survey CalibrateSurvey(const std::string& device, bool fit_groups) {
+  io::InputOptions input;
+  input.mag_path = std::string(FIELDCAL_SOURCE_DIR) + "/data/sap6/shots.csv";
+  input.mag_columns = "mag_x,mag_y,mag_z";
+  input.acc_columns = "grav_x,grav_y,grav_z";
+  input.group_column = "group";
+  input.where = "device=" + device;
+  StatusOr<io::Recording> read = io::LoadRecording(input);
+  EXPECT_TRUE(read.ok()) << read.status().message();
+  if (!read.ok()) return Survey();
+  EXPECT_EQ(read->mag.cols(), 24);
+  CalibrationOptions options;
+  options.two_step.gauge = Gauge::kAccUpper;
+  options.robust.mode = RobustInit::kNever;
+  options.survey.pointing_axis = Eigen::Vector3d(-1, 0, 0);
+  options.survey.reads_gravity = true;
+  options.survey.fit_groups = fit_groups;
+  StatusOr<CalibrationResult> result = Calibrate(*read, options);
+  EXPECT_TRUE(result.ok()) << device << ": " << result.status().message();
+  return result.ok() && result->survey ? *result->survey : Survey();
+}
+
+// Every instrument: a laser mounted within a few degrees of the
+// accelerometer's axis, determined to a fraction of a degree, and groups
+// that spread less where they are fitted than where they are only scored.
+TEST(RealData, SurveyInstrumentsFindTheirLaserAxis) {
+  for (const std::string device :
+       {"BB", "CF", "FG", "HC", "HC_improved", "IB", "JG"}) {
+    const Survey fitted = CalibrateSurvey(device, true);
+    const Survey scored = CalibrateSurvey(device, false);
+    ASSERT_EQ(fitted.groups.size(), 2u) << device;
+    EXPECT_LT(fitted.tilt_deg.norm(), 5.0) << device;
+    EXPECT_LT(fitted.tilt_sigma_deg.maxCoeff(), 0.6) << device;
+    EXPECT_LT(fitted.spread_deg, scored.spread_deg) << device;
+    EXPECT_TRUE(std::isfinite(fitted.held_out_spread_deg)) << device;
+    EXPECT_EQ(fitted.shots.size(), 24u) << device;
+  }
+}
+
+// HC and HC_improved are two sessions of one instrument: one laser, so one
+// tilt within their uncertainties.
+TEST(RealData, OneSurveyInstrumentHasOneLaserAxis) {
+  const Survey first = CalibrateSurvey("HC", true);
+  const Survey second = CalibrateSurvey("HC_improved", true);
+  for (int k = 0; k < 2; ++k) {
+    EXPECT_LE(std::abs(first.tilt_deg[k] - second.tilt_deg[k]),
+              3.0 * std::hypot(first.tilt_sigma_deg[k],
+                               second.tilt_sigma_deg[k]))
+        << "tilt " << k << ": " << first.tilt_deg[k] << " +- "
+        << first.tilt_sigma_deg[k] << " against " << second.tilt_deg[k]
+        << " +- " << second.tilt_sigma_deg[k];
+  }
+}
+
 }  // namespace
 }  // namespace fieldcal
