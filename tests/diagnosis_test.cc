@@ -143,12 +143,8 @@ TEST(Diagnose, TooFewStillSamplesIsPoor) {
 TEST(Diagnose, ManyNoisySamplesOfAnExactModelAreNotPulled) {
   const Simulation sim = Simulate(
       testing::Sim().Samples(25000).StaticPoses(100).Noise(0.02, 0.02).Seed(7));
-  Recording recording;
-  recording.mag = sim.mag;
-  recording.acc = sim.acc;
-  CalibrationOptions options;
-  options.two_step.field_norm = options.two_step.gravity_norm = 1.0;
-  StatusOr<CalibrationResult> result = Calibrate(recording, options);
+  StatusOr<CalibrationResult> result =
+      testing::CalibrateUnitNorms(testing::RecordingOf(sim));
   ASSERT_TRUE(result.ok()) << result.status().message();
   const SelectedSamples& fit = result->selection.fit;
   const Calibration& c = result->calibration;
@@ -218,12 +214,8 @@ TEST(RankParameters, SphereScaleIsRelativeToTheGain) {
 TEST(Decoupling, DisturbedFieldDirectionLeavesTheAccelerometerAlone) {
   SimulationOptions options = testing::Sim().Samples(1500).StaticPoses(30).Seed(5);
   Simulation sim = Simulate(options);
-  Recording recording;
-  recording.mag = sim.mag;
-  recording.acc = sim.acc;
-  CalibrationOptions calibrate;
-  calibrate.two_step.field_norm = calibrate.two_step.gravity_norm = 1.0;
-  StatusOr<CalibrationResult> clean = Calibrate(recording, calibrate);
+  Recording recording = testing::RecordingOf(sim);
+  StatusOr<CalibrationResult> clean = testing::CalibrateUnitNorms(recording);
   ASSERT_TRUE(clean.ok()) << clean.status().message();
   EXPECT_FALSE(clean->decoupled_acc_pull.has_value());
 
@@ -234,7 +226,7 @@ TEST(Decoupling, DisturbedFieldDirectionLeavesTheAccelerometerAlone) {
   for (int i = 0; i < recording.mag.cols() / 3; ++i) {
     recording.mag.col(i) = mag.Invert(turn * mag.Apply(Eigen::Vector3d(recording.mag.col(i))));
   }
-  StatusOr<CalibrationResult> disturbed = Calibrate(recording, calibrate);
+  StatusOr<CalibrationResult> disturbed = testing::CalibrateUnitNorms(recording);
   ASSERT_TRUE(disturbed.ok()) << disturbed.status().message();
   ASSERT_TRUE(disturbed->decoupled_acc_pull.has_value());
   EXPECT_TRUE(disturbed->decoupled_acc_pull->significant);

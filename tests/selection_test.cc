@@ -242,12 +242,8 @@ struct Kept {
   Calibration calibration;
 };
 Kept CalibrateAndCount(const Simulation& sim) {
-  fieldcal::Recording recording;
-  recording.mag = sim.mag;
-  recording.acc = sim.acc;
-  CalibrationOptions options;
-  options.two_step.field_norm = options.two_step.gravity_norm = 1.0;
-  StatusOr<CalibrationResult> result = Calibrate(recording, options);
+  StatusOr<CalibrationResult> result =
+      testing::CalibrateUnitNorms(testing::RecordingOf(sim));
   EXPECT_TRUE(result.ok()) << result.status().message();
   Kept k;
   if (!result.ok()) return k;

@@ -1,6 +1,7 @@
 // Helpers the tests share: simulation options in one expression, the
 // two-step options for a simulation, perturbed starting points, NEES,
-// chi-square quantiles, stacked Jacobians and temporary directories.
+// chi-square quantiles, stacked Jacobians, temporary directories and the
+// pipeline on a simulation.
 #pragma once
 
 #include <cstdint>
@@ -15,6 +16,7 @@
 #include "fieldcal/estimator/covariance.h"
 #include "fieldcal/estimator/joint.h"
 #include "fieldcal/estimator/linear.h"
+#include "fieldcal/estimator/pipeline.h"
 #include "fieldcal/estimator/simulate.h"
 #include "fieldcal/estimator/status.h"
 
@@ -86,5 +88,11 @@ Eigen::MatrixXd StackedJacobian(const ceres::CostFunction& cost,
 /// A new empty directory prefix.XXXXXX under the system's temporary one
 /// (CHECK that it could be made); the caller removes it.
 std::filesystem::path MakeTempDir(const std::string& prefix);
+
+/// A simulation's readings as a recording (no times).
+Recording RecordingOf(const Simulation& sim);
+
+/// The pipeline with its defaults on a recording of norms 1 (a simulation's).
+StatusOr<CalibrationResult> CalibrateUnitNorms(const Recording& recording);
 
 }  // namespace fieldcal::testing
