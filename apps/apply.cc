@@ -18,8 +18,15 @@ int RunApply() {
   if (FLAGS_calibration.empty() || FLAGS_input.empty() || FLAGS_output.empty()) {
     return Fail(InvalidInput("apply needs --calibration, --input and --output"));
   }
-  StatusOr<Calibration> calibration = io::ReadCalibrationFile(FLAGS_calibration);
+  StatusOr<nlohmann::json> file = io::ReadJsonFile(FLAGS_calibration);
+  if (!file.ok()) return Fail(file.status());
+  StatusOr<Calibration> calibration =
+      io::CalibrationFromJson(*file, FLAGS_calibration);
   if (!calibration.ok()) return Fail(calibration.status());
+  // A survey instrument's calibration: its pointing axis's angles too.
+  StatusOr<std::optional<SurveyOptions>> survey =
+      io::SurveyAxisFromJson(*file, FLAGS_calibration);
+  if (!survey.ok()) return Fail(survey.status());
   StatusOr<io::Recording> recording = io::LoadRecording(InputOptionsFromFlags());
   if (!recording.ok()) return Fail(recording.status());
 
@@ -34,7 +41,8 @@ int RunApply() {
   std::ostringstream out;
   out.precision(10);
   out << (has_time ? "t," : "")
-      << "mx,my,mz,ax,ay,az,field_norm,gravity_norm,angle_deg\n";
+      << "mx,my,mz,ax,ay,az,field_norm,gravity_norm,angle_deg"
+      << (*survey ? ",azimuth_deg,inclination_deg\n" : "\n");
   for (int i = 0; i < v_m.cols(); ++i) {
     if (has_time) out << recording->time[i] << ",";
     const double row[] = {v_m(0, i), v_m(1, i), v_m(2, i),
@@ -42,8 +50,18 @@ int RunApply() {
                           v_m.col(i).norm(), v_a.col(i).norm(),
                           AngleRad(v_m.col(i), v_a.col(i)) * kRadToDeg};
     for (size_t k = 0; k < std::size(row); ++k) {
-      out << row[k] << (k + 1 < std::size(row) ? "," : "\n");
+      out << row[k] << (k + 1 < std::size(row) ? "," : "");
     }
+    if (*survey) {
+      double azimuth, inclination;
+      AzimuthInclinationDeg(
+          WorldDirection<double>(v_m.col(i), v_a.col(i),
+                                 (*survey)->pointing_axis,
+                                 (*survey)->reads_gravity),
+          &azimuth, &inclination);
+      out << "," << azimuth << "," << inclination;
+    }
+    out << "\n";
   }
   if (Status s = WriteOutputs({{FLAGS_output, out.str()}}); !s.ok()) {
     return Fail(s);

@@ -1972,6 +1972,21 @@ TEST_F(CliPipeline, SurveyShotsGiveAnglesAndGroupSpreads) {
     const auto [low, high] = std::minmax_element(values.begin(), values.end());
     EXPECT_LT(*high - *low, 2.0) << name;
   }
+  // apply gives each shot the angles calibrate reported for it.
+  Succeed({"apply", "--calibration",
+           "hc.json", "--input", kSurveyShots, "--where", "device=HC",
+           "--group_column", "group", "--mag_columns", "mag_x,mag_y,mag_z",
+           "--acc_columns", "grav_x,grav_y,grav_z", "--output", "hc.csv"});
+  const std::vector<std::map<std::string, std::string>> rows =
+      CsvRows(ReadFile(dir_ / "hc.csv"));
+  ASSERT_EQ(rows.size(), 24u);
+  for (size_t i = 0; i < rows.size(); ++i) {
+    const json& shot = survey["shots"][i];
+    EXPECT_NEAR(std::stod(rows[i].at("azimuth_deg")),
+                shot["azimuth_deg"].get<double>(), 1e-6);
+    EXPECT_NEAR(std::stod(rows[i].at("inclination_deg")),
+                shot["inclination_deg"].get<double>(), 1e-6);
+  }
 }
 
 }  // namespace

@@ -209,6 +209,32 @@ StatusOr<std::optional<Uncertainty>> UncertaintyFromJson(
   return std::optional<Uncertainty>(out);
 }
 
+StatusOr<std::optional<SurveyOptions>> SurveyAxisFromJson(
+    const json& root, const std::string& path) {
+  if (!root.is_object() || !root.contains("survey")) {
+    return std::optional<SurveyOptions>();
+  }
+  const json& survey = root.at("survey");
+  const Status bad = InvalidInput(
+      path + ": 'survey' needs 'pointing_axis', three finite numbers of unit "
+             "length, and 'acc_reads_gravity', true or false");
+  if (!survey.is_object() || !survey.contains("pointing_axis") ||
+      !survey.contains("acc_reads_gravity") ||
+      !survey.at("acc_reads_gravity").is_boolean()) {
+    return bad;
+  }
+  const json& axis = survey.at("pointing_axis");
+  if (!axis.is_array() || axis.size() != 3) return bad;
+  SurveyOptions out;
+  for (int k = 0; k < 3; ++k) {
+    if (!axis.at(k).is_number()) return bad;
+    out.pointing_axis[k] = axis.at(k).get<double>();
+  }
+  if (!(std::abs(out.pointing_axis.norm() - 1.0) < 1e-6)) return bad;
+  out.reads_gravity = survey.at("acc_reads_gravity").get<bool>();
+  return std::optional<SurveyOptions>(out);
+}
+
 StatusOr<ParameterPrior> PriorFromJson(const json& root,
                                        const std::string& path,
                                        const Calibration& like) {

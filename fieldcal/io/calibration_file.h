@@ -12,6 +12,7 @@
 #include "fieldcal/estimator/joint.h"
 #include "fieldcal/estimator/simulate.h"
 #include "fieldcal/estimator/status.h"
+#include "fieldcal/estimator/survey.h"
 
 namespace fieldcal::io {
 
@@ -44,6 +45,12 @@ StatusOr<std::optional<Uncertainty>> UncertaintyFromJson(
 StatusOr<ParameterPrior> PriorFromJson(const nlohmann::json& json,
                                        const std::string& path,
                                        const Calibration& like);
+
+/// The pointing axis and the accelerometer's sign of a file's "survey"
+/// block (its pointing_axis, a unit vector, and acc_reads_gravity); nullopt
+/// when the file has none. Errors name the file (`path`).
+StatusOr<std::optional<SurveyOptions>> SurveyAxisFromJson(
+    const nlohmann::json& json, const std::string& path);
 
 /// Parses a JSON file, with one-line errors.
 StatusOr<nlohmann::json> ReadJsonFile(const std::string& path);

@@ -2,8 +2,9 @@
 // on arbitrary bytes, through a file as `apply` and `crlb` read it. What it
 // accepts must keep its promises (finite, both matrices invertible, positive
 // norms): it is moved into every gauge, as the estimators do, and written
-// and read back unchanged. A crash, a sanitizer report, a CHECK failure or
-// a broken promise aborts.
+// and read back unchanged; its survey block, where read, holds a unit
+// pointing axis. A crash, a sanitizer report, a CHECK failure or a broken
+// promise aborts.
 #include <cmath>
 #include <cstdint>
 #include <string>
@@ -41,13 +42,23 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   using namespace fieldcal::io;  // NOLINT: the target's own namespace
   static const fieldcal::fuzzing::ScratchFile file("calibration_file_fuzzer",
                                                    "json");
+  const std::string path =
+      file.Write(std::string(reinterpret_cast<const char*>(data), size));
   const fieldcal::StatusOr<fieldcal::Calibration> calibration =
-      ReadCalibrationFile(
-          file.Write(std::string(reinterpret_cast<const char*>(data), size)));
+      ReadCalibrationFile(path);
   if (calibration.ok()) {
     CheckCalibration(*calibration);
   } else {
     fieldcal::fuzzing::RequireOneLine(calibration.status().message());
+  }
+  const fieldcal::StatusOr<nlohmann::json> json = ReadJsonFile(path);
+  if (!json.ok()) return 0;
+  const auto survey = SurveyAxisFromJson(*json, path);
+  if (!survey.ok()) {
+    fieldcal::fuzzing::RequireOneLine(survey.status().message());
+  } else if (*survey) {
+    const Eigen::Vector3d& axis = (*survey)->pointing_axis;
+    fieldcal::fuzzing::Require(axis.allFinite() && std::abs(axis.norm() - 1.0) < 1e-6);
   }
   return 0;
 }
