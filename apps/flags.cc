@@ -234,33 +234,22 @@ DEFINE_bool(hold_out_groups, true,
 namespace fieldcal::apps {
 namespace {
 
-// --pointing_axis, --acc_reads_gravity, --fit_groups, --hold_out_groups;
-// the gauge acc_upper unless --gauge is given.
+// --pointing_axis, --acc_reads_gravity, --estimate_pointing_axis,
+// --fit_groups, --hold_out_groups, and the survey's defaults.
 Status SurveyFromFlags(CalibrationOptions* o) {
   if (FLAGS_pointing_axis.empty()) return Status::Ok();
-  const std::string& axis = FLAGS_pointing_axis;
-  const bool negative = axis.size() == 2 && axis[0] == '-';
-  const std::string name = axis.substr(negative ? 1 : 0);
-  const size_t index = std::string("xyz").find(name);
-  if (name.size() != 1 || index == std::string::npos) {
-    return InvalidInput("unknown --pointing_axis '" + axis +
+  SurveyOptions& s = o->survey;
+  if (!ParsePointingAxis(FLAGS_pointing_axis, &s.pointing_axis)) {
+    return InvalidInput("unknown --pointing_axis '" + FLAGS_pointing_axis +
                         "' (x, y, z, -x, -y, -z)");
   }
-  SurveyOptions& s = o->survey;
-  s.pointing_axis = Eigen::Vector3d::Unit(static_cast<int>(index));
-  if (negative) s.pointing_axis *= -1.0;
   s.reads_gravity = FLAGS_acc_reads_gravity;
   s.estimate_axis = FLAGS_estimate_pointing_axis;
   s.fit_groups = FLAGS_fit_groups;
   s.hold_out = FLAGS_hold_out_groups;
-  if (gflags::GetCommandLineFlagInfoOrDie("gauge").is_default) {
-    o->two_step.gauge = Gauge::kAccUpper;
-  }
-  // A few careful shots, a group of them in one direction: a consensus of
-  // subsets would take the group for the field.
-  if (gflags::GetCommandLineFlagInfoOrDie("robust_init").is_default) {
-    o->robust.mode = RobustInit::kNever;
-  }
+  o->SetSurveyDefaults(
+      !gflags::GetCommandLineFlagInfoOrDie("gauge").is_default,
+      !gflags::GetCommandLineFlagInfoOrDie("robust_init").is_default);
   return Status::Ok();
 }
 

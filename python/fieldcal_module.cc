@@ -187,6 +187,11 @@ class Keywords {
     return Take<std::string>(name, "a string");
   }
 
+  // Whether the caller gave `name` (not None).
+  bool Given(const char* name) const {
+    return kwargs_.contains(name) && !kwargs_[name].is_none();
+  }
+
   // TypeError naming the keywords no Take asked for.
   void Done() const {
     std::vector<std::string> unknown;
@@ -339,6 +344,21 @@ CalibrationOptions CalibrationOptionsFrom(const std::string& method,
   s.average_static = kw.Bool("average_static").value_or(s.average_static);
   s.saturation_repeats =
       kw.Integer("saturation_repeats").value_or(s.saturation_repeats);
+  // The tool's survey flags.
+  if (const std::optional<std::string> axis = kw.String("pointing_axis")) {
+    SurveyOptions& survey = o.survey;
+    if (!ParsePointingAxis(*axis, &survey.pointing_axis)) {
+      throw py::value_error("unknown pointing_axis '" + *axis +
+                            "' (x, y, z, -x, -y, -z)");
+    }
+    survey.reads_gravity =
+        kw.Bool("acc_reads_gravity").value_or(survey.reads_gravity);
+    survey.estimate_axis =
+        kw.Bool("estimate_pointing_axis").value_or(survey.estimate_axis);
+    survey.fit_groups = kw.Bool("fit_groups").value_or(survey.fit_groups);
+    survey.hold_out = kw.Bool("hold_out_groups").value_or(survey.hold_out);
+    o.SetSurveyDefaults(kw.Given("gauge"), kw.Given("robust_init"));
+  }
   const std::optional<PyCalibration> prior = CalibrationOption(kw, "prior");
   kw.Done();
   if (prior) {
@@ -391,9 +411,32 @@ py::object Apply(const PyCalibration& c, const py::object& mag,
                         ApplySensor(c.calibration.acc, acc, "acc"));
 }
 
+// Survey shots' groups, one name or None per magnetometer row.
+std::vector<std::string> GroupsOf(const py::object& groups, Eigen::Index rows) {
+  std::vector<std::string> out;
+  if (groups.is_none()) return out;
+  for (const py::handle& group : groups) {
+    if (group.is_none()) {
+      out.emplace_back();
+    } else if (py::isinstance<py::str>(group)) {
+      out.push_back(group.cast<std::string>());
+    } else {
+      throw py::type_error("calibrate(): groups must hold strings or None, got " +
+                           TypeName(py::reinterpret_borrow<py::object>(group)));
+    }
+  }
+  if (static_cast<Eigen::Index>(out.size()) != rows) {
+    throw py::value_error("calibrate(): " + std::to_string(out.size()) +
+                          " groups for " + std::to_string(rows) +
+                          " magnetometer rows");
+  }
+  return out;
+}
+
 PyCalibration CalibrateArrays(const py::object& mag, const py::object& acc,
                               const py::object& acc_times,
                               const py::object& mag_times,
+                              const py::object& groups,
                               const std::string& method,
                               const py::kwargs& kwargs) {
   Keywords kw(kwargs, "calibrate");
@@ -402,6 +445,7 @@ PyCalibration CalibrateArrays(const py::object& mag, const py::object& acc,
   io::Streams streams;
   streams.mag = StreamOf(mag, mag_times, "mag");
   streams.acc = StreamOf(acc, acc_times, "acc");
+  streams.group = GroupsOf(groups, streams.mag.xyz.cols());
   std::optional<StatusOr<io::Recording>> recording;
   std::optional<StatusOr<CalibrationResult>> result;
   {
@@ -420,8 +464,13 @@ py::dict LoadRecording(const std::string& input, const std::string& acc_input,
                        const std::string& mag_columns,
                        const std::string& acc_columns,
                        const std::string& time_column, double acc_time_offset,
-                       bool strict_time) {
+                       bool strict_time, const std::string& group_column,
+                       const std::string& free_group,
+                       const std::string& where) {
   io::InputOptions options;
+  options.group_column = group_column;
+  options.free_group = free_group;
+  options.where = where;
   options.mag_path = input;
   options.acc_path = acc_input;
   options.mag_columns = mag_columns;
@@ -447,6 +496,13 @@ py::dict LoadRecording(const std::string& input, const std::string& acc_input,
   out["acc"] = ToArray(streams.acc.xyz);
   out["mag_times"] = times(streams.mag.time);
   out["acc_times"] = times(streams.acc.time);
+  if (!group_column.empty()) {
+    py::list groups;
+    for (const std::string& g : streams.group) {
+      groups.append(g.empty() ? py::object(py::none()) : py::object(py::str(g)));
+    }
+    out["groups"] = groups;
+  }
   return out;
 }
 
@@ -687,7 +743,8 @@ PYBIND11_MODULE(fieldcal, m) {
 
   m.def("calibrate", &CalibrateArrays, py::arg("mag"), py::arg("acc"),
         py::kw_only(), py::arg("acc_times") = py::none(),
-        py::arg("mag_times") = py::none(), py::arg("method") = "joint",
+        py::arg("mag_times") = py::none(), py::arg("groups") = py::none(),
+        py::arg("method") = "joint",
         R"(Calibrates a recording; returns a Calibration.
 
 mag, acc: N x 3 float64 raw readings (raw units), read in place.
@@ -707,6 +764,11 @@ Options, named as the tool's flags (docs: `fieldcal calibrate --help`):
   (from calibrate() or Calibration.from_json()): mag_calibration,
   acc_calibration (the sensor a restricted model holds or starts from) and
   prior (its values and covariance, in the same gauge and models).
+Survey shots: groups (one name or None per row: shots of one name point
+one way) with pointing_axis ('x', '-x', ...: the gauge is then acc_upper
+and robust_init 'never' unless given), acc_reads_gravity,
+estimate_pointing_axis, fit_groups, hold_out_groups; the result's
+to_json() has the 'survey' block.
 An unknown option raises TypeError naming it.)");
 
   m.def("load_recording", &LoadRecording, py::arg("input"),
@@ -714,9 +776,12 @@ An unknown option raises TypeError naming it.)");
         py::arg("mag_columns") = "mx,my,mz",
         py::arg("acc_columns") = "ax,ay,az", py::arg("time_column") = "",
         py::arg("acc_time_offset") = 0.0, py::arg("strict_time") = false,
+        py::arg("group_column") = "", py::arg("free_group") = "free",
+        py::arg("where") = "",
         R"(Reads a recording with the tool's reader (--input, --acc_input and
 the flags of the same names): a dict of mag (N x 3), acc, mag_times (N,)
-and acc_times (seconds, or None) to pass on as calibrate(**recording).
+and acc_times (seconds, or None), and with group_column the shots' groups
+(a name or None per row), to pass on as calibrate(**recording).
 acc_times is None for one file (acc pairs row by row), and the
 accelerometer's own times, shifted by acc_time_offset seconds, for two.
 Rows out of time order are dropped (a UserWarning says how many) unless

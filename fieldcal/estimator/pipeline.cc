@@ -715,6 +715,12 @@ Calibration CalibrationOptions::PriorLike() const {
   return like;
 }
 
+void CalibrationOptions::SetSurveyDefaults(bool gauge_given,
+                                           bool robust_init_given) {
+  if (!gauge_given) two_step.gauge = Gauge::kAccUpper;
+  if (!robust_init_given) robust.mode = RobustInit::kNever;
+}
+
 const RefinementResult* CalibrationResult::refinement() const {
   if (ml) return &*ml;
   if (joint) return &*joint;

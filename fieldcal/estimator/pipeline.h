@@ -85,6 +85,11 @@ struct CalibrationOptions {
   /// The gauge and models a prior must be in (those of the start), as a
   /// calibration of identity matrices.
   Calibration PriorLike() const;
+  /// Survey shots' defaults where the caller gave no other: the gauge
+  /// acc_upper (the pointing axis is in the accelerometer's frame) and no
+  /// robust start (a consensus of subsets of a few shots, a group of them in
+  /// one direction, takes the group for the field).
+  void SetSurveyDefaults(bool gauge_given, bool robust_init_given);
 };
 
 struct CalibrationResult {

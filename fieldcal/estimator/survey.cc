@@ -35,6 +35,16 @@ std::vector<std::vector<int>> GroupMembers(const std::vector<int>& group,
   return members;
 }
 
+bool ParsePointingAxis(const std::string& name, Eigen::Vector3d* axis) {
+  const bool negative = name.size() == 2 && name[0] == '-';
+  const std::string letter = name.substr(negative ? 1 : 0);
+  const size_t index = std::string("xyz").find(letter);
+  if (letter.size() != 1 || index == std::string::npos) return false;
+  *axis = (negative ? -1.0 : 1.0) *
+          Eigen::Vector3d::Unit(static_cast<int>(index));
+  return true;
+}
+
 void TiltBasis(const Eigen::Vector3d& axis, Eigen::Vector3d* u1,
                Eigen::Vector3d* u2) {
   *u1 = axis.unitOrthogonal();

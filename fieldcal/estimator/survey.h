@@ -42,6 +42,10 @@ struct SurveyOptions {
   bool enabled() const { return pointing_axis.squaredNorm() > 0; }
 };
 
+/// An axis named "x", "y", "z", "-x", "-y" or "-z" as a unit vector; false
+/// for any other name.
+bool ParsePointingAxis(const std::string& name, Eigen::Vector3d* axis);
+
 /// u1, u2 of SurveyOptions::estimate_axis: an orthonormal pair normal to
 /// `axis`, u2 = axis x u1.
 void TiltBasis(const Eigen::Vector3d& axis, Eigen::Vector3d* u1,

@@ -408,3 +408,45 @@ def test_simulated_scale_errors_are_the_truths():
         rtol=1e-12)
     with pytest.raises(TypeError, match="acc_scale_error must be three numbers"):
         fieldcal.simulate(acc_scale_error=0.2)
+
+
+SHOTS = os.path.join(SOURCE_DIR, "data", "sap6", "shots.csv")
+SURVEY_READ = dict(mag_columns="mag_x,mag_y,mag_z",
+                   acc_columns="grav_x,grav_y,grav_z", group_column="group",
+                   where="device=HC")
+
+
+@needs_tool
+def test_survey_shots_as_the_tool_calibrates_them(tmp_path):
+    shots = fieldcal.load_recording(SHOTS, **SURVEY_READ)
+    assert len(shots["groups"]) == 24
+    assert shots["groups"][0] is None  # 'free'
+    assert shots["groups"][8] == "same_direction_A"
+    cal = fieldcal.calibrate(**shots, pointing_axis="-x",
+                             acc_reads_gravity=True)
+    path = tmp_path / "hc.json"
+    run_tool("calibrate", "--input", SHOTS, "--where", "device=HC",
+             "--group_column", "group", "--pointing_axis", "-x",
+             "--acc_reads_gravity", "--mag_columns", "mag_x,mag_y,mag_z",
+             "--acc_columns", "grav_x,grav_y,grav_z", "--output", str(path))
+    assert cal.to_json() == path.read_text()
+    survey = json.loads(cal.to_json())["survey"]
+    assert [g["name"] for g in survey["groups"]] == [
+        "same_direction_A", "same_direction_B"]
+    assert 0 < survey["spread_deg"] < survey["held_out_spread_deg"]
+
+
+def test_survey_groups_are_checked():
+    shots = fieldcal.load_recording(SHOTS, **SURVEY_READ)
+    with pytest.raises(ValueError, match="need the pointing axis"):
+        fieldcal.calibrate(**shots)
+    with pytest.raises(ValueError, match="unknown pointing_axis 'w'"):
+        fieldcal.calibrate(**shots, pointing_axis="w")
+    with pytest.raises(ValueError, match="23 groups for 24"):
+        fieldcal.calibrate(shots["mag"], shots["acc"],
+                           groups=shots["groups"][:23], pointing_axis="-x")
+    with pytest.raises(TypeError, match="groups must hold strings or None"):
+        fieldcal.calibrate(shots["mag"], shots["acc"], groups=[1] * 24,
+                           pointing_axis="-x")
+    with pytest.raises(ValueError, match="no row matches --where"):
+        fieldcal.load_recording(SHOTS, **dict(SURVEY_READ, where="device=XX"))
