@@ -310,8 +310,9 @@ Status ChooseInstead(const Recording& recording,
                      CalibrationResult* result) {
   const bool full = options.models.mag_model == SensorModel::kFull &&
                     options.models.acc_model == SensorModel::kFull;
+  // The model choice does not fit survey groups.
   if (!options.choose_when_full_fails || options.choosing() || !full ||
-      options.prior ||
+      options.prior || options.survey.enabled() ||
       (failure.code() != StatusCode::kFitFailed &&
        failure.code() != StatusCode::kDegenerate)) {
     return failure;
@@ -692,6 +693,10 @@ Status CalibrationOptions::Check() const {
   if (survey.enabled()) {
     if (method != Method::kJoint && method != Method::kTwoStep) {
       return InvalidInput("survey groups need --method joint or two_step");
+    }
+    if (choosing()) {
+      return InvalidInput("survey groups need the models named: the model "
+                          "choice (auto) does not fit groups yet");
     }
     if (std::abs(survey.pointing_axis.norm() - 1.0) > 1e-9) {
       return InvalidInput("the pointing axis must be a unit vector");
