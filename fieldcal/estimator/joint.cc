@@ -133,45 +133,16 @@ class JointProblem {
     for (int i = 0; i < mag_.cols(); ++i) {
       used[i] = use_.Uses(kFieldNorm, i) && use_.Uses(kGravityNorm, i);
     }
-    const Calibration c = calibration();
-    SurveyOptions current = options_.survey;
-    current.pointing_axis = PointingAxis();
-    std::vector<double*> pointers = blocks_.Pointers();
-    std::vector<int> sizes = blocks_.Sizes();
-    if (options_.survey.estimate_axis) {
-      pointers.push_back(axis_tilt_.data());
-      sizes.push_back(2);
-    }
-    for (const std::vector<int>& members :
-         GroupMembers(options_.group, options_.num_groups, used)) {
-      Eigen::Matrix<double, 2, 3> whitening;
-      if (members.size() < 2 ||
-          !GroupWhitening(c, mag_, acc_, members, noise.mag_sigma,
-                          noise.acc_sigma, current, &whitening)) {
-        continue;
-      }
-      Samples3 mag(3, members.size()), acc(3, members.size());
-      for (size_t k = 0; k < members.size(); ++k) {
-        mag.col(k) = mag_.col(members[k]);
-        acc.col(k) = acc_.col(members[k]);
-      }
-      auto* residual =
-          new GroupResidual(std::move(mag), std::move(acc), blocks_.mag_form,
-                            blocks_.acc_form, options_.survey, whitening);
-      auto* cost =
-          new ceres::DynamicAutoDiffCostFunction<GroupResidual, 4>(residual);
-      for (int size : sizes) cost->AddParameterBlock(size);
-      cost->SetNumResiduals(residual->size());
-      problem_->AddResidualBlock(cost, nullptr, pointers);
-      group_dof_ += 2 * (static_cast<int>(members.size()) - 1);
-      group_costs_.push_back(cost);
+    group_costs_ = AddGroupResiduals(
+        mag_, acc_, GroupMembers(options_.group, options_.num_groups, used),
+        noise.mag_sigma, noise.acc_sigma, options_.survey, &blocks_,
+        options_.survey.estimate_axis ? axis_tilt_.data() : nullptr,
+        problem_.get());
+    for (const ceres::CostFunction* cost : group_costs_) {
+      group_dof_ += cost->num_residuals() - 2;  // 2 (n - 1)
     }
   }
 
-  // The pointing axis in use (survey.h, TiltedAxis).
-  Eigen::Vector3d PointingAxis() const {
-    return TiltedAxis<double>(options_.survey.pointing_axis, axis_tilt_.data());
-  }
   // The parameter blocks estimated beside the calibration's: the pointing
   // axis's tilt where it is in the problem.
   std::vector<double*> Nuisance() {

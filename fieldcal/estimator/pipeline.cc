@@ -141,15 +141,21 @@ Status StartRefinement(const Recording& recording,
 }
 
 // The joint from the start, and the ML from the joint when asked.
-// The joint's survey groups: each fit sample's group, where they are fitted.
+// Each fit sample's survey group (the recording's, through fit.source).
+std::vector<int> FitGroups(const Recording& recording,
+                           const SelectedSamples& fit) {
+  std::vector<int> group;
+  for (int source : fit.source) group.push_back(recording.group[source]);
+  return group;
+}
+
+// The joint's survey groups, where they are fitted.
 void SetGroups(const Recording& recording, const CalibrationOptions& options,
                const CalibrationResult& result, JointOptions* joint) {
   if (recording.group.empty() || !options.survey.fit_groups) return;
   joint->survey = options.survey;
   joint->num_groups = static_cast<int>(recording.group_names.size());
-  for (int source : result.selection.fit.source) {
-    joint->group.push_back(recording.group[source]);
-  }
+  joint->group = FitGroups(recording, result.selection.fit);
 }
 
 Status Refine(const Recording& recording, const CalibrationOptions& options,
@@ -561,8 +567,7 @@ Status MeasureSurvey(const Recording& recording,
         "--gauge acc_upper with full or accelerometer-restricted models");
   }
   const SelectedSamples& fit = result->selection.fit;
-  std::vector<int> group;
-  for (int source : fit.source) group.push_back(recording.group[source]);
+  const std::vector<int> group = FitGroups(recording, fit);
   const std::vector<std::vector<int>> members = GroupMembers(
       group, static_cast<int>(recording.group_names.size()), {});
   const JointResult* joint = result->joint ? &*result->joint : nullptr;

@@ -200,6 +200,51 @@ SurveyShot MeasureShot(const Calibration& calibration,
   return shot;
 }
 
+std::vector<const ceres::CostFunction*> AddGroupResiduals(
+    const Samples3& mag, const Samples3& acc,
+    const std::vector<std::vector<int>>& members, double sigma_m,
+    double sigma_a, const SurveyOptions& options, CalibrationBlocks* blocks,
+    double* tilt, ceres::Problem* problem) {
+  SurveyOptions residual_options = options;
+  residual_options.estimate_axis = tilt != nullptr;
+  // The whitening at the axis in use.
+  SurveyOptions current = options;
+  if (tilt != nullptr) {
+    current.pointing_axis = TiltedAxis<double>(options.pointing_axis, tilt);
+  }
+  const Calibration calibration = blocks->ToCalibration(Calibration());
+  std::vector<double*> pointers = blocks->Pointers();
+  std::vector<int> sizes = blocks->Sizes();
+  if (tilt != nullptr) {
+    pointers.push_back(tilt);
+    sizes.push_back(2);
+  }
+  std::vector<const ceres::CostFunction*> costs;
+  for (const std::vector<int>& group : members) {
+    Eigen::Matrix<double, 2, 3> whitening;
+    if (group.size() < 2 ||
+        !GroupWhitening(calibration, mag, acc, group, sigma_m, sigma_a,
+                        current, &whitening)) {
+      continue;
+    }
+    Samples3 m(3, group.size()), a(3, group.size());
+    for (size_t k = 0; k < group.size(); ++k) {
+      m.col(k) = mag.col(group[k]);
+      a.col(k) = acc.col(group[k]);
+    }
+    auto* residual = new GroupResidual(std::move(m), std::move(a),
+                                       blocks->mag_form, blocks->acc_form,
+                                       residual_options, whitening);
+    auto* cost =
+        new ceres::DynamicAutoDiffCostFunction<GroupResidual, 4>(residual);
+    for (int size : sizes) cost->AddParameterBlock(size);
+    cost->SetNumResiduals(residual->size());
+    problem->AddResidualBlock(cost, nullptr, pointers);
+    costs.push_back(cost);
+  }
+  return costs;
+}
+
 StatusOr<AxisTilt> FitAxisTilt(const Calibration& calibration,
                                const Samples3& mag, const Samples3& acc,
                                const std::vector<std::vector<int>>& members,
@@ -208,43 +253,19 @@ StatusOr<AxisTilt> FitAxisTilt(const Calibration& calibration,
   // Without noise levels (the two-step) the groups are weighed alike.
   const bool noise = std::isfinite(sigma_m) && std::isfinite(sigma_a);
   CalibrationBlocks blocks = CalibrationBlocks::FromCalibration(calibration);
-  std::vector<double*> pointers = blocks.Pointers();
-  std::vector<int> sizes = blocks.Sizes();
   AxisTilt out;
-  pointers.push_back(out.tilt.data());
-  sizes.push_back(2);
   ceres::Problem problem;
-  int groups = 0;
-  for (const std::vector<int>& group : members) {
-    Eigen::Matrix<double, 2, 3> whitening;
-    if (group.size() < 2 ||
-        !GroupWhitening(calibration, mag, acc, group, noise ? sigma_m : 1.0,
-                        noise ? sigma_a : 1.0, options, &whitening)) {
-      continue;
-    }
-    Samples3 m(3, group.size()), a(3, group.size());
-    for (size_t k = 0; k < group.size(); ++k) {
-      m.col(k) = mag.col(group[k]);
-      a.col(k) = acc.col(group[k]);
-    }
-    SurveyOptions estimated = options;
-    estimated.estimate_axis = true;
-    auto* residual = new GroupResidual(std::move(m), std::move(a),
-                                       blocks.mag_form, blocks.acc_form,
-                                       estimated, whitening);
-    auto* cost =
-        new ceres::DynamicAutoDiffCostFunction<GroupResidual, 4>(residual);
-    for (int size : sizes) cost->AddParameterBlock(size);
-    cost->SetNumResiduals(residual->size());
-    problem.AddResidualBlock(cost, nullptr, pointers);
-    ++groups;
-  }
+  const size_t groups =
+      AddGroupResiduals(mag, acc, members, noise ? sigma_m : 1.0,
+                        noise ? sigma_a : 1.0, options, &blocks,
+                        out.tilt.data(), &problem)
+          .size();
   if (groups == 0) {
     return Degenerate("no group of two or more shots to find the pointing "
                       "axis from");
   }
-  for (size_t b = 0; b + 1 < pointers.size(); ++b) {
-    problem.SetParameterBlockConstant(pointers[b]);
+  for (double* block : blocks.Pointers()) {
+    problem.SetParameterBlockConstant(block);
   }
   ceres::Solver::Options solver;
   solver.linear_solver_type = ceres::DENSE_QR;
