@@ -62,6 +62,10 @@ StatusOr<std::pair<Scenario, MonteCarloOptions>> OptionsFromFlags() {
     return InvalidInput("unknown --gauge '" + FLAGS_gauge +
                         "' (mag_upper, acc_upper, mag_symmetric)");
   }
+  // Survey shots' pointing axis is in the accelerometer's frame.
+  if (options.simulation.survey_groups > 0 && IsDefault("gauge")) {
+    options.method.gauge = Gauge::kAccUpper;
+  }
   if (!ParseLoss(FLAGS_loss, &options.method.loss)) {
     return InvalidInput("unknown --loss '" + FLAGS_loss +
                         "' (none, huber, cauchy, soft_l1, arctan)");
@@ -98,7 +102,9 @@ std::string ResultToMarkdown(const Scenario& scenario,
   const SimulationOptions& sim = options.simulation;
   out << "### Monte Carlo: " << scenario.name << "\n\n"
       << scenario.description << ". " << options.runs << " runs (seed "
-      << options.seed << "), N = " << sim.samples << ", sigma " << sim.mag_noise
+      << options.seed << "), N = "
+      << sim.samples + sim.survey_groups * sim.shots_per_group << ", sigma "
+      << sim.mag_noise
       << " / " << sim.acc_noise << ", gauge " << GaugeName(options.method.gauge)
       << ", loss " << LossName(options.method.loss) << " at "
       << options.method.loss_scale << " sigma, noise "

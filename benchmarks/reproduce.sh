@@ -20,6 +20,10 @@ if [ "$part" = all ] || [ "$part" = montecarlo ]; then
       --num_threads 2 --output "$out/$scenario.json" \
       --markdown "$out/$scenario.md" > /dev/null
   done
+  # The latent ML does not take survey groups yet.
+  "$build/apps/fieldcal" montecarlo --scenario survey --runs 2000 \
+    --methods two_step,joint --num_threads 2 --output "$out/survey.json" \
+    --markdown "$out/survey.md" > /dev/null
   "$build/apps/fieldcal" montecarlo --scenario outliers --loss cauchy \
     --runs 500 --num_threads 2 --output "$out/outliers_cauchy.json" \
     --markdown "$out/outliers_cauchy.md" > /dev/null

@@ -144,7 +144,7 @@ TEST(Diagnose, ManyNoisySamplesOfAnExactModelAreNotPulled) {
   const Simulation sim = Simulate(
       testing::Sim().Samples(25000).StaticPoses(100).Noise(0.02, 0.02).Seed(7));
   StatusOr<CalibrationResult> result =
-      testing::CalibrateUnitNorms(testing::RecordingOf(sim));
+      testing::CalibrateUnitNorms(RecordingOf(sim));
   ASSERT_TRUE(result.ok()) << result.status().message();
   const SelectedSamples& fit = result->selection.fit;
   const Calibration& c = result->calibration;
@@ -214,7 +214,7 @@ TEST(RankParameters, SphereScaleIsRelativeToTheGain) {
 TEST(Decoupling, DisturbedFieldDirectionLeavesTheAccelerometerAlone) {
   SimulationOptions options = testing::Sim().Samples(1500).StaticPoses(30).Seed(5);
   Simulation sim = Simulate(options);
-  Recording recording = testing::RecordingOf(sim);
+  Recording recording = RecordingOf(sim);
   StatusOr<CalibrationResult> clean = testing::CalibrateUnitNorms(recording);
   ASSERT_TRUE(clean.ok()) << clean.status().message();
   EXPECT_FALSE(clean->decoupled_acc_pull.has_value());

@@ -243,7 +243,7 @@ struct Kept {
 };
 Kept CalibrateAndCount(const Simulation& sim) {
   StatusOr<CalibrationResult> result =
-      testing::CalibrateUnitNorms(testing::RecordingOf(sim));
+      testing::CalibrateUnitNorms(RecordingOf(sim));
   EXPECT_TRUE(result.ok()) << result.status().message();
   Kept k;
   if (!result.ok()) return k;

@@ -5,86 +5,47 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
-#include <random>
 
+#include <Eigen/Eigenvalues>
 #include <Eigen/Geometry>
 
+#include "fieldcal/estimator/bound.h"
+#include "fieldcal/estimator/montecarlo.h"
 #include "fieldcal/estimator/pipeline.h"
+#include "fieldcal/estimator/simulate.h"
 
 namespace fieldcal {
 namespace {
 
 constexpr double kDeg = M_PI / 180.0;
-constexpr double kNoise = 0.002;  // raw, per axis; the norms are 1
 
-// Shots of an instrument whose accelerometer frame holds a pointing axis
-// tilted from -x: free shots in random attitudes, then groups of rolled
-// shots, each pointed along one world direction (east, north, up).
+// The survey scenario's instrument (simulate.h): `free_shots` free shots,
+// then `groups` groups of 8 shots, rolled by `roll_deg` in all.
 struct SurveySimulation {
-  Calibration truth;
-  Eigen::Vector3d axis;
+  Simulation sim;
+  Eigen::Vector3d axis;  // the true pointing axis
   Recording recording;
 };
 
-Calibration Truth() {
-  Calibration c;
-  c.gauge = Gauge::kAccUpper;
-  c.acc.K << 1.02, 0.01, -0.02, 0, 0.98, 0.015, 0, 0, 1.01;
-  c.acc.b << 0.02, -0.01, 0.03;
-  const Eigen::Matrix3d turn =
-      Eigen::AngleAxisd(2 * kDeg, Eigen::Vector3d(1, 2, 3).normalized())
-          .toRotationMatrix();
-  Eigen::Matrix3d shape;
-  shape << 1.1, 0.05, -0.03, 0, 0.93, 0.04, 0, 0, 1.05;
-  c.mag.K = turn * shape;
-  c.mag.b << 0.3, -0.2, 0.1;
-  return c;
+SurveySimulation SimulateSurvey(int free_shots, int groups, double roll_deg,
+                                uint64_t seed) {
+  SimulationOptions options = FindScenario("survey")->simulation;
+  options.samples = free_shots;
+  options.survey_groups = groups;
+  options.survey_roll_deg = roll_deg;
+  options.seed = seed;
+  SurveySimulation s;
+  s.sim = Simulate(options);
+  s.axis = TiltedAxis<double>(s.sim.named_axis, s.sim.pointing_tilt.data());
+  s.recording = RecordingOf(s.sim);
+  return s;
 }
 
-// `groups` world directions, each shot `roll` apart when `rolled`.
-SurveySimulation Simulate(int free_shots, int groups, int shots_per_group,
-                          bool rolled, uint64_t seed) {
-  SurveySimulation s;
-  s.truth = Truth();
-  const Eigen::Vector3d named(-1, 0, 0);
-  const double tilt[2] = {0.5 * kDeg, -1.0 * kDeg};
-  s.axis = TiltedAxis<double>(named, tilt);
-  const double dip = 67 * kDeg;
-  const Eigen::Vector3d field(0, std::cos(dip), -std::sin(dip));
-  const Eigen::Vector3d up(0, 0, 1);
-  std::mt19937_64 rng(seed);
-  std::normal_distribution<double> normal;
-  const auto add = [&](const Eigen::Matrix3d& R, int group) {
-    Recording& r = s.recording;
-    const int n = static_cast<int>(r.mag.cols());
-    r.mag.conservativeResize(3, n + 1);
-    r.acc.conservativeResize(3, n + 1);
-    for (int k = 0; k < 3; ++k) {
-      r.mag(k, n) = normal(rng) * kNoise;
-      r.acc(k, n) = normal(rng) * kNoise;
-    }
-    r.mag.col(n) += s.truth.mag.Invert(R * field);
-    r.acc.col(n) += s.truth.acc.Invert(R * up);
-    r.group.push_back(group);
-  };
-  for (int i = 0; i < free_shots; ++i) {
-    add(Eigen::Quaterniond::UnitRandom().toRotationMatrix(), -1);
-  }
-  for (int g = 0; g < groups; ++g) {
-    const double azimuth = (40 + 100 * g) * kDeg, inclination = (10 - 25 * g) * kDeg;
-    const Eigen::Vector3d d(std::cos(inclination) * std::sin(azimuth),
-                            std::cos(inclination) * std::cos(azimuth),
-                            std::sin(inclination));
-    // R maps the world to the sensor: R d = axis, then rolled about d.
-    const Eigen::Matrix3d R0 =
-        Eigen::Quaterniond::FromTwoVectors(d, s.axis).toRotationMatrix();
-    for (int i = 0; i < shots_per_group; ++i) {
-      const double roll = rolled ? 2 * M_PI * i / shots_per_group : 0.0;
-      add(R0 * Eigen::AngleAxisd(roll, d).toRotationMatrix().transpose(), g);
-    }
-    s.recording.group_names.push_back("group_" + std::to_string(g));
-  }
-  return s;
+// The true (east, north, up) direction of shot i: simulate.h's world has
+// the field's horizontal part along x and up along z, so east is -y.
+Eigen::Vector3d TrueDirection(const SurveySimulation& s, int i) {
+  const Eigen::Vector3d d = s.sim.attitude[i] * s.axis;
+  return Eigen::Vector3d(-d.y(), d.x(), d.z());
 }
 
 CalibrationOptions SurveyOptionsFor(bool estimate_axis) {
@@ -108,7 +69,7 @@ TEST(GroupSpread, IsTheNormOfThePerAxisStandardDeviation) {
 // by the noise alone, where the named axis leaves them spread by about the
 // tilt (1.1 deg here).
 TEST(Survey, RolledGroupsFindThePointingAxis) {
-  const SurveySimulation s = Simulate(16, 2, 8, true, 3);
+  const SurveySimulation s = SimulateSurvey(16, 2, 360, 3);
   StatusOr<CalibrationResult> result =
       Calibrate(s.recording, SurveyOptionsFor(true));
   ASSERT_TRUE(result.ok()) << result.status().message();
@@ -138,11 +99,18 @@ TEST(Survey, RolledGroupsFindThePointingAxis) {
   EXPECT_LT(survey.held_out_spread_deg, 2.0 * implied);
   EXPECT_GT(survey.group_misfit, 0.3);
   EXPECT_LT(survey.group_misfit, 1.7);
-  // The first group points at azimuth 40, inclination 10 deg.
-  const SurveyShot& first = survey.shots[16];
-  EXPECT_LT(std::abs(first.azimuth_deg - 40.0), 4 * first.azimuth_sigma_deg);
-  EXPECT_LT(std::abs(first.inclination_deg - 10.0),
-            4 * first.inclination_sigma_deg);
+  // Each shot's azimuth and inclination against the truth's.
+  for (int i : {0, 16, 31}) {
+    const SurveyShot& shot = survey.shots[i];
+    double azimuth, inclination;
+    AzimuthInclinationDeg(TrueDirection(s, i), &azimuth, &inclination);
+    const double azimuth_error =
+        std::remainder(shot.azimuth_deg - azimuth, 360.0);
+    EXPECT_LT(std::abs(azimuth_error), 4 * shot.azimuth_sigma_deg) << i;
+    EXPECT_LT(std::abs(shot.inclination_deg - inclination),
+              4 * shot.inclination_sigma_deg)
+        << i;
+  }
 
   // Held at the named axis, the calibration takes up part of the tilt, and
   // the groups spread more.
@@ -153,7 +121,7 @@ TEST(Survey, RolledGroupsFindThePointingAxis) {
 }
 
 TEST(Survey, AGroupOfOneShotIsRefused) {
-  SurveySimulation s = Simulate(16, 2, 8, true, 4);
+  SurveySimulation s = SimulateSurvey(16, 2, 360, 4);
   s.recording.group[16] = 2;
   s.recording.group_names.push_back("lonely");
   StatusOr<CalibrationResult> result =
@@ -168,7 +136,7 @@ TEST(Survey, AGroupOfOneShotIsRefused) {
 // A group held in one attitude says nothing of the axis: Degenerate when
 // the axis is estimated, a calibration from the free shots when it is not.
 TEST(Survey, AGroupNotRolledDoesNotDetermineTheAxis) {
-  const SurveySimulation s = Simulate(30, 1, 8, false, 5);
+  const SurveySimulation s = SimulateSurvey(30, 1, 0, 5);
   StatusOr<CalibrationResult> estimated =
       Calibrate(s.recording, SurveyOptionsFor(true));
   ASSERT_FALSE(estimated.ok());
@@ -184,7 +152,7 @@ TEST(Survey, AGroupNotRolledDoesNotDetermineTheAxis) {
 
 // One group: the axis from it, nothing left to score it held out.
 TEST(Survey, ASingleGroupIsFittedButNotHeldOut) {
-  const SurveySimulation s = Simulate(16, 1, 8, true, 6);
+  const SurveySimulation s = SimulateSurvey(16, 1, 360, 6);
   StatusOr<CalibrationResult> result =
       Calibrate(s.recording, SurveyOptionsFor(true));
   ASSERT_TRUE(result.ok()) << result.status().message();
@@ -193,7 +161,7 @@ TEST(Survey, ASingleGroupIsFittedButNotHeldOut) {
 }
 
 TEST(Survey, GroupsNeedThePointingAxisAndTheAxisNeedsGroups) {
-  SurveySimulation s = Simulate(16, 2, 8, true, 7);
+  SurveySimulation s = SimulateSurvey(16, 2, 360, 7);
   CalibrationOptions no_axis = SurveyOptionsFor(true);
   no_axis.survey.pointing_axis.setZero();
   EXPECT_EQ(Calibrate(s.recording, no_axis).status().code(),
@@ -204,6 +172,99 @@ TEST(Survey, GroupsNeedThePointingAxisAndTheAxisNeedsGroups) {
   CalibrationOptions mag_frame = SurveyOptionsFor(true);
   mag_frame.two_step.gauge = Gauge::kMagUpper;
   EXPECT_EQ(mag_frame.Check().code(), StatusCode::kInvalidInput);
+}
+
+// --- the bound with the groups' constraint (bound.h) ---
+
+StatusOr<SurveyBound> BoundOf(const Simulation& sim) {
+  return SurveyCramerRaoBound(sim.truth, sim.attitude, sim.group,
+                              sim.named_axis, sim.pointing_tilt, sim.mag_noise,
+                              sim.acc_noise);
+}
+
+// Shots held to one direction are a sub-model of the same shots free, so
+// their information on the calibration is at least as large, although the
+// pointing axis is estimated too: the difference of the bounds is positive
+// semi-definite, and here most of the gain is real.
+TEST(SurveyBound, GroupsAddInformationToTheSameShots) {
+  const SurveySimulation s = SimulateSurvey(8, 2, 360, 11);
+  const StatusOr<SurveyBound> grouped = BoundOf(s.sim);
+  ASSERT_TRUE(grouped.ok()) << grouped.status().message();
+  const StatusOr<Uncertainty> free = CramerRaoBound(
+      s.sim.truth, s.sim.attitude, s.sim.mag_noise, s.sim.acc_noise,
+      Gauge::kAccUpper);
+  ASSERT_TRUE(free.ok()) << free.status().message();
+  const Eigen::MatrixXd gain =
+      free->covariance - grouped->calibration.covariance;
+  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eigen(gain);
+  EXPECT_GT(eigen.eigenvalues().minCoeff(), -1e-9 * free->covariance.trace());
+  EXPECT_LT(grouped->calibration.covariance.trace(),
+            0.9 * free->covariance.trace());
+  // A tenth of a degree per tilt from two groups of eight.
+  for (int k = 0; k < 2; ++k) {
+    EXPECT_GT(std::sqrt(grouped->tilt(k, k)), 0.03 * kDeg);
+    EXPECT_LT(std::sqrt(grouped->tilt(k, k)), 0.3 * kDeg);
+  }
+}
+
+TEST(SurveyBound, GroupsNotRolledDoNotDetermineTheTilt) {
+  const SurveySimulation s = SimulateSurvey(8, 2, 0, 12);
+  const StatusOr<SurveyBound> bound = BoundOf(s.sim);
+  ASSERT_FALSE(bound.ok());
+  EXPECT_EQ(bound.status().code(), StatusCode::kDegenerate);
+  EXPECT_NE(bound.status().message().find("pointing_tilt"), std::string::npos)
+      << bound.status().message();
+}
+
+TEST(SurveyBound, NeedsTheAccelerometersFrame) {
+  SurveySimulation s = SimulateSurvey(8, 2, 360, 13);
+  s.sim.truth = ToGauge(s.sim.truth, Gauge::kMagUpper);
+  EXPECT_EQ(BoundOf(s.sim).status().code(), StatusCode::kInvalidInput);
+}
+
+// The survey scenario: the joint with the groups at the bound that includes
+// them, with an honest covariance, and the two-step (no groups) far above.
+TEST(SurveyMonteCarlo, JointIsAtTheBoundOfTheGroups) {
+  MonteCarloOptions options;
+  options.simulation = FindScenario("survey")->simulation;
+  options.runs = 200;
+  options.methods = {Method::kTwoStep, Method::kJoint};
+  options.method.gauge = Gauge::kAccUpper;
+  options.num_threads = 2;
+  const StatusOr<MonteCarloResult> result = RunMonteCarlo(options);
+  ASSERT_TRUE(result.ok()) << result.status().message();
+  const MethodSummary& two_step = result->methods[0];
+  const MethodSummary& joint = result->methods[1];
+  ASSERT_EQ(joint.runs_ok, 200);
+  EXPECT_GT(joint.total_ratio, 0.95);
+  EXPECT_LT(joint.total_ratio, 1.1);
+  EXPECT_GT(joint.nees_median_per_dof, 0.6);
+  EXPECT_LT(joint.nees_median_per_dof, 1.2);
+  EXPECT_GT(two_step.total_ratio, 1.5);
+  options.method.gauge = Gauge::kMagUpper;
+  EXPECT_EQ(RunMonteCarlo(options).status().code(), StatusCode::kInvalidInput);
+}
+
+// The pointing axis's tilt at its own bound over the scenario's runs.
+TEST(SurveyMonteCarlo, TiltIsAtItsBound) {
+  double squared_error = 0.0, bound_trace = 0.0;
+  const int runs = 100;
+  for (int r = 0; r < runs; ++r) {
+    const SurveySimulation s = SimulateSurvey(8, 2, 360, 100 + r);
+    CalibrationOptions options = SurveyOptionsFor(true);
+    options.selection.select_static = false;
+    options.survey.hold_out = false;
+    StatusOr<CalibrationResult> result = Calibrate(s.recording, options);
+    ASSERT_TRUE(result.ok()) << result.status().message();
+    const StatusOr<SurveyBound> bound = BoundOf(s.sim);
+    ASSERT_TRUE(bound.ok()) << bound.status().message();
+    squared_error +=
+        (result->survey->tilt_deg * kDeg - s.sim.pointing_tilt).squaredNorm();
+    bound_trace += bound->tilt.trace();
+  }
+  const double ratio = std::sqrt(squared_error / bound_trace);
+  EXPECT_GT(ratio, 0.8);
+  EXPECT_LT(ratio, 1.25);
 }
 
 }  // namespace

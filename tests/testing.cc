@@ -84,13 +84,6 @@ std::filesystem::path MakeTempDir(const std::string& prefix) {
   return dir;
 }
 
-Recording RecordingOf(const Simulation& sim) {
-  Recording recording;
-  recording.mag = sim.mag;
-  recording.acc = sim.acc;
-  return recording;
-}
-
 StatusOr<CalibrationResult> CalibrateUnitNorms(const Recording& recording) {
   CalibrationOptions options;
   options.two_step.field_norm = options.two_step.gravity_norm = 1.0;

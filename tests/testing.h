@@ -89,9 +89,6 @@ Eigen::MatrixXd StackedJacobian(const ceres::CostFunction& cost,
 /// (CHECK that it could be made); the caller removes it.
 std::filesystem::path MakeTempDir(const std::string& prefix);
 
-/// A simulation's readings as a recording (no times).
-Recording RecordingOf(const Simulation& sim);
-
 /// The pipeline with its defaults on a recording of norms 1 (a simulation's).
 StatusOr<CalibrationResult> CalibrateUnitNorms(const Recording& recording);
 

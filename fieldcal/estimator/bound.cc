@@ -77,6 +77,33 @@ StatusOr<Uncertainty> CramerRaoBound(
   return BoundInGauge(truth, attitudes, &pose, mag_noise, acc_noise, gauge);
 }
 
+StatusOr<SurveyBound> SurveyCramerRaoBound(
+    const Calibration& truth, const std::vector<Eigen::Quaterniond>& attitudes,
+    const std::vector<int>& group, const Eigen::Vector3d& named_axis,
+    const Eigen::Vector2d& tilt, double mag_noise, double acc_noise) {
+  if (truth.gauge != Gauge::kAccUpper) {
+    return InvalidInput("the survey bound needs a truth in acc_upper");
+  }
+  if (attitudes.empty() || group.size() != attitudes.size()) {
+    return InvalidInput("one group index per attitude is needed");
+  }
+  StatusOr<Eigen::MatrixXd> information = ComputeSurveyInformation(
+      truth, attitudes, group, named_axis, tilt, mag_noise, acc_noise);
+  if (!information.ok()) return information.status();
+  std::vector<std::string> names =
+      CalibrationBlocks::FromCalibration(truth).Names();
+  const int p = static_cast<int>(names.size());
+  names.push_back("pointing_tilt_1");
+  names.push_back("pointing_tilt_2");
+  StatusOr<Uncertainty> all = CovarianceFromInformation(*information, names);
+  if (!all.ok()) return all.status();
+  SurveyBound bound;
+  bound.calibration.names.assign(names.begin(), names.begin() + p);
+  bound.calibration.covariance = all->covariance.topLeftCorner(p, p);
+  bound.tilt = all->covariance.bottomRightCorner<2, 2>();
+  return bound;
+}
+
 std::vector<Eigen::Quaterniond> TriadAttitudes(const Calibration& calibration,
                                                const Samples3& mag,
                                                const Samples3& acc) {

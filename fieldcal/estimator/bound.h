@@ -40,6 +40,20 @@ StatusOr<Uncertainty> CramerRaoBound(
     const std::vector<int>& pose, double mag_noise, double acc_noise,
     Gauge gauge);
 
+/// The bound of survey shots (ComputeSurveyInformation, one sample at each
+/// of `attitudes`, group[i] its group or -1): `truth` in the acc_upper
+/// gauge, whose frame holds the pointing axis, `named_axis` tilted by `tilt`
+/// (radians) and estimated with the calibration. The calibration's bound
+/// with the tilt eliminated, and the tilt's.
+struct SurveyBound {
+  Uncertainty calibration;
+  Eigen::Matrix2d tilt;
+};
+StatusOr<SurveyBound> SurveyCramerRaoBound(
+    const Calibration& truth, const std::vector<Eigen::Quaterniond>& attitudes,
+    const std::vector<int>& group, const Eigen::Vector3d& named_axis,
+    const Eigen::Vector2d& tilt, double mag_noise, double acc_noise);
+
 /// Attitudes R_i (sensor -> world, world frame of simulate.h) by TRIAD from
 /// the readings calibrated with `calibration`: gravity is the primary
 /// direction (matched exactly), the field fixes the rotation about it.

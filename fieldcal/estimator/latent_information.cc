@@ -1,15 +1,18 @@
 #include "fieldcal/estimator/latent_information.h"
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <numeric>
 #include <string>
 
+#include <ceres/jet.h>
 #include <glog/logging.h>
 #include <Eigen/QR>
 
 #include "fieldcal/estimator/parallel.h"
 #include "fieldcal/estimator/simulate.h"
+#include "fieldcal/estimator/survey.h"
 
 namespace fieldcal {
 namespace {
@@ -214,7 +217,121 @@ class PoseInformation {
   const Eigen::Vector3d g_w_;
 };
 
+Status CheckModel(const Calibration& calibration, double mag_noise,
+                  double acc_noise) {
+  if (!(mag_noise > 0.0) || !(acc_noise > 0.0) || !std::isfinite(mag_noise) ||
+      !std::isfinite(acc_noise)) {
+    return InvalidInput("the noise levels must be positive and finite");
+  }
+  if (!HasInvertibleMatrices(calibration)) {
+    return InvalidInput("the calibration has a singular matrix");
+  }
+  return Status::Ok();
+}
+
+Eigen::Matrix3d Skew(const Eigen::Vector3d& v) {
+  Eigen::Matrix3d s;
+  s << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
+  return s;
+}
+
+// Adds to *information the global columns' information with the local
+// columns' eliminated, (1 - P_local) global; Degenerate when the local
+// columns are not of full rank.
+Status EliminateLocal(const Eigen::MatrixXd& local,
+                      const Eigen::MatrixXd& global,
+                      Eigen::MatrixXd* information) {
+  Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr(local);
+  qr.setThreshold(kAttitudeRankTolerance);
+  if (qr.rank() < local.cols()) {
+    return Degenerate("the shots' attitudes are not determined");
+  }
+  const Eigen::MatrixXd Q = qr.householderQ() *
+                            Eigen::MatrixXd::Identity(local.rows(), local.cols());
+  const Eigen::MatrixXd E = global - Q * (Q.transpose() * global);
+  information->noalias() += E.transpose() * E;
+  return Status::Ok();
+}
+
 }  // namespace
+
+StatusOr<Eigen::MatrixXd> ComputeSurveyInformation(
+    const Calibration& calibration,
+    const std::vector<Eigen::Quaterniond>& attitudes,
+    const std::vector<int>& group, const Eigen::Vector3d& named_axis,
+    const Eigen::Vector2d& tilt, double mag_noise, double acc_noise) {
+  CHECK_EQ(group.size(), attitudes.size());
+  if (Status s = CheckModel(calibration, mag_noise, acc_noise); !s.ok()) {
+    return s;
+  }
+  using Jet2 = ceres::Jet<double, 2>;
+  const Jet2 t[2] = {Jet2(tilt[0], 0), Jet2(tilt[1], 1)};
+  const Eigen::Matrix<Jet2, 3, 1> p_jet = TiltedAxis<Jet2>(named_axis, t);
+  Eigen::Vector3d p;
+  Eigen::Matrix<double, 3, 2> B;
+  for (int k = 0; k < 3; ++k) {
+    p[k] = p_jet[k].a;
+    B.row(k) = p_jet[k].v.transpose();
+  }
+  const LatentJacobian latent(calibration, mag_noise, acc_noise);
+  const int num_free = latent.num_free();
+  Eigen::MatrixXd information = Eigen::MatrixXd::Zero(num_free + 2, num_free + 2);
+  int num_groups = 0;
+  for (int g : group) num_groups = std::max(num_groups, g + 1);
+  const std::vector<std::vector<int>> members =
+      GroupMembers(group, num_groups, {});
+  // The tilt's information were the attitudes known, to judge whether
+  // eliminating them leaves any.
+  Eigen::Matrix2d tilt_known = Eigen::Matrix2d::Zero();
+  PoseJacobian J;
+  for (size_t i = 0; i < attitudes.size(); ++i) {
+    if (group[i] >= 0) continue;
+    latent.Evaluate(attitudes[i], &J);
+    Eigen::MatrixXd global = Eigen::MatrixXd::Zero(kResiduals, num_free + 2);
+    global.leftCols(num_free) = J.rightCols(num_free);
+    if (Status s = EliminateLocal(J.leftCols<kTangent>(), global, &information);
+        !s.ok()) {
+      return s;
+    }
+  }
+  for (const std::vector<int>& shots : members) {
+    const int n = static_cast<int>(shots.size());
+    if (n == 0) continue;
+    Eigen::Vector3d d = Eigen::Vector3d::Zero();
+    for (int i : shots) d += attitudes[i] * p;
+    d.normalize();
+    Eigen::Vector3d u1, u2;
+    TiltBasis(d, &u1, &u2);
+    Eigen::Matrix<double, 3, 2> T;
+    T << u1, u2;
+    Eigen::MatrixXd local = Eigen::MatrixXd::Zero(kResiduals * n, 2 + n);
+    Eigen::MatrixXd global = Eigen::MatrixXd::Zero(kResiduals * n, num_free + 2);
+    for (int k = 0; k < n; ++k) {
+      const Eigen::Matrix3d R = attitudes[shots[k]].toRotationMatrix();
+      const Eigen::Vector3d w = R * p;
+      latent.Evaluate(attitudes[shots[k]], &J);
+      const auto J_q = J.leftCols<kTangent>();
+      local.block(kResiduals * k, 0, kResiduals, 2) = J_q * Skew(w) * T;
+      local.block(kResiduals * k, 2 + k, kResiduals, 1) = J_q * w;
+      global.block(kResiduals * k, 0, kResiduals, num_free) =
+          J.rightCols(num_free);
+      global.block(kResiduals * k, num_free, kResiduals, 2) =
+          -J_q * Skew(w) * R * B;
+    }
+    tilt_known += global.rightCols<2>().transpose() * global.rightCols<2>();
+    if (Status s = EliminateLocal(local, global, &information); !s.ok()) {
+      return s;
+    }
+  }
+  const Eigen::Matrix2d tilt_left = information.bottomRightCorner<2, 2>();
+  if (!(tilt_left.determinant() > kAttitudeRankTolerance *
+                                      tilt_known.determinant())) {
+    return Degenerate(
+        "the groups do not determine the pointing axis (pointing_tilt_1, "
+        "pointing_tilt_2): their shots are not rolled about it");
+  }
+  return information;
+}
 
 std::vector<BlockIndex> LatentSensorParts(bool magnetometer) {
   if (magnetometer) return {kMagMatrix, kMagBias, kAngle};
@@ -271,12 +388,8 @@ StatusOr<LatentInformation> ComputeLatentInformation(
     const Calibration& calibration,
     const std::vector<Eigen::Quaterniond>& attitudes, const PoseCounts& counts,
     double mag_noise, double acc_noise, int num_threads) {
-  if (!(mag_noise > 0.0) || !(acc_noise > 0.0) || !std::isfinite(mag_noise) ||
-      !std::isfinite(acc_noise)) {
-    return InvalidInput("the noise levels must be positive and finite");
-  }
-  if (!HasInvertibleMatrices(calibration)) {
-    return InvalidInput("the calibration has a singular matrix");
+  if (Status s = CheckModel(calibration, mag_noise, acc_noise); !s.ok()) {
+    return s;
   }
   const int num_poses = static_cast<int>(attitudes.size());
   CHECK_EQ(counts.mag.size(), attitudes.size());

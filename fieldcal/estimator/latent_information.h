@@ -99,6 +99,24 @@ StatusOr<LatentInformation> ComputeLatentInformation(
     const std::vector<Eigen::Quaterniond>& attitudes, const PoseCounts& counts,
     double mag_noise, double acc_noise, int num_threads);
 
+/// The information of survey shots (docs/DESIGN.md §12), one reading of
+/// each sensor at each of `attitudes` (R_i, sensor -> world). The shots of a
+/// group (group[i] = g >= 0; -1: a free shot) share the world direction d_g
+/// of the pointing axis p = TiltedAxis(named_axis, tilt), which is
+/// estimated too. Keeping R_i p = d_g, a shot's attitude perturbation is
+///   delta_i = alpha_i w_i + w_i x (T_g eps_g - R_i B dtilt),  w_i = R_i p,
+/// with alpha_i its roll, eps_g the group direction's change in a basis T_g
+/// of its tangent plane and B = dp / dtilt: a group's (eps_g, alpha_i) are
+/// eliminated together, a free shot's attitude alone. Over the free
+/// parameters in CalibrationBlocks order, then the tilt's two. InvalidInput
+/// as ComputeLatentInformation; Degenerate where a shot's or a group's
+/// attitudes are not determined.
+StatusOr<Eigen::MatrixXd> ComputeSurveyInformation(
+    const Calibration& calibration,
+    const std::vector<Eigen::Quaterniond>& attitudes,
+    const std::vector<int>& group, const Eigen::Vector3d& named_axis,
+    const Eigen::Vector2d& tilt, double mag_noise, double acc_noise);
+
 /// The inverse of a reduced information of `calibration`'s free parameters,
 /// named. Calls CovarianceFromInformation (the eigen-decomposition of the
 /// unit-diagonal information that ComputeCovariance also uses), so singular

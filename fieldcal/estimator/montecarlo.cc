@@ -62,6 +62,10 @@ CalibrationOptions PipelineOptions(const Simulation& simulation,
   o.covariance_of_every_stage =
       std::find(methods.begin(), methods.end(), Method::kJoint) !=
       methods.end();
+  if (!simulation.group.empty()) {
+    o.survey.pointing_axis = simulation.named_axis;
+    o.survey.hold_out = false;
+  }
   o.summarize = false;
   return o;
 }
@@ -109,6 +113,27 @@ std::map<Method, Estimate> RunChain(const Recording& recording,
   }
 }
 
+// The bound's variances for the simulation's true attitudes, in `gauge`:
+// of the samples that are what the model says (an estimator that knew the
+// outliers could do no better), and with the survey groups' constraint.
+StatusOr<Eigen::VectorXd> BoundVariance(const Simulation& sim, Gauge gauge) {
+  if (!sim.group.empty()) {
+    StatusOr<SurveyBound> bound =
+        SurveyCramerRaoBound(sim.truth, sim.attitude, sim.group, sim.named_axis,
+                             sim.pointing_tilt, sim.mag_noise, sim.acc_noise);
+    if (!bound.ok()) return bound.status();
+    return Eigen::VectorXd(bound->calibration.covariance.diagonal());
+  }
+  std::vector<Eigen::Quaterniond> inliers;
+  for (size_t i = 0; i < sim.attitude.size(); ++i) {
+    if (!sim.outlier[i]) inliers.push_back(sim.attitude[i]);
+  }
+  StatusOr<Uncertainty> bound =
+      CramerRaoBound(sim.truth, inliers, sim.mag_noise, sim.acc_noise, gauge);
+  if (!bound.ok()) return bound.status();
+  return Eigen::VectorXd(bound->covariance.diagonal());
+}
+
 RunRecord RunOne(const MonteCarloOptions& options, int run) {
   const Gauge gauge = options.method.gauge;
   SimulationOptions simulation = options.simulation;
@@ -118,20 +143,13 @@ RunRecord RunOne(const MonteCarloOptions& options, int run) {
   record.seed = simulation.seed;
   record.truth = ToGauge(sim.truth, gauge);
   if (options.compute_bound) {
-    // The bound of the samples that are what the model says: an estimator
-    // that knew the outliers could do no better.
-    std::vector<Eigen::Quaterniond> inliers;
-    for (size_t i = 0; i < sim.attitude.size(); ++i) {
-      if (!sim.outlier[i]) inliers.push_back(sim.attitude[i]);
-    }
     const auto start = std::chrono::steady_clock::now();
-    StatusOr<Uncertainty> bound =
-        CramerRaoBound(sim.truth, inliers, sim.mag_noise, sim.acc_noise, gauge);
+    StatusOr<Eigen::VectorXd> variance = BoundVariance(sim, gauge);
     record.bound_seconds = Seconds(start);
-    if (bound.ok()) {
-      record.bound_variance = bound->covariance.diagonal();
+    if (variance.ok()) {
+      record.bound_variance = *variance;
     } else {
-      record.bound_status = bound.status();
+      record.bound_status = variance.status();
     }
   }
   std::vector<Estimate> estimates =
@@ -205,6 +223,23 @@ const std::vector<Scenario>& Scenarios() {
              o->acc_scale_error = Eigen::Vector3d(0.20, -0.20, 0.20);
            },
            /*calibrate_defaults=*/true),
+      // Noise as the joint estimates it on data/sap6 without the groups
+      // (0.09-0.16 % of the field, 0.26-0.52 % of gravity), a laser as far
+      // off the accelerometer's axis as theirs (1.5-3.2 deg) and the dip of
+      // Britain's field (67 deg).
+      Make("survey",
+           "a survey instrument's protocol: 8 free shots, then 2 groups of 8 "
+           "shots rolled about the pointing axis (-x of the accelerometer, "
+           "tilted 2.5 deg), sigma 0.0013 H and 0.0035 G, dip 67 deg; gauge "
+           "acc_upper",
+           [](SimulationOptions* o) {
+             o->samples = 8;
+             o->survey_groups = 2;
+             o->pointing_tilt_deg = Eigen::Vector2d(0.5, -2.5);
+             o->mag_noise = 0.0013;
+             o->acc_noise = 0.0035;
+             o->angle_deg = 157.0;
+           }),
   };
   return kScenarios;
 }
@@ -221,9 +256,7 @@ StatusOr<Scenario> FindScenario(const std::string& name) {
 std::vector<Estimate> RunMethods(const Simulation& simulation,
                                  const std::vector<Method>& methods,
                                  const MethodOptions& options) {
-  Recording recording;
-  recording.mag = simulation.mag;
-  recording.acc = simulation.acc;
+  const Recording recording = RecordingOf(simulation);
   CalibrationOptions pipeline = PipelineOptions(simulation, options, methods);
   Method deepest = Method::kNone;
   for (Method m : methods) {
@@ -341,7 +374,13 @@ MethodSummary Summarize(const std::vector<RunRecord>& runs, int method_index,
 StatusOr<MonteCarloResult> RunMonteCarlo(const MonteCarloOptions& options) {
   if (options.runs < 1) return InvalidInput("at least one run is needed");
   if (options.methods.empty()) return InvalidInput("no methods to run");
-  if (options.simulation.samples < kMinSamples) {
+  if (options.simulation.survey_groups > 0 &&
+      options.method.gauge != Gauge::kAccUpper) {
+    return InvalidInput("survey shots are calibrated in the acc_upper gauge");
+  }
+  if (options.simulation.samples +
+          options.simulation.survey_groups * options.simulation.shots_per_group <
+      kMinSamples) {
     return InvalidInput("at least " + std::to_string(kMinSamples) +
                         " samples per run are needed");
   }

@@ -40,7 +40,7 @@ struct Scenario {
 };
 
 /// The presets: seed_paper, tilt45, tilt20, noise05, noise10, outliers,
-/// equator, raw_units, static_poses, static_poses_scale20.
+/// equator, raw_units, static_poses, static_poses_scale20, survey.
 const std::vector<Scenario>& Scenarios();
 /// The preset called `name`; InvalidInput listing the names otherwise.
 StatusOr<Scenario> FindScenario(const std::string& name);

@@ -2,6 +2,9 @@
 
 #include <cmath>
 #include <random>
+#include <string>
+
+#include "fieldcal/estimator/survey.h"
 
 namespace fieldcal {
 
@@ -21,6 +24,20 @@ Status SimulationOptions::Check() const {
     return InvalidInput("--tilt_limit_deg must be within [0, 180]");
   }
   if (static_poses < 0) return InvalidInput("--static_poses must be >= 0");
+  if (survey_groups < 0 || survey_groups > 10000 || shots_per_group < 2 ||
+      shots_per_group > 10000) {
+    return InvalidInput("survey groups: 0 to 1e4 groups of 2 to 1e4 shots");
+  }
+  if (!(survey_roll_deg >= 0 && survey_roll_deg <= 360)) {
+    return InvalidInput("the survey groups' roll must be within [0, 360]");
+  }
+  if (!pointing_tilt_deg.allFinite() ||
+      pointing_tilt_deg.cwiseAbs().maxCoeff() > 30) {
+    return InvalidInput("the pointing axis's tilt must be within 30 degrees");
+  }
+  if (survey_groups > 0 && static_poses > 0) {
+    return InvalidInput("survey groups and static poses do not combine");
+  }
   for (double f : {disturbance_fraction, motion_fraction}) {
     if (!(f >= 0 && f <= 1)) {
       return InvalidInput("outlier fractions must be within [0, 1]");
@@ -106,6 +123,42 @@ void RandomizeTruth(Calibration* truth, std::mt19937_64* rng) {
   *truth = ToGauge(*truth, Gauge::kMagUpper);
 }
 
+// The attitudes of SimulationOptions::survey_groups, in order; sets the
+// simulation's groups (the free shots first), its pointing axis and its
+// truth's gauge.
+std::vector<Eigen::Quaterniond> SurveyGroups(const SimulationOptions& options,
+                                             Simulation* sim,
+                                             std::mt19937_64* rng) {
+  std::vector<Eigen::Quaterniond> attitudes;
+  if (options.survey_groups == 0) return attitudes;
+  sim->truth = ToGauge(sim->truth, Gauge::kAccUpper);
+  sim->named_axis = -Eigen::Vector3d::UnitX();
+  sim->pointing_tilt = options.pointing_tilt_deg / kRadToDeg;
+  const Eigen::Vector3d p =
+      TiltedAxis<double>(sim->named_axis, sim->pointing_tilt.data());
+  sim->group.assign(options.samples, -1);
+  std::uniform_real_distribution<double> uniform(0.0, 1.0);
+  const int n = options.shots_per_group;
+  for (int g = 0; g < options.survey_groups; ++g) {
+    const double azimuth = 2 * M_PI * uniform(*rng);
+    const double inclination = (uniform(*rng) - 0.5) * M_PI / 2;
+    const Eigen::Vector3d d(std::cos(inclination) * std::cos(azimuth),
+                            std::cos(inclination) * std::sin(azimuth),
+                            std::sin(inclination));
+    // R p = d (sensor -> world), then rolled about d.
+    const Eigen::Quaterniond aimed = Eigen::Quaterniond::FromTwoVectors(p, d);
+    const double roll = 2 * M_PI * uniform(*rng);
+    for (int i = 0; i < n; ++i) {
+      attitudes.push_back(
+          Eigen::AngleAxisd(roll + options.survey_roll_deg / kRadToDeg * i / n,
+                            d) *
+          aimed);
+      sim->group.push_back(g);
+    }
+  }
+  return attitudes;
+}
+
 }  // namespace
 
 Simulation Simulate(const SimulationOptions& options) {
@@ -135,13 +188,18 @@ Simulation Simulate(const SimulationOptions& options) {
   for (int p = 0; p < options.static_poses; ++p) {
     poses.push_back(RandomAttitude(tilt_limit, &rng));
   }
+  const std::vector<Eigen::Quaterniond> grouped =
+      SurveyGroups(options, &sim, &rng);
   const int n = options.samples;
-  sim.mag.resize(3, n);
-  sim.acc.resize(3, n);
-  sim.outlier.assign(n, false);
-  for (int i = 0; i < n; ++i) {
+  const int total = n + static_cast<int>(grouped.size());
+  sim.mag.resize(3, total);
+  sim.acc.resize(3, total);
+  sim.outlier.assign(total, false);
+  for (int i = 0; i < total; ++i) {
     Eigen::Quaterniond q;
-    if (poses.empty()) {
+    if (i >= n) {
+      q = grouped[i - n];
+    } else if (poses.empty()) {
       q = RandomAttitude(tilt_limit, &rng);
     } else {
       const int p = static_cast<int>((int64_t(i) * options.static_poses) / n);
@@ -165,6 +223,20 @@ Simulation Simulate(const SimulationOptions& options) {
     sim.acc.col(i) = sim.truth.acc.Invert(v_a) + options.acc_noise * noise_a;
   }
   return sim;
+}
+
+Recording RecordingOf(const Simulation& simulation) {
+  Recording recording;
+  recording.mag = simulation.mag;
+  recording.acc = simulation.acc;
+  recording.group = simulation.group;
+  for (int g : simulation.group) {
+    while (g >= static_cast<int>(recording.group_names.size())) {
+      recording.group_names.push_back(
+          "group_" + std::to_string(recording.group_names.size()));
+    }
+  }
+  return recording;
 }
 
 }  // namespace fieldcal

@@ -12,6 +12,7 @@
 #include <Eigen/Geometry>
 
 #include "fieldcal/estimator/calibration.h"
+#include "fieldcal/estimator/recording.h"
 #include "fieldcal/estimator/status.h"
 
 namespace fieldcal {
@@ -42,6 +43,17 @@ struct SimulationOptions {
   /// Per-axis scale errors added to the truth's accelerometer: raw axis i
   /// reads (1 + e_i) times what it did (0.2: 20 % too much).
   Eigen::Vector3d acc_scale_error = Eigen::Vector3d::Zero();
+  /// > 0: a survey instrument's protocol (docs/DESIGN.md §12): the
+  /// `samples` free shots are followed by this many groups of
+  /// `shots_per_group` shots, each group along one random world direction
+  /// (inclination within 45 degrees of the horizontal) and rolled about
+  /// it. The truth is then in the acc_upper gauge, whose frame holds
+  /// the pointing axis: -x tilted by `pointing_tilt_deg` (TiltedAxis).
+  int survey_groups = 0;
+  int shots_per_group = 8;
+  /// The roll a group's shots span evenly (0: one attitude repeated).
+  double survey_roll_deg = 360.0;
+  Eigen::Vector2d pointing_tilt_deg{0.5, -1.0};
 
   /// InvalidInput naming the first option out of range (samples 1..1e8,
   /// positive finite norms and noise, angles in degrees within [0, 180],
@@ -55,6 +67,11 @@ struct Simulation {
   std::vector<Eigen::Quaterniond> attitude;  ///< R_i, sensor -> world
   std::vector<int> pose;  ///< static pose index per sample, empty if none
   std::vector<bool> outlier;  ///< sample disturbed or moving
+  /// Survey shots: the group of each sample (-1: free), empty without
+  /// groups; the named pointing axis, and its true tilt (radians).
+  std::vector<int> group;
+  Eigen::Vector3d named_axis = Eigen::Vector3d::Zero();
+  Eigen::Vector2d pointing_tilt = Eigen::Vector2d::Zero();
   Calibration truth;
   double mag_noise = 0.0;
   double acc_noise = 0.0;
@@ -67,6 +84,10 @@ Calibration DefaultTruth(double field_norm, double gravity_norm,
                          double angle_rad);
 
 Simulation Simulate(const SimulationOptions& options);
+
+/// The simulation's readings as a recording, with its survey groups (named
+/// group_0, group_1, ...).
+Recording RecordingOf(const Simulation& simulation);
 
 /// World-frame field and specific force of a calibration's geometry.
 Eigen::Vector3d WorldField(const Calibration& calibration);

@@ -1,6 +1,6 @@
 // Survey instruments (compass, clinometer and a pointing axis such as a
 // laser): groups of shots known to point in one direction, and each shot's
-// azimuth and inclination (docs/DESIGN.md §11).
+// azimuth and inclination (docs/DESIGN.md §12).
 //
 // For calibrated readings v_m, v_a in one frame, the local frame is
 //   up = ±v_a / |v_a|,  east = (v_m x up) / |v_m x up|,  north = up x east,
