@@ -120,7 +120,8 @@ const std::vector<Subcommand>& Subcommands() {
        "write a self-contained HTML report of a calibration on a recording: "
        "points, residuals, coverage, parameters and the diagnosis",
        RunReport,
-       Concat(Concat(kInputFlags, {"calibration", "output"}),
+       Concat(Concat(kInputFlags, {"calibration", "output", "group_column",
+                                   "free_group", "where"}),
               SelectionFlagNames())},
       {"simulate",
        "write a synthetic recording with known truth (CSV) and the truth "

@@ -8,6 +8,7 @@
 #include <unistd.h>
 
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -16,7 +17,9 @@
 #include <string>
 
 #include "apps/report/page.h"
+#include "fieldcal/estimator/montecarlo.h"
 #include "fieldcal/estimator/simulate.h"
+#include "fieldcal/estimator/survey.h"
 #include "fieldcal/io/calibration_file.h"
 #include "fieldcal/plot/svg.h"
 #include "tests/report_page.h"
@@ -168,6 +171,55 @@ TEST_F(BuildReportTest, PageOfTheTruth) {
   EXPECT_TRUE(testing::HasEverySection(*page));
   EXPECT_TRUE(testing::PlotsAreFinite(*page));
   EXPECT_NE(page->find("estimated here, robustly"), std::string::npos);
+}
+
+// Survey shots: each group's directions before (raw) and after (the
+// truth) the calibration, along the file's pointing axis. Under the truth a
+// group spreads by its noise alone (hundredths of a degree to tenths); raw,
+// the hard iron spreads it by degrees.
+TEST(BuildReport, SurveyGroupsBeforeAndAfter) {
+  SimulationOptions options = FindScenario("survey")->simulation;
+  const Simulation sim = Simulate(options);
+  io::Recording recording;
+  static_cast<fieldcal::Recording&>(recording) = RecordingOf(sim);
+  for (int i = 0; i < sim.mag.cols(); ++i) recording.mag_lines.push_back(i + 2);
+  nlohmann::json file = io::CalibrationToJson(sim.truth);
+  SurveyOptions survey;
+  survey.pointing_axis =
+      TiltedAxis<double>(sim.named_axis, sim.pointing_tilt.data());
+  file["survey"] = {{"pointing_axis", {survey.pointing_axis.x(),
+                                       survey.pointing_axis.y(),
+                                       survey.pointing_axis.z()}},
+                    {"acc_reads_gravity", false}};
+  const StatusOr<std::string> page = apps::report::BuildReport(
+      file, "cal.json", recording, "rec.csv", SelectionOptions());
+  ASSERT_TRUE(page.ok()) << page.status().message();
+  EXPECT_TRUE(testing::HasEverySection(*page));
+  EXPECT_TRUE(testing::PlotsAreFinite(*page));
+  ASSERT_NE(page->find("<section id=\"survey\">"), std::string::npos);
+  for (int g = 0; g < 2; ++g) {
+    const std::vector<std::vector<int>> members =
+        GroupMembers(recording.group, 2, {});
+    std::vector<Eigen::Vector3d> raw, calibrated;
+    for (int i : members[g]) {
+      raw.push_back(ShotDirection(Calibration(), sim.mag.col(i),
+                                  sim.acc.col(i), survey));
+      calibrated.push_back(ShotDirection(sim.truth, sim.mag.col(i),
+                                         sim.acc.col(i), survey));
+    }
+    EXPECT_LT(GroupSpreadDeg(calibrated), 1.0);
+    EXPECT_GT(GroupSpreadDeg(raw), 3 * GroupSpreadDeg(calibrated));
+    char after[64];
+    std::snprintf(after, sizeof after, "group_%d: spread %.3f deg", g,
+                  GroupSpreadDeg(calibrated));
+    EXPECT_NE(page->find(after), std::string::npos) << after;
+  }
+  // Without the file's pointing axis there is nothing to show.
+  file.erase("survey");
+  const StatusOr<std::string> plain = apps::report::BuildReport(
+      file, "cal.json", recording, "rec.csv", SelectionOptions());
+  ASSERT_TRUE(plain.ok()) << plain.status().message();
+  EXPECT_EQ(plain->find("<section id=\"survey\">"), std::string::npos);
 }
 
 // The noise levels: used when both are positive numbers; of another type

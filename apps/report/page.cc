@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <iterator>
 #include <limits>
 #include <optional>
 
@@ -14,6 +15,7 @@
 #include "fieldcal/estimator/joint_cost.h"
 #include "fieldcal/estimator/parameters.h"
 #include "fieldcal/estimator/robust.h"
+#include "fieldcal/estimator/survey.h"
 #include "fieldcal/io/calibration_file.h"
 #include "fieldcal/plot/svg.h"
 
@@ -34,6 +36,7 @@ struct ReportInput {
   const io::Recording* recording = nullptr;
   const SampleSelection* selection = nullptr;
   Diagnosis diagnosis;
+  std::optional<SurveyOptions> survey;  // the file's pointing axis
 };
 
 // Points drawn per scatter plot and per time series, at most: enough to
@@ -374,6 +377,71 @@ const char* const kStyle =
     ".usable{background:#ffe0b2}.poor{background:#ffcdd2}"
     "p,li{font-size:13px}";
 
+// Survey groups, one colour each (cycled).
+const char* const kGroupColours[] = {"#1f77b4", "#ff7f0e", "#2ca02c",
+                                     "#d62728", "#9467bd", "#8c564b"};
+
+// The shots of each group under `calibration` as offsets from the group's
+// mean direction, degrees: x the azimuth's offset times the cosine of the
+// inclination (an angle across the line of sight), y the inclination's; so
+// every group's spread shows on one scale.
+std::string GroupPlot(const ReportInput& in, const Calibration& calibration,
+                      const std::string& title) {
+  const io::Recording& r = *in.recording;
+  const std::vector<std::vector<int>> members =
+      GroupMembers(r.group, static_cast<int>(r.group_names.size()), {});
+  std::vector<std::vector<Eigen::Vector2d>> offsets(members.size());
+  std::vector<std::string> labels(members.size());
+  std::vector<double> xs, ys;
+  for (size_t g = 0; g < members.size(); ++g) {
+    std::vector<Eigen::Vector3d> w;
+    Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+    for (int i : members[g]) {
+      w.push_back(ShotDirection(calibration, r.mag.col(i), r.acc.col(i),
+                                *in.survey));
+      mean += w.back();
+    }
+    double mean_azimuth, mean_inclination;
+    AzimuthInclinationDeg(mean.normalized(), &mean_azimuth, &mean_inclination);
+    for (const Eigen::Vector3d& shot : w) {
+      double azimuth, inclination;
+      AzimuthInclinationDeg(shot, &azimuth, &inclination);
+      const Eigen::Vector2d offset(
+          std::remainder(azimuth - mean_azimuth, 360.0) *
+              std::cos(mean_inclination / kRadToDeg),
+          inclination - mean_inclination);
+      offsets[g].push_back(offset);
+      xs.push_back(offset.x());
+      ys.push_back(offset.y());
+    }
+    labels[g] = r.group_names[g] + ": spread " +
+                Format("%.3f", GroupSpreadDeg(w)) + " deg";
+  }
+  Plot plot(360, 340, RangeOf(xs), RangeOf(ys), /*equal_aspect=*/true);
+  plot.Title(title);
+  plot.Labels("azimuth offset x cos(inclination) (deg)",
+              "inclination offset (deg)");
+  for (size_t g = 0; g < members.size(); ++g) {
+    const char* colour = kGroupColours[g % std::size(kGroupColours)];
+    plot.Points(offsets[g], colour);
+    plot.Legend(labels[g], colour);
+  }
+  return plot.Svg();
+}
+
+// The survey groups before (the raw readings) and after the calibration,
+// both along the file's pointing axis.
+std::string SurveySection(const ReportInput& in) {
+  Calibration raw;
+  raw.gauge = in.calibration.gauge;
+  return "<p>Each group's shots point at one target. Their directions along "
+         "the calibration's pointing axis, as offsets from the group's mean "
+         "(the spread is the norm of the per-component standard "
+         "deviation).</p><div class=\"row\">" +
+         GroupPlot(in, raw, "before: the raw readings") +
+         GroupPlot(in, in.calibration, "after: calibrated") + "</div>";
+}
+
 std::string RenderReport(const ReportInput& in) {
   const SelectedSamples& fit = in.selection->fit;
   const std::string method =
@@ -412,6 +480,9 @@ std::string RenderReport(const ReportInput& in) {
       "class=\"row\">" +
           CoverageMap(in.diagnosis.mag_coverage, "magnetometer") +
           CoverageMap(in.diagnosis.acc_coverage, "accelerometer") + "</div>");
+  if (in.survey && !in.recording->group.empty()) {
+    page += Section("survey", "Survey groups", SurveySection(in));
+  }
   page += Section("parameters", "Parameters", ParameterTable(in));
   return page + "</body></html>\n";
 }
@@ -534,6 +605,10 @@ StatusOr<std::string> BuildReport(const nlohmann::json& file,
           CalibrationBlocks::FromCalibration(in.calibration).Names()) {
     in.uncertainty.reset();  // another gauge's parameters: not shown
   }
+  StatusOr<std::optional<SurveyOptions>> survey =
+      io::SurveyAxisFromJson(file, calibration_path);
+  if (!survey.ok()) return survey.status();
+  in.survey = *survey;
   in.recording = &recording;
   in.selection = &*selection;
   if (Status s = SetNoise(fit, &in); !s.ok()) return s;

@@ -402,17 +402,13 @@ Status SelectStill(const Recording& recording,
                    const CalibrationOptions& options,
                    CalibrationResult* result) {
   StageTimer timer("selection", &result->timings);
-  SelectionOptions selection = options.selection;
-  // Survey shots are each a still reading of their own; a group rolled
-  // about one axis repeats that axis' extreme reading without clipping it.
-  if (!recording.group.empty()) {
-    selection.select_static = false;
-    selection.saturation_repeats = 0;
-  }
-  StatusOr<SampleSelection> first = SelectFromRecording(recording, selection);
+  StatusOr<SampleSelection> first =
+      SelectFromRecording(recording, options.selection);
   if (!first.ok()) return first.status();
   result->selection = std::move(*first);
-  if (!selection.select_static) return Status::Ok();
+  if (!options.selection.select_static || !recording.group.empty()) {
+    return Status::Ok();
+  }
   SelectionOptions again = options.selection;
   again.acc_calibration = StillnessJudge(recording, options);
   if (!again.acc_calibration) return Status::Ok();

@@ -78,8 +78,15 @@ int SampleSelection::num_used() const {
 }
 
 StatusOr<SampleSelection> SelectFromRecording(const Recording& recording,
-                                              const SelectionOptions& options) {
-  if (Status s = options.Check(); !s.ok()) return s;
+                                              const SelectionOptions& given) {
+  if (Status s = given.Check(); !s.ok()) return s;
+  // Survey shots are each a still reading of their own; a group rolled
+  // about one axis repeats that axis' extreme reading without clipping it.
+  SelectionOptions options = given;
+  if (!recording.group.empty()) {
+    options.select_static = false;
+    options.saturation_repeats = 0;
+  }
   InertialStream own;
   const InertialStream& stream = StreamOf(recording, &own);
   SampleSelection s;

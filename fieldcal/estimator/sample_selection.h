@@ -61,7 +61,8 @@ struct SampleSelection {
 /// recording's times when it has its own rate) and clipped readings on both
 /// sensors, then picks the fit's columns: clipped magnetometer samples are
 /// left out, clipped or moving accelerometer samples keep only their
-/// field-norm residual.
+/// field-norm residual. Survey shots (a recording with groups) are each
+/// still and none is clipped: neither test runs on them.
 StatusOr<SampleSelection> SelectFromRecording(const Recording& recording,
                                               const SelectionOptions& options);
 

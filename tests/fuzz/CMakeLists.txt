@@ -27,7 +27,7 @@ set(report_fuzzer_sources apps/report/page.cc fieldcal/plot/svg.cc
     fieldcal/estimator/sample_ranges.cc
     fieldcal/estimator/parallel.cc fieldcal/estimator/robust.cc
     fieldcal/estimator/sample_selection.cc fieldcal/estimator/samples.cc
-    fieldcal/estimator/selection.cc)
+    fieldcal/estimator/selection.cc fieldcal/estimator/survey.cc)
 set(FIELDCAL_FUZZERS table_fuzzer manifest_fuzzer alignment_fuzzer
     calibration_file_fuzzer report_fuzzer)
 foreach(fuzzer ${FIELDCAL_FUZZERS})
