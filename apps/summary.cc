@@ -180,9 +180,18 @@ void PrintSummary(const CalibrationResult& result,
       << "  gauge " << GaugeName(result.calibration.gauge) << "  samples "
       << selection.num_used();
   if (result.refinement()) out << " (" << result.rejected.size() << " rejected)";
-  out << "\nsamples: " << selection.num_still << " still in "
-      << selection.intervals.size() << " intervals, "
-      << selection.num_saturated << " with clipped readings\n";
+  if (result.survey) {
+    int grouped = 0;
+    for (const SurveyGroup& g : result.survey->groups) grouped += g.shots;
+    out << "\nsamples: " << result.survey->shots.size()
+        << " survey shots, each one still reading: "
+        << result.survey->shots.size() - grouped << " free, " << grouped
+        << " in " << result.survey->groups.size() << " groups\n";
+  } else {
+    out << "\nsamples: " << selection.num_still << " still in "
+        << selection.intervals.size() << " intervals, "
+        << selection.num_saturated << " with clipped readings\n";
+  }
   if (result.first_num_still) {
     out << "  (judged through the accelerometer's own ellipsoid fit; its raw "
            "norms found "

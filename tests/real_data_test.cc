@@ -200,8 +200,8 @@ TEST(RealData, WalkCalibratesByDefault) {
 }
 
 // One survey instrument of data/sap6 (README there) as benchmarks/survey.sh
-// calibrates it: its groups fitted or only scored.
-Survey CalibrateSurvey(const std::string& device, bool fit_groups) {
+// calibrates it: its groups fitted or only scored. Empty on failure.
+CalibrationResult CalibrateSurvey(const std::string& device, bool fit_groups) {
   io::InputOptions input;
   input.mag_path = std::string(FIELDCAL_SOURCE_DIR) + "/data/sap6/shots.csv";
   input.mag_columns = "mag_x,mag_y,mag_z";
@@ -210,7 +210,7 @@ Survey CalibrateSurvey(const std::string& device, bool fit_groups) {
   input.where = "device=" + device;
   StatusOr<io::Recording> read = io::LoadRecording(input);
   EXPECT_TRUE(read.ok()) << read.status().message();
-  if (!read.ok()) return Survey();
+  if (!read.ok()) return CalibrationResult();
   EXPECT_EQ(read->mag.cols(), 24);
   CalibrationOptions options;
   options.two_step.gauge = Gauge::kAccUpper;
@@ -219,18 +219,30 @@ Survey CalibrateSurvey(const std::string& device, bool fit_groups) {
   options.survey.reads_gravity = true;
   options.survey.fit_groups = fit_groups;
   StatusOr<CalibrationResult> result = Calibrate(*read, options);
-  EXPECT_TRUE(result.ok()) << device << ": " << result.status().message();
-  return result.ok() && result->survey ? *result->survey : Survey();
+  EXPECT_TRUE(result.ok() && result->survey)
+      << device << ": " << result.status().message();
+  return result.ok() && result->survey ? *result : CalibrationResult();
 }
 
 // Every instrument: a laser mounted within a few degrees of the
 // accelerometer's axis, determined to a fraction of a degree, and groups
 // that spread less where they are fitted than where they are only scored.
+// The accelerometers read m/s^2, so their scales are near g; the diagnosis
+// does not offer the model choice, which groups refuse.
 TEST(RealData, SurveyInstrumentsFindTheirLaserAxis) {
   for (const std::string device :
        {"BB", "CF", "FG", "HC", "HC_improved", "IB", "JG"}) {
-    const Survey fitted = CalibrateSurvey(device, true);
-    const Survey scored = CalibrateSurvey(device, false);
+    const CalibrationResult result = CalibrateSurvey(device, true);
+    ASSERT_TRUE(result.survey.has_value()) << device;
+    const Survey& fitted = *result.survey;
+    const Survey scored = CalibrateSurvey(device, false).survey.value_or(Survey());
+    for (int k = 0; k < 3; ++k) {
+      const double scale = result.calibration.acc.K.inverse().row(k).norm();
+      EXPECT_NEAR(scale, 9.80665, 0.02 * 9.80665) << device << " axis " << k;
+    }
+    for (const std::string& advice : result.diagnosis.advice) {
+      EXPECT_EQ(advice.find("--model auto"), std::string::npos) << advice;
+    }
     ASSERT_EQ(fitted.groups.size(), 2u) << device;
     EXPECT_LT(fitted.tilt_deg.norm(), 5.0) << device;
     EXPECT_LT(fitted.tilt_sigma_deg.maxCoeff(), 0.6) << device;
@@ -243,8 +255,11 @@ TEST(RealData, SurveyInstrumentsFindTheirLaserAxis) {
 // HC and HC_improved are two sessions of one instrument: one laser, so one
 // tilt within their uncertainties.
 TEST(RealData, OneSurveyInstrumentHasOneLaserAxis) {
-  const Survey first = CalibrateSurvey("HC", true);
-  const Survey second = CalibrateSurvey("HC_improved", true);
+  const Survey first = CalibrateSurvey("HC", true).survey.value_or(Survey());
+  const Survey second =
+      CalibrateSurvey("HC_improved", true).survey.value_or(Survey());
+  ASSERT_EQ(first.groups.size(), 2u);
+  ASSERT_EQ(second.groups.size(), 2u);
   for (int k = 0; k < 2; ++k) {
     EXPECT_LE(std::abs(first.tilt_deg[k] - second.tilt_deg[k]),
               3.0 * std::hypot(first.tilt_sigma_deg[k],

@@ -174,6 +174,19 @@ TEST(Survey, GroupsNeedThePointingAxisAndTheAxisNeedsGroups) {
   EXPECT_EQ(mag_frame.Check().code(), StatusCode::kInvalidInput);
 }
 
+// The instruments' protocol, 24 shots, is enough shots for the joint (the
+// survey Monte Carlo below); the diagnosis does not call it too few.
+TEST(Survey, TheProtocolsShotsAreEnoughForTheDiagnosis) {
+  const SurveySimulation s = SimulateSurvey(8, 2, 360, 14);
+  StatusOr<CalibrationResult> result =
+      Calibrate(s.recording, SurveyOptionsFor(true));
+  ASSERT_TRUE(result.ok()) << result.status().message();
+  EXPECT_EQ(result->diagnosis.acc_samples, 24);
+  for (const std::string& reason : result->diagnosis.reasons) {
+    EXPECT_EQ(reason.find("samples carry"), std::string::npos) << reason;
+  }
+}
+
 // --- the bound with the groups' constraint (bound.h) ---
 
 StatusOr<SurveyBound> BoundOf(const Simulation& sim) {

@@ -614,10 +614,12 @@ StatusOr<std::string> BuildReport(const nlohmann::json& file,
   if (Status s = SetNoise(fit, &in); !s.ok()) return s;
   const StatusOr<int> rejected = RejectedCount(file, calibration_path);
   if (!rejected.ok()) return rejected.status();
+  DiagnosisOptions diagnosis;
+  diagnosis.offer_model_choice = !in.survey.has_value();
   in.diagnosis =
       DiagnoseFit(*selection, {}, in.calibration,
                   in.uncertainty ? &*in.uncertainty : nullptr, *rejected,
-                  RefinementOptions());
+                  diagnosis);
   return RenderReport(in);
 }
 

@@ -15,10 +15,15 @@ namespace fieldcal {
 namespace {
 
 // Advice when parameters are weak, whatever the motion.
-constexpr char kFewerParameters[] =
-    "or estimate fewer parameters: --model auto keeps what the data "
-    "determines; --acc_model bias --acc_calibration FILE holds a factory "
-    "matrix";
+const char* FewerParameters(const DiagnosisOptions& options) {
+  return options.offer_model_choice
+             ? "or estimate fewer parameters: --model auto keeps what the "
+               "data determines; --acc_model bias --acc_calibration FILE "
+               "holds a factory matrix"
+             : "or estimate fewer parameters: --mag_model and --acc_model "
+               "name smaller models; --acc_model bias --acc_calibration "
+               "FILE holds a factory matrix";
+}
 const char* const kAxes[3] = {"x", "y", "z"};
 
 std::string Printf(const char* format, double a, double b = 0.0) {
@@ -396,9 +401,9 @@ Diagnosis Diagnose(const Samples3& mag, const Samples3& acc,
             "model holds what the data contradict. Its parameters, the "
             "rotation between the sensors and the angle carry errors their "
             "uncertainties do not include",
-        "record away from magnetic disturbances, holding the board still "
-        "where gravity is used; or let --model auto choose what the data "
-        "determine");
+        std::string("record away from magnetic disturbances, holding the "
+                    "board still where gravity is used; ") +
+            FewerParameters(options));
   }
   if (d.acc_samples < options.usable_acc_samples) {
     d.AddConcern(Verdict::kPoor,
@@ -423,7 +428,7 @@ Diagnosis Diagnose(const Samples3& mag, const Samples3& acc,
                                    "relative to its scale)",
                                    100 * p.relative_stddev),
                    p.advice);
-      d.AddConcern(level, "", kFewerParameters);
+      d.AddConcern(level, "", FewerParameters(options));
     }
   }
   const Consistency& c = d.consistency;
@@ -466,10 +471,8 @@ Diagnosis DiagnoseFit(const SampleSelection& selection,
                       const std::vector<bool>& mag_used,
                       const Calibration& calibration,
                       const Uncertainty* uncertainty, int num_rejected,
-                      const RefinementOptions& norm_fit) {
+                      const DiagnosisOptions& options) {
   const SelectedSamples& fit = selection.fit;
-  DiagnosisOptions options;
-  options.norm_fit = norm_fit;
   Diagnosis diagnosis =
       Diagnose(fit.mag, fit.acc, fit.acc_used, calibration, uncertainty,
                num_rejected, options, mag_used);

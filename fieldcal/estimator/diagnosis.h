@@ -60,13 +60,19 @@ struct DiagnosisOptions {
   double good_outlier_fraction = 0.05;
   double usable_outlier_fraction = 0.2;
   /// Fewest samples with accelerometer residuals for a usable
-  /// accelerometer part (12 free parameters and the angle).
-  int usable_acc_samples = 30;
+  /// accelerometer part (12 free parameters and the angle). In the Monte
+  /// Carlo (seed paper, 1000 runs) the joint is within 1.05 x the bound
+  /// with a NEES below 1 per dof from 16 uniformly spread samples; at 13 it
+  /// fails 1.5 % of runs and its NEES is 3. Spread is judged by coverage.
+  int usable_acc_samples = 20;
   /// Parameters listed as the weakest.
   int weakest_count = 3;
   /// The fit's loss and second-order correction, which the norm pulls'
   /// own-norm references share (MeasureNormPull).
   RefinementOptions norm_fit;
+  /// Whether the advice may offer the model choice (--model auto), which
+  /// survey groups refuse.
+  bool offer_model_choice = true;
 };
 
 /// Which directions a sensor saw. Cell (band, sector) is index
@@ -173,11 +179,10 @@ Diagnosis Diagnose(const Samples3& mag, const Samples3& acc,
 /// Diagnose() on a selection's fit columns and the magnetometer readings the
 /// fit used (`mag_used`, empty: all), with a concern added when the
 /// selection fell back to every sample. `uncertainty` may be null.
-/// `norm_fit`: DiagnosisOptions::norm_fit.
 Diagnosis DiagnoseFit(const SampleSelection& selection,
                       const std::vector<bool>& mag_used,
                       const Calibration& calibration,
                       const Uncertainty* uncertainty, int num_rejected,
-                      const RefinementOptions& norm_fit);
+                      const DiagnosisOptions& options);
 
 }  // namespace fieldcal

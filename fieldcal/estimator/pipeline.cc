@@ -451,11 +451,14 @@ void Summarize(const CalibrationOptions& options, CalibrationResult* result) {
   // Judged on the readings the fit used; those it left out or rejected
   // count as outliers.
   const RobustTwoStep& start = result->initialisation;
+  DiagnosisOptions diagnosis;
+  diagnosis.norm_fit = options.refinement;
+  diagnosis.offer_model_choice = !options.survey.enabled();
   result->diagnosis = DiagnoseFit(
       result->selection, start.robust ? start.mag_inlier : std::vector<bool>(),
       result->calibration, result->uncertainty(),
       static_cast<int>(result->rejected.size()) + result->num_init_rejected,
-      options.refinement);
+      diagnosis);
   if (const std::optional<NormPull>& pull = result->decoupled_acc_pull) {
     char statistic[32];
     std::snprintf(statistic, sizeof statistic, "%.3g", pull->statistic);
