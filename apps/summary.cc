@@ -120,9 +120,14 @@ void PrintRefinement(const CalibrationResult& result,
     const ResidualMisfit& m = result.joint->misfit;
     out << Format("misfit: residuals spread %.2f, %.2f", m.spread[0],
                   m.spread[1])
-        << Format(", %.2f x their noise (field norm, gravity norm, dot "
-                  "product); the covariance is widened for it\n",
-                  m.spread[2]);
+        << Format(", %.2f", m.spread[2])
+        << (std::isfinite(m.group_spread)
+                ? Format(", %.2f x their noise (field norm, gravity norm, dot "
+                         "product, survey groups)",
+                         m.group_spread)
+                : std::string(" x their noise (field norm, gravity norm, dot "
+                              "product)"))
+        << "; the covariance is widened for it\n";
   }
   int iterations = 0, solves = 0;
   double seconds = 0.0;

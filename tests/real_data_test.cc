@@ -227,7 +227,8 @@ CalibrationResult CalibrateSurvey(const std::string& device, bool fit_groups) {
 // Every instrument: a laser mounted within a few degrees of the
 // accelerometer's axis, determined to a fraction of a degree, and groups
 // that spread less where they are fitted than where they are only scored.
-// The accelerometers read m/s^2, so their scales are near g; the diagnosis
+// The laser's sigma grows where the groups spread beyond their noise. The
+// accelerometers read m/s^2, so their scales are near g; the diagnosis
 // does not offer the model choice, which groups refuse.
 TEST(RealData, SurveyInstrumentsFindTheirLaserAxis) {
   for (const std::string device :
@@ -245,7 +246,14 @@ TEST(RealData, SurveyInstrumentsFindTheirLaserAxis) {
     }
     ASSERT_EQ(fitted.groups.size(), 2u) << device;
     EXPECT_LT(fitted.tilt_deg.norm(), 5.0) << device;
-    EXPECT_LT(fitted.tilt_sigma_deg.maxCoeff(), 0.6) << device;
+    EXPECT_LT(fitted.tilt_sigma_deg.maxCoeff(), 1.0) << device;
+    // Two groups of 8: 28 degrees of freedom. Beyond chance (FG's aiming
+    // errors) the covariance is widened.
+    if (fitted.group_misfit > 1.0 + 3.0 * std::sqrt(2.0 / 28)) {
+      EXPECT_TRUE(result.joint->misfit.covariance_widened) << device;
+      EXPECT_NEAR(result.joint->misfit.group_spread,
+                  std::sqrt(fitted.group_misfit), 1e-12);
+    }
     EXPECT_LT(fitted.spread_deg, scored.spread_deg) << device;
     EXPECT_TRUE(std::isfinite(fitted.held_out_spread_deg)) << device;
     EXPECT_EQ(fitted.shots.size(), 24u) << device;

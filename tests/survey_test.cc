@@ -20,7 +20,8 @@ namespace {
 constexpr double kDeg = M_PI / 180.0;
 
 // The survey scenario's instrument (simulate.h): `free_shots` free shots,
-// then `groups` groups of 8 shots, rolled by `roll_deg` in all.
+// then `groups` groups of 8 shots, rolled by `roll_deg` in all and aimed
+// with an error of `aiming_deg`.
 struct SurveySimulation {
   Simulation sim;
   Eigen::Vector3d axis;  // the true pointing axis
@@ -28,11 +29,12 @@ struct SurveySimulation {
 };
 
 SurveySimulation SimulateSurvey(int free_shots, int groups, double roll_deg,
-                                uint64_t seed) {
+                                uint64_t seed, double aiming_deg = 0.0) {
   SimulationOptions options = FindScenario("survey")->simulation;
   options.samples = free_shots;
   options.survey_groups = groups;
   options.survey_roll_deg = roll_deg;
+  options.survey_aiming_deg = aiming_deg;
   options.seed = seed;
   SurveySimulation s;
   s.sim = Simulate(options);
@@ -256,6 +258,36 @@ TEST(SurveyMonteCarlo, JointIsAtTheBoundOfTheGroups) {
   EXPECT_GT(two_step.total_ratio, 1.5);
   options.method.gauge = Gauge::kMagUpper;
   EXPECT_EQ(RunMonteCarlo(options).status().code(), StatusCode::kInvalidInput);
+}
+
+// Shots aimed off their group's direction by 0.5 deg, several times what
+// the sensors' noise does to a direction, spread their groups beyond that
+// noise: the misfit widens the covariance, so that the errors of the tilts
+// and of the calibration stay within their reported sigmas.
+TEST(SurveyMonteCarlo, AimingErrorsWidenTheCovariance) {
+  const int runs = 60;
+  double tilt_nees = 0.0, calibration_nees = 0.0, misfit = 0.0;
+  int widened = 0;
+  for (int r = 0; r < runs; ++r) {
+    const SurveySimulation s = SimulateSurvey(8, 2, 360, 200 + r, 0.5);
+    CalibrationOptions options = SurveyOptionsFor(true);
+    options.survey.hold_out = false;
+    StatusOr<CalibrationResult> result = Calibrate(s.recording, options);
+    ASSERT_TRUE(result.ok()) << result.status().message();
+    const JointResult& joint = *result->joint;
+    widened += joint.misfit.covariance_widened;
+    misfit += joint.group_misfit / runs;
+    const Eigen::Vector2d e = joint.axis_tilt - s.sim.pointing_tilt;
+    tilt_nees += e.dot(joint.axis_tilt_covariance.inverse() * e) / 2 / runs;
+    const Eigen::VectorXd error =
+        ParameterError(result->calibration, s.sim.truth, Gauge::kAccUpper);
+    const Eigen::MatrixXd& C = result->uncertainty()->covariance;
+    calibration_nees += error.dot(C.ldlt().solve(error)) / error.size() / runs;
+  }
+  EXPECT_GT(misfit, 2.0);
+  EXPECT_GE(widened, runs * 9 / 10);
+  EXPECT_LT(tilt_nees, 1.5);
+  EXPECT_LT(calibration_nees, 1.5);
 }
 
 // The pointing axis's tilt at its own bound over the scenario's runs.

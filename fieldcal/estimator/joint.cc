@@ -135,8 +135,8 @@ class JointProblem {
     }
     group_costs_ = AddGroupResiduals(
         mag_, acc_, GroupMembers(options_.group, options_.num_groups, used),
-        noise.mag_sigma, noise.acc_sigma, options_.survey, &blocks_,
-        options_.survey.estimate_axis ? axis_tilt_.data() : nullptr,
+        noise.mag_sigma, noise.acc_sigma, noise.group_scale, options_.survey,
+        &blocks_, options_.survey.estimate_axis ? axis_tilt_.data() : nullptr,
         problem_.get());
     for (const ceres::CostFunction* cost : group_costs_) {
       group_dof_ += cost->num_residuals() - 2;  // 2 (n - 1)
@@ -150,6 +150,8 @@ class JointProblem {
     return {axis_tilt_.data()};
   }
   const std::array<double, 2>& axis_tilt() const { return axis_tilt_; }
+
+  int group_dof() const { return group_dof_; }
 
   // The group residuals' sum of squares per degree of freedom.
   double GroupMisfit() {
@@ -301,11 +303,28 @@ Uncertainty WidenForMisfit(const Uncertainty& weighted,
     const double s = misfit.spread[f];
     noise.family_scale[f] = std::isfinite(s) ? std::max(1.0, s) : 1.0;
   }
+  const double g = misfit.group_spread;
+  noise.group_scale = std::isfinite(g) ? std::max(1.0, g) : 1.0;
   joint->Build(noise);
   const Eigen::MatrixXd actual = Information(
       joint->problem(), joint->blocks(), num_threads, joint->Nuisance());
   joint->Build(fitted);
   return SandwichCovariance(weighted, actual);
+}
+
+// The factor on the tilts' covariance for the misfit: the largest of the
+// families' and the groups' spreads squared (at least 1). The tilts' sandwich
+// covariance is H_t^-1 M H_t^-1 with M at most that factor times H_t, the
+// tilts' reduced information, so this never narrows it; it is exact when
+// every family spreads alike.
+double TiltWidening(const ResidualMisfit& misfit) {
+  double factor = 1.0;
+  for (double s : misfit.spread) {
+    if (std::isfinite(s)) factor = std::max(factor, s * s);
+  }
+  const double g = misfit.group_spread;
+  if (std::isfinite(g)) factor = std::max(factor, g * g);
+  return factor;
 }
 
 // Samples with a residual r (JointProblem::Residuals) beyond the loss scale
@@ -359,6 +378,11 @@ StatusOr<JointResult> CalibrateJoint(const Samples3& mag, const Samples3& acc,
   result.misfit =
       MeasureMisfit(r, options.loss != LossType::kNone, *joint.blocks());
   result.group_misfit = joint.GroupMisfit();
+  if (joint.group_dof() > 0) {
+    result.misfit.group_spread = std::sqrt(result.group_misfit);
+    result.misfit.covariance_widened |=
+        result.group_misfit > 1.0 + 3.0 * std::sqrt(2.0 / joint.group_dof());
+  }
   if (!joint.Nuisance().empty()) {
     result.axis_tilt = Eigen::Vector2d(joint.axis_tilt()[0], joint.axis_tilt()[1]);
   }
@@ -381,6 +405,7 @@ StatusOr<JointResult> CalibrateJoint(const Samples3& mag, const Samples3& acc,
     if (result.misfit.covariance_widened) {
       *uncertainty = WidenForMisfit(*uncertainty, result.misfit, noise,
                                     options.num_threads, &joint);
+      result.axis_tilt_covariance *= TiltWidening(result.misfit);
     }
     result.uncertainty =
         SecondOrderUncertainty(*uncertainty, result.calibration);

@@ -47,8 +47,13 @@ struct ResidualMisfit {
   /// corrected for the parameters fitted to it: 1 where the noise model
   /// holds; NaN for a family with no residual.
   std::array<double, 3> spread{NAN, NAN, NAN};
-  /// Whether some family's spread exceeds 1 by more than chance allows (its
-  /// square beyond 1 + 3 sqrt(2 / n)), and the covariance was widened for it.
+  /// The same of survey groups' residuals: the square root of their sum of
+  /// squares per degree of freedom (JointResult::group_misfit); NaN
+  /// without groups.
+  double group_spread = NAN;
+  /// Whether some family's spread (or the groups') exceeds 1 by more than
+  /// chance allows (its square beyond 1 + 3 sqrt(2 / n), n its residuals or
+  /// degrees of freedom), and the covariance was widened for it.
   bool covariance_widened = false;
 };
 

@@ -33,6 +33,8 @@ struct NoiseModel {
   /// this: 1 in every fit; the misfit covariance (joint.cc) sets it to the
   /// families' measured spread.
   std::array<double, kNumFamilies> family_scale{1.0, 1.0, 1.0};
+  /// The same for survey groups' residuals (estimator/survey.h).
+  double group_scale = 1.0;
 };
 
 /// Which samples' readings count, per sensor (an empty vector: all; else

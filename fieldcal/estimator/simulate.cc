@@ -28,6 +28,10 @@ Status SimulationOptions::Check() const {
       shots_per_group > 10000) {
     return InvalidInput("survey groups: 0 to 1e4 groups of 2 to 1e4 shots");
   }
+  if (!(survey_aiming_deg >= 0 && survey_aiming_deg <= 10)) {
+    return InvalidInput("the survey shots' aiming error must be within "
+                        "[0, 10] degrees");
+  }
   if (!(survey_roll_deg >= 0 && survey_roll_deg <= 360)) {
     return InvalidInput("the survey groups' roll must be within [0, 360]");
   }
@@ -138,6 +142,8 @@ std::vector<Eigen::Quaterniond> SurveyGroups(const SimulationOptions& options,
       TiltedAxis<double>(sim->named_axis, sim->pointing_tilt.data());
   sim->group.assign(options.samples, -1);
   std::uniform_real_distribution<double> uniform(0.0, 1.0);
+  std::normal_distribution<double> normal;
+  const double aiming = options.survey_aiming_deg / kRadToDeg;
   const int n = options.shots_per_group;
   for (int g = 0; g < options.survey_groups; ++g) {
     const double azimuth = 2 * M_PI * uniform(*rng);
@@ -148,8 +154,20 @@ std::vector<Eigen::Quaterniond> SurveyGroups(const SimulationOptions& options,
     // R p = d (sensor -> world), then rolled about d.
     const Eigen::Quaterniond aimed = Eigen::Quaterniond::FromTwoVectors(p, d);
     const double roll = 2 * M_PI * uniform(*rng);
+    Eigen::Vector3d across_1, across_2;
+    TiltBasis(d, &across_1, &across_2);
     for (int i = 0; i < n; ++i) {
+      // Turned by a small rotation e normal to d, the shot points along
+      // d + e x d. (No draws without an aiming error, so that the other
+      // shots of a seed do not depend on it.)
+      Eigen::Quaterniond miss = Eigen::Quaterniond::Identity();
+      if (aiming > 0) {
+        const Eigen::Vector3d e =
+            aiming * (normal(*rng) * across_1 + normal(*rng) * across_2);
+        miss = Eigen::AngleAxisd(e.norm(), e.normalized());
+      }
       attitudes.push_back(
+          miss *
           Eigen::AngleAxisd(roll + options.survey_roll_deg / kRadToDeg * i / n,
                             d) *
           aimed);

@@ -53,6 +53,9 @@ struct SimulationOptions {
   int shots_per_group = 8;
   /// The roll a group's shots span evenly (0: one attitude repeated).
   double survey_roll_deg = 360.0;
+  /// Aiming error: each grouped shot points off its group's direction by
+  /// this stddev (degrees) per axis across the line of sight.
+  double survey_aiming_deg = 0.0;
   Eigen::Vector2d pointing_tilt_deg{0.5, -1.0};
 
   /// InvalidInput naming the first option out of range (samples 1..1e8,

@@ -203,8 +203,8 @@ SurveyShot MeasureShot(const Calibration& calibration,
 std::vector<const ceres::CostFunction*> AddGroupResiduals(
     const Samples3& mag, const Samples3& acc,
     const std::vector<std::vector<int>>& members, double sigma_m,
-    double sigma_a, const SurveyOptions& options, CalibrationBlocks* blocks,
-    double* tilt, ceres::Problem* problem) {
+    double sigma_a, double scale, const SurveyOptions& options,
+    CalibrationBlocks* blocks, double* tilt, ceres::Problem* problem) {
   SurveyOptions residual_options = options;
   residual_options.estimate_axis = tilt != nullptr;
   // The whitening at the axis in use.
@@ -234,7 +234,7 @@ std::vector<const ceres::CostFunction*> AddGroupResiduals(
     }
     auto* residual = new GroupResidual(std::move(m), std::move(a),
                                        blocks->mag_form, blocks->acc_form,
-                                       residual_options, whitening);
+                                       residual_options, scale * whitening);
     auto* cost =
         new ceres::DynamicAutoDiffCostFunction<GroupResidual, 4>(residual);
     for (int size : sizes) cost->AddParameterBlock(size);
@@ -257,7 +257,7 @@ StatusOr<AxisTilt> FitAxisTilt(const Calibration& calibration,
   ceres::Problem problem;
   const size_t groups =
       AddGroupResiduals(mag, acc, members, noise ? sigma_m : 1.0,
-                        noise ? sigma_a : 1.0, options, &blocks,
+                        noise ? sigma_a : 1.0, 1.0, options, &blocks,
                         out.tilt.data(), &problem)
           .size();
   if (groups == 0) {

@@ -164,14 +164,16 @@ bool GroupWhitening(const Calibration& calibration, const Samples3& mag,
 
 /// Adds to `problem` a GroupResidual for each group of `members` (shots of
 /// mag, acc) of two or more shots whose GroupWhitening exists at `blocks`'
-/// calibration and noise sigma_m, sigma_a: over the five blocks and, where
-/// `tilt` is not null, the pointing axis's tilt (`options.pointing_axis`
-/// the named axis). Returns the costs added, owned by the problem.
+/// calibration and noise sigma_m, sigma_a, its residuals multiplied by
+/// `scale` (1 in a fit; their measured spread for the misfit covariance):
+/// over the five blocks and, where `tilt` is not null, the pointing axis's
+/// tilt (`options.pointing_axis` the named axis). Returns the costs added,
+/// owned by the problem.
 std::vector<const ceres::CostFunction*> AddGroupResiduals(
     const Samples3& mag, const Samples3& acc,
     const std::vector<std::vector<int>>& members, double sigma_m,
-    double sigma_a, const SurveyOptions& options, CalibrationBlocks* blocks,
-    double* tilt, ceres::Problem* problem);
+    double sigma_a, double scale, const SurveyOptions& options,
+    CalibrationBlocks* blocks, double* tilt, ceres::Problem* problem);
 
 struct SurveyShot {
   int sample = 0;  ///< in the recording

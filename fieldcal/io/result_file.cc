@@ -209,6 +209,9 @@ nlohmann::json ResultToJson(const CalibrationResult& result,
                      {"gravity_norm", m.spread[1]},
                      {"dot_product", m.spread[2]},
                      {"covariance_widened", m.covariance_widened}};
+    if (std::isfinite(m.group_spread)) {
+      out["misfit"]["survey_groups"] = m.group_spread;
+    }
   }
   if (const RefinementResult* r = result.refinement()) {
     out["noise"] = {{"mag", r->mag_noise},
