@@ -105,7 +105,12 @@ TEST_F(IoTest, EmptyAndHeaderOnly) {
 TEST_F(IoTest, FieldNotANumber) {
   const std::string path = Write("t.csv", "t,mx,my\n0,1,2\n# c\n1,2,abc\n");
   ExpectError(ReadTable(path).status(), StatusCode::kInvalidInput,
-              {path + ":4: field 3 'abc' is not a number"});
+              {path + ":4: field 3 ('my') 'abc' is not a number"});
+  // On the first row under a header, a column of text.
+  const std::string names = Write("names.csv", "device,mx\nHC,1\n");
+  ExpectError(ReadTable(names).status(), StatusCode::kInvalidInput,
+              {names + ":2: field 1 ('device') 'HC' is not a number",
+               "--where device=VALUE"});
   for (const std::string field : {"1.5x", "1,5", "", "--1", "0x", "1 e3"}) {
     const std::string junk = Write("junk.txt", "1;2\n3;" + field + "\n");
     ExpectError(ReadTable(junk).status(), StatusCode::kInvalidInput,
@@ -118,7 +123,7 @@ TEST_F(IoTest, FieldNotANumber) {
 TEST_F(IoTest, TextColumnsAreKeptAsText) {
   const std::string text = "device,group,mx\nBB,free,1\nCF,,2\nBB,A,abc\n";
   ExpectError(ParseTable(text, "s.csv", {"device", "group"}).status(),
-              StatusCode::kInvalidInput, {"s.csv:4: field 3 'abc'"});
+              StatusCode::kInvalidInput, {"s.csv:4: field 3 ('mx') 'abc'"});
   const StatusOr<Table> table =
       ParseTable("device,group,mx\nBB,free,1\nCF,,2\nBB,A,3\n", "s.csv",
                  {"group", "device"});
@@ -158,7 +163,7 @@ TEST_F(IoTest, RejectsNonFiniteValues) {
        {"nan", "NaN", "-nan", "inf", "-inf", "Infinity", "1e999", "-1e400"}) {
     const std::string path = Write("t.txt", "t x\n0 1\n1 " + value + "\n");
     ExpectError(ReadTable(path).status(), StatusCode::kInvalidInput,
-                {path + ":3: field 2 is NaN or infinite"});
+                {path + ":3: field 2 ('x') is NaN or infinite"});
   }
   const StatusOr<Table> tiny = ReadTable(Write("tiny.txt", "1e-999 1\n"));
   ASSERT_TRUE(tiny.ok()) << tiny.status().message();
@@ -206,7 +211,7 @@ TEST_F(IoTest, ReadsInBlocksAsTheWholeText) {
   const std::string bad = Write("bad.csv", text + "\n1;2;x3\n");
   ExpectError(ReadTable(bad).status(), StatusCode::kInvalidInput,
               {bad + ":" + std::to_string(kRows + 3) +
-               ": field 3 'x3' is not a number"});
+               ": field 3 ('my') 'x3' is not a number"});
 }
 
 TEST_F(IoTest, ResolvesColumnsByNameAndIndex) {

@@ -283,7 +283,8 @@ Status TableParser::ParseFields(std::string_view content, double* row) {
   }
   for (size_t i = 0; i < table_.width; ++i) {
     const auto field = [&] {
-      return At(path, line_number) + "field " + std::to_string(i + 1);
+      return At(path, line_number) + "field " + std::to_string(i + 1) +
+             (table_.header.empty() ? "" : " (" + Quoted(table_.header[i]) + ")");
     };
     const std::vector<int>& text = table_.text_columns;
     if (std::find(text.begin(), text.end(), static_cast<int>(i)) !=
@@ -292,8 +293,16 @@ Status TableParser::ParseFields(std::string_view content, double* row) {
       continue;
     }
     if (!ParseNumber(fields_[i], &row[i])) {
-      return InvalidInput(field() + " " + Quoted(fields_[i]) +
-                          " is not a number");
+      // Text on the first row under a header: a column of names (a
+      // survey file's instrument or group), not a damaged number.
+      const bool text_column =
+          !table_.header.empty() && table_.line_numbers.empty();
+      return InvalidInput(
+          field() + " " + Quoted(fields_[i]) + " is not a number" +
+          (text_column ? "; a column of text is read only where a flag "
+                         "names it (--where " +
+                             table_.header[i] + "=VALUE, --group_column)"
+                       : ""));
     }
     if (!std::isfinite(row[i])) {
       return InvalidInput(field() + " is NaN or infinite");
