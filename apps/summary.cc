@@ -170,8 +170,10 @@ void PrintSurvey(const Survey& survey, std::ostream& out) {
   out << "  mean: " << figure(survey.spread_deg) << ", held out "
       << figure(survey.held_out_spread_deg);
   if (std::isfinite(survey.group_misfit)) {
-    out << "; group residuals " << Format("%.3g", survey.group_misfit)
-        << " x their noise (sum of squares per degree of freedom)";
+    out << "; group residuals spread "
+        << Format("%.3g", std::sqrt(survey.group_misfit))
+        << " x their noise (sum of squares per degree of freedom "
+        << Format("%.3g", survey.group_misfit) << ")";
   }
   out << "\n\n";
 }
