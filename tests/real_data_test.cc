@@ -236,7 +236,8 @@ TEST(RealData, SurveyInstrumentsFindTheirLaserAxis) {
     const CalibrationResult result = CalibrateSurvey(device, true);
     ASSERT_TRUE(result.survey.has_value()) << device;
     const Survey& fitted = *result.survey;
-    const Survey scored = CalibrateSurvey(device, false).survey.value_or(Survey());
+    const Survey scored =
+        CalibrateSurvey(device, false).survey.value_or(Survey());
     for (int k = 0; k < 3; ++k) {
       const double scale = result.calibration.acc.K.inverse().row(k).norm();
       EXPECT_NEAR(scale, 9.80665, 0.02 * 9.80665) << device << " axis " << k;

@@ -229,12 +229,6 @@ Status CheckModel(const Calibration& calibration, double mag_noise,
   return Status::Ok();
 }
 
-Eigen::Matrix3d Skew(const Eigen::Vector3d& v) {
-  Eigen::Matrix3d s;
-  s << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
-  return s;
-}
-
 // Adds to *information the global columns' information with the local
 // columns' eliminated, (1 - P_local) global; Degenerate when the local
 // columns are not of full rank.
@@ -246,8 +240,8 @@ Status EliminateLocal(const Eigen::MatrixXd& local,
   if (qr.rank() < local.cols()) {
     return Degenerate("the shots' attitudes are not determined");
   }
-  const Eigen::MatrixXd Q = qr.householderQ() *
-                            Eigen::MatrixXd::Identity(local.rows(), local.cols());
+  const Eigen::MatrixXd Q =
+      qr.householderQ() * Eigen::MatrixXd::Identity(local.rows(), local.cols());
   const Eigen::MatrixXd E = global - Q * (Q.transpose() * global);
   information->noalias() += E.transpose() * E;
   return Status::Ok();
@@ -275,7 +269,8 @@ StatusOr<Eigen::MatrixXd> ComputeSurveyInformation(
   }
   const LatentJacobian latent(calibration, mag_noise, acc_noise);
   const int num_free = latent.num_free();
-  Eigen::MatrixXd information = Eigen::MatrixXd::Zero(num_free + 2, num_free + 2);
+  Eigen::MatrixXd information =
+      Eigen::MatrixXd::Zero(num_free + 2, num_free + 2);
   int num_groups = 0;
   for (int g : group) num_groups = std::max(num_groups, g + 1);
   const std::vector<std::vector<int>> members =
@@ -305,18 +300,19 @@ StatusOr<Eigen::MatrixXd> ComputeSurveyInformation(
     Eigen::Matrix<double, 3, 2> T;
     T << u1, u2;
     Eigen::MatrixXd local = Eigen::MatrixXd::Zero(kResiduals * n, 2 + n);
-    Eigen::MatrixXd global = Eigen::MatrixXd::Zero(kResiduals * n, num_free + 2);
+    Eigen::MatrixXd global =
+        Eigen::MatrixXd::Zero(kResiduals * n, num_free + 2);
     for (int k = 0; k < n; ++k) {
       const Eigen::Matrix3d R = attitudes[shots[k]].toRotationMatrix();
       const Eigen::Vector3d w = R * p;
       latent.Evaluate(attitudes[shots[k]], &J);
       const auto J_q = J.leftCols<kTangent>();
-      local.block(kResiduals * k, 0, kResiduals, 2) = J_q * Skew(w) * T;
+      local.block(kResiduals * k, 0, kResiduals, 2) = J_q * CrossMatrix(w) * T;
       local.block(kResiduals * k, 2 + k, kResiduals, 1) = J_q * w;
       global.block(kResiduals * k, 0, kResiduals, num_free) =
           J.rightCols(num_free);
       global.block(kResiduals * k, num_free, kResiduals, 2) =
-          -J_q * Skew(w) * R * B;
+          -J_q * CrossMatrix(w) * R * B;
     }
     tilt_known += global.rightCols<2>().transpose() * global.rightCols<2>();
     if (Status s = EliminateLocal(local, global, &information); !s.ok()) {
@@ -324,8 +320,8 @@ StatusOr<Eigen::MatrixXd> ComputeSurveyInformation(
     }
   }
   const Eigen::Matrix2d tilt_left = information.bottomRightCorner<2, 2>();
-  if (!(tilt_left.determinant() > kAttitudeRankTolerance *
-                                      tilt_known.determinant())) {
+  if (!(tilt_left.determinant() >
+        kAttitudeRankTolerance * tilt_known.determinant())) {
     return Degenerate(
         "the groups do not determine the pointing axis (pointing_tilt_1, "
         "pointing_tilt_2): their shots are not rolled about it");

@@ -284,7 +284,8 @@ Status TableParser::ParseFields(std::string_view content, double* row) {
   for (size_t i = 0; i < table_.width; ++i) {
     const auto field = [&] {
       return At(path, line_number) + "field " + std::to_string(i + 1) +
-             (table_.header.empty() ? "" : " (" + Quoted(table_.header[i]) + ")");
+             (table_.header.empty() ? ""
+                                    : " (" + Quoted(table_.header[i]) + ")");
     };
     const std::vector<int>& text = table_.text_columns;
     if (std::find(text.begin(), text.end(), static_cast<int>(i)) !=
