@@ -102,12 +102,11 @@ std::string ResultToMarkdown(const Scenario& scenario,
   const SimulationOptions& sim = options.simulation;
   out << "### Monte Carlo: " << scenario.name << "\n\n"
       << scenario.description << ". " << options.runs << " runs (seed "
-      << options.seed << "), N = "
-      << sim.samples + sim.survey_groups * sim.shots_per_group << ", sigma "
-      << sim.mag_noise
-      << " / " << sim.acc_noise << ", gauge " << GaugeName(options.method.gauge)
-      << ", loss " << LossName(options.method.loss) << " at "
-      << options.method.loss_scale << " sigma, noise "
+      << options.seed << "), N = " << sim.NumSamples() << ", sigma "
+      << sim.mag_noise << " / " << sim.acc_noise << ", gauge "
+      << GaugeName(options.method.gauge) << ", loss "
+      << LossName(options.method.loss) << " at " << options.method.loss_scale
+      << " sigma, noise "
       << (options.method.known_noise ? "given" : "estimated") << ".\n\n";
   out << "| method | runs ok | failed | total RMSE | RMSE at bound | "
          "RMSE / bound | mean param RMSE / bound | max | NEES / dof | "

@@ -272,6 +272,12 @@ Status SolveForNoise(const JointOptions& options, JointProblem* joint,
 // sensors and the angle (the norms determine the rest).
 constexpr int kDotProductParameters = 4;
 
+// Whether a mean square `mean_square` of n unit-variance residuals exceeds 1
+// by more than chance allows (three standard deviations of chi-square(n)/n).
+bool BeyondChance(double mean_square, int n) {
+  return mean_square > 1.0 + 3.0 * std::sqrt(2.0 / n);
+}
+
 // Each family's spread, and whether one is significantly above 1.
 ResidualMisfit MeasureMisfit(const Eigen::Matrix<double, 3, Eigen::Dynamic>& r,
                              bool robust, const CalibrationBlocks& blocks) {
@@ -285,8 +291,8 @@ ResidualMisfit MeasureMisfit(const Eigen::Matrix<double, 3, Eigen::Dynamic>& r,
     const int n = static_cast<int>(row.array().isFinite().count());
     if (n == 0) continue;
     misfit.spread[f] = ResidualScale(row, robust, parameters[f]);
-    const double chance = 1.0 + 3.0 * std::sqrt(2.0 / n);
-    misfit.covariance_widened |= misfit.spread[f] * misfit.spread[f] > chance;
+    misfit.covariance_widened |=
+        BeyondChance(misfit.spread[f] * misfit.spread[f], n);
   }
   return misfit;
 }
@@ -381,7 +387,7 @@ StatusOr<JointResult> CalibrateJoint(const Samples3& mag, const Samples3& acc,
   if (joint.group_dof() > 0) {
     result.misfit.group_spread = std::sqrt(result.group_misfit);
     result.misfit.covariance_widened |=
-        result.group_misfit > 1.0 + 3.0 * std::sqrt(2.0 / joint.group_dof());
+        BeyondChance(result.group_misfit, joint.group_dof());
   }
   if (!joint.Nuisance().empty()) {
     result.axis_tilt = Eigen::Vector2d(joint.axis_tilt()[0], joint.axis_tilt()[1]);

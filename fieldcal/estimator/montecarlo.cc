@@ -378,9 +378,7 @@ StatusOr<MonteCarloResult> RunMonteCarlo(const MonteCarloOptions& options) {
       options.method.gauge != Gauge::kAccUpper) {
     return InvalidInput("survey shots are calibrated in the acc_upper gauge");
   }
-  if (options.simulation.samples + options.simulation.survey_groups *
-                                       options.simulation.shots_per_group <
-      kMinSamples) {
+  if (options.simulation.NumSamples() < kMinSamples) {
     return InvalidInput("at least " + std::to_string(kMinSamples) +
                         " samples per run are needed");
   }

@@ -58,6 +58,9 @@ struct SimulationOptions {
   double survey_aiming_deg = 0.0;
   Eigen::Vector2d pointing_tilt_deg{0.5, -1.0};
 
+  /// Sample pairs simulated: `samples` and the survey groups' shots.
+  int NumSamples() const { return samples + survey_groups * shots_per_group; }
+
   /// InvalidInput naming the first option out of range (samples 1..1e8,
   /// positive finite norms and noise, angles in degrees within [0, 180],
   /// fractions within [0, 1]).
