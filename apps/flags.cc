@@ -150,6 +150,16 @@ DEFINE_double(motion_fraction, 0.0, "simulate: fraction of accelerometer "
               "samples taken in motion");
 DEFINE_bool(random_truth, false, "simulate: random matrices and biases "
             "(from --seed) instead of the default truth");
+DEFINE_string(trajectory, "independent", "simulate: independent (each "
+              "sample its own random attitude) or handheld (one smooth "
+              "rotation at 50 Hz with holds and linear acceleration; "
+              "--samples magnetometer samples, the accelerometer and "
+              "gyroscope at 200 Hz in --acc_output)");
+DEFINE_string(acc_output, "", "simulate --trajectory handheld: the "
+              "accelerometer and gyroscope at their own rate, "
+              "t,ax,ay,az,gx,gy,gz (rad/s)");
+DEFINE_double(held_fraction, 0.13, "simulate --trajectory handheld: "
+              "fraction of the time held still");
 DEFINE_string(acc_scale_error, "0,0,0", "simulate: x,y,z: each raw "
               "accelerometer axis reads (1 + e) times what it would (0.2: "
               "20 % too much), as an uncalibrated accelerometer does");
@@ -190,9 +200,14 @@ DEFINE_double(static_norm_threshold, 0.05,
               "Still when |a| is within this "
               "fraction of gravity");
 DEFINE_string(gyro_columns, "",
-              "Gyroscope columns in the accelerometer's "
-              "file (names or 0-based indices), used by the still test when "
-              "given");
+              "Gyroscope columns (names or 0-based indices) in the "
+              "accelerometer's file, or in --gyro_input; used by the still "
+              "test when given");
+DEFINE_string(gyro_input, "", "Separate gyroscope file with a time column "
+              "(--time_column, on the accelerometer's clock: "
+              "--acc_time_offset shifts it too), interpolated to the "
+              "accelerometer's times; needs --acc_input and --gyro_columns. "
+              "The accelerometer's readings outside its span are dropped");
 DEFINE_double(gyro_threshold, 0.1,
               "Still when the mean angular rate over "
               "the window is below this, gyroscope units (rad/s)");
@@ -397,6 +412,7 @@ io::InputOptions InputOptionsFromFlags() {
   options.acc_columns = FLAGS_acc_columns;
   options.time_column = FLAGS_time_column;
   options.gyro_columns = FLAGS_gyro_columns;
+  options.gyro_path = FLAGS_gyro_input;
   options.strict_time = FLAGS_strict_time;
   options.acc_time_offset = FLAGS_acc_time_offset;
   options.group_column = FLAGS_group_column;

@@ -34,12 +34,12 @@ struct Subcommand {
 
 const std::vector<std::string> kInputFlags = {
     "input", "acc_input", "mag_columns", "acc_columns", "time_column",
-    "strict_time", "acc_time_offset"};
+    "strict_time", "acc_time_offset", "gyro_input"};
 
 // The flags naming files read and files written: no output may be one of
 // the command's inputs (or another of its outputs).
 const std::vector<std::string> kFileInputFlags = {
-    "input",           "acc_input", "calibration", "calibrations",
+    "input",           "acc_input", "gyro_input", "calibration", "calibrations",
     "prior",           "mag_calibration", "acc_calibration", "truth",
     "peer_input",      "reference_attitude"};
 const std::vector<std::string> kFileOutputFlags = {
@@ -74,7 +74,8 @@ const std::vector<std::string>& CalibrateFlags() {
 std::vector<std::string> BatchCalibrateFlags() {
   std::vector<std::string> flags;
   for (const std::string& name : CalibrateFlags()) {
-    if (name != "input" && name != "acc_input" && name != "output" &&
+    if (name != "input" && name != "acc_input" && name != "gyro_input" &&
+        name != "output" &&
         name != "rejected_output" && name != "num_threads") {
       flags.push_back(name);
     }
@@ -130,7 +131,8 @@ const std::vector<Subcommand>& Subcommands() {
        {"output", "truth_output", "samples", "seed", "mag_noise", "acc_noise",
         "field_norm", "gravity_norm", "angle_deg", "tilt_limit_deg",
         "static_poses", "disturbance_fraction", "motion_fraction",
-        "random_truth", "acc_scale_error"}},
+        "random_truth", "acc_scale_error", "trajectory", "acc_output",
+        "held_fraction"}},
       {"crlb",
        "the Cramer-Rao bound of a recording's attitudes for a known truth "
        "(covariance of the 22 parameters)",

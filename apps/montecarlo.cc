@@ -51,6 +51,7 @@ StatusOr<std::pair<Scenario, MonteCarloOptions>> OptionsFromFlags() {
   MonteCarloOptions options;
   options.simulation = scenario->simulation;
   options.method.calibrate_defaults = scenario->calibrate_defaults;
+  options.method.with_gyro = scenario->with_gyro;
   if (!IsDefault("samples")) options.simulation.samples = FLAGS_samples;
   options.runs = FLAGS_runs;
   options.seed = FLAGS_seed;

@@ -46,6 +46,13 @@ Status ParseSimulationOptions(SimulationOptions* o) {
   o->disturbance_fraction = FLAGS_disturbance_fraction;
   o->motion_fraction = FLAGS_motion_fraction;
   o->random_truth = FLAGS_random_truth;
+  if (FLAGS_trajectory == "handheld") {
+    o->trajectory = Trajectory::kHandheld;
+  } else if (FLAGS_trajectory != "independent") {
+    return InvalidInput("--trajectory must be independent or handheld, not '" +
+                        FLAGS_trajectory + "'");
+  }
+  o->held_fraction = FLAGS_held_fraction;
   if (Status s = ParseScaleError(FLAGS_acc_scale_error, &o->acc_scale_error);
       !s.ok()) {
     return s;
@@ -53,18 +60,36 @@ Status ParseSimulationOptions(SimulationOptions* o) {
   return o->Check();
 }
 
+// The pairs; a hand-held trajectory's with its times and whether each was
+// held still.
 std::string SimulationCsv(const Simulation& sim) {
   std::ostringstream out;
   out.precision(17);
   out << "t,mx,my,mz,ax,ay,az,qw,qx,qy,qz" << (sim.pose.empty() ? "" : ",pose")
-      << "\n";
+      << (sim.still.empty() ? "" : ",still") << "\n";
   for (int i = 0; i < sim.mag.cols(); ++i) {
     const Eigen::Quaterniond& q = sim.attitude[i];
-    out << i * 0.01 << "," << sim.mag(0, i) << "," << sim.mag(1, i) << ","
+    out << (sim.time.size() ? sim.time[i] : i * 0.01) << "," << sim.mag(0, i)
+        << "," << sim.mag(1, i) << ","
         << sim.mag(2, i) << "," << sim.acc(0, i) << "," << sim.acc(1, i)
         << "," << sim.acc(2, i) << "," << q.w() << "," << q.x() << ","
         << q.y() << "," << q.z();
     if (!sim.pose.empty()) out << "," << sim.pose[i];
+    if (!sim.still.empty()) out << "," << int{sim.still[i]};
+    out << "\n";
+  }
+  return out.str();
+}
+
+std::string InertialCsv(const InertialStream& inertial) {
+  std::ostringstream out;
+  out.precision(17);
+  out << "t,ax,ay,az,gx,gy,gz\n";
+  for (int k = 0; k < inertial.acc.cols(); ++k) {
+    out << inertial.time[k];
+    for (const Samples3* s : {&inertial.acc, &inertial.gyro}) {
+      for (int r = 0; r < 3; ++r) out << "," << (*s)(r, k);
+    }
     out << "\n";
   }
   return out.str();
@@ -76,12 +101,19 @@ int RunSimulate() {
   SimulationOptions options;
   if (Status s = ParseSimulationOptions(&options); !s.ok()) return Fail(s);
   if (FLAGS_output.empty()) return Fail(InvalidInput("--output is required"));
+  if (FLAGS_acc_output.empty() != (options.trajectory != Trajectory::kHandheld)) {
+    return Fail(InvalidInput("--acc_output goes with --trajectory handheld, "
+                             "which needs it"));
+  }
   const Simulation sim = Simulate(options);
   if (!sim.mag.allFinite() || !sim.acc.allFinite()) {
     return Fail(InvalidInput("the simulated readings overflow: choose a "
                              "smaller --field_norm, --gravity_norm or noise"));
   }
   std::vector<io::OutputFile> outputs = {{FLAGS_output, SimulationCsv(sim)}};
+  if (!FLAGS_acc_output.empty()) {
+    outputs.push_back({FLAGS_acc_output, InertialCsv(sim.inertial)});
+  }
   if (!FLAGS_truth_output.empty()) {
     outputs.push_back(
         {FLAGS_truth_output, io::TruthToJson(sim).dump(2) + "\n"});

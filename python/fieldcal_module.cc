@@ -593,6 +593,7 @@ py::object MonteCarlo(const std::string& scenario_name,
   MonteCarloOptions o;
   o.simulation = scenario.simulation;
   o.method.calibrate_defaults = scenario.calibrate_defaults;
+  o.method.with_gyro = scenario.with_gyro;
   o.simulation.samples =
       kw.Integer("samples").value_or(o.simulation.samples);
   o.runs = kw.Integer("runs").value_or(100);

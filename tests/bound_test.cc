@@ -150,6 +150,36 @@ TEST(CramerRaoBound, ScalesWithNoiseSquared) {
             kExactTolerance);
 }
 
+// Leaving accelerometer readings out (a hand-held recording's moving
+// samples) can only loosen the bound; with none left out it is the bound of
+// every reading.
+TEST(CramerRaoBound, AccelerometerReadingsLeftOutOnlyLoosenIt) {
+  const Simulation sim = NoiseFree(200, 9);
+  const Uncertainty every =
+      Bound(sim.truth, sim.attitude, kSigma, Gauge::kMagUpper);
+  std::vector<bool> acc_used(sim.attitude.size(), true);
+  StatusOr<Uncertainty> same = CramerRaoBound(
+      sim.truth, sim.attitude, acc_used, kSigma, kSigma, Gauge::kMagUpper);
+  ASSERT_TRUE(same.ok()) << same.status().message();
+  EXPECT_LT(RelativeDifference(same->covariance, every.covariance),
+            kExactTolerance);
+  for (size_t i = 0; i < acc_used.size(); i += 3) acc_used[i] = false;
+  StatusOr<Uncertainty> fewer = CramerRaoBound(
+      sim.truth, sim.attitude, acc_used, kSigma, kSigma, Gauge::kMagUpper);
+  ASSERT_TRUE(fewer.ok()) << fewer.status().message();
+  const Eigen::MatrixXd loosened = fewer->covariance - every.covariance;
+  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eigen(loosened);
+  EXPECT_GT(eigen.eigenvalues().minCoeff(),
+            -kExactTolerance * every.covariance.norm());
+  EXPECT_GT(loosened.trace(), 0.1 * every.covariance.trace());
+  acc_used.pop_back();
+  EXPECT_EQ(CramerRaoBound(sim.truth, sim.attitude, acc_used, kSigma, kSigma,
+                           Gauge::kMagUpper)
+                .status()
+                .code(),
+            StatusCode::kInvalidInput);
+}
+
 TEST(CramerRaoBound, HalvesWhenEveryAttitudeIsRecordedTwice) {
   const Simulation sim = NoiseFree(150, 7);
   std::vector<Eigen::Quaterniond> twice = sim.attitude;

@@ -352,6 +352,37 @@ TEST_F(TwoFileTest, AccTimeOffsetShiftsTheAlignment) {
               {"--acc_time_offset", "--acc_input"});
 }
 
+// A gyroscope of its own, on the accelerometer's clock: interpolated to the
+// accelerometer's times, the accelerometer's readings outside its span
+// dropped (and with them the magnetometer's outside the rest).
+TEST_F(TwoFileTest, GyroscopeFileIsInterpolatedToTheAccelerometer) {
+  options_.gyro_path = Write("gyro.txt",
+                             "t gx gy gz\n1.25 0.25 0 -1\n3.75 2.75 0 -1\n");
+  options_.gyro_columns = "gx,gy,gz";
+  const StatusOr<Recording> recording = LoadRecording(options_);
+  ASSERT_TRUE(recording.ok()) << recording.status().message();
+  const InertialStream& inertial = recording->inertial;
+  ASSERT_EQ(inertial.time.size(), 4);  // 1.5, 2.25, 3 and 3.5 s
+  ASSERT_EQ(inertial.gyro.cols(), 4);
+  for (int k = 0; k < 4; ++k) {
+    const double t = inertial.time[k];
+    EXPECT_LT((inertial.gyro.col(k) - Eigen::Vector3d(t - 1, 0, -1)).norm(),
+              kTolerance)
+        << "at t = " << t;
+    EXPECT_LT((inertial.acc.col(k) - AccAt(t)).norm(), kTolerance);
+  }
+  EXPECT_EQ(recording->time, Eigen::Vector2d(2, 3));
+  EXPECT_EQ(recording->dropped_outside_overlap, 4);
+
+  options_.gyro_columns = "";
+  ExpectError(LoadRecording(options_).status(), StatusCode::kInvalidInput,
+              {"--gyro_input", "--gyro_columns"});
+  options_.gyro_columns = "gx,gy,gz";
+  options_.gyro_path = Write("late_gyro.txt", "t gx gy gz\n9 0 0 0\n10 0 0 0\n");
+  ExpectError(LoadRecording(options_).status(), StatusCode::kInvalidInput,
+              {"no time overlap", options_.gyro_path});
+}
+
 TEST_F(TwoFileTest, RejectsNonIncreasingTimeWhenStrict) {
   options_.strict_time = true;
   options_.acc_path =

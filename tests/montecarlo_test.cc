@@ -72,6 +72,57 @@ TEST(Scenarios, RawUnitsHasTheAskedHardIron) {
   EXPECT_NEAR(Simulate(options).truth.mag.b.norm(), 40.0, kNoiseFreeTolerance);
 }
 
+// A hand-held recording is one rotation: consecutive pairs' attitudes differ
+// by what the gyroscope (less its bias) integrates to between them; still
+// pairs read gravity alone, moving ones gravity and linear acceleration.
+TEST(HandheldSimulation, FollowsOneRotationThatTheGyroscopeMeasures) {
+  SimulationOptions options = FindScenario("handheld")->simulation;
+  options.mag_noise = options.acc_noise = 0.0;
+  options.gyro_noise = options.gyro_bias = 0.0;  // the bias still walks
+  options.seed = 5;
+  const Simulation sim = Simulate(options);
+  const int n = options.samples;
+  ASSERT_EQ(sim.inertial.acc.cols(), kHandheldInertialPerMag * n);
+  ASSERT_EQ(sim.inertial.gyro.cols(), kHandheldInertialPerMag * n);
+  ASSERT_EQ(sim.time.size(), n);
+  const double dt = 1 / (kHandheldMagRateHz * kHandheldInertialPerMag);
+  double worst_angle = 0, moving_force = 0, moving_rate = 0;
+  int still = 0;
+  for (int i = 0; i + 1 < n; ++i) {
+    EXPECT_NEAR(sim.time[i], i / kHandheldMagRateHz, 1e-12);
+    Eigen::Quaterniond q = sim.attitude[i];
+    for (int k = 0; k < kHandheldInertialPerMag; ++k) {
+      const Eigen::Vector3d w =
+          sim.inertial.gyro.col(i * kHandheldInertialPerMag + k);
+      if (w.norm() > 0) {
+        q = q * Eigen::AngleAxisd(w.norm() * dt, w.normalized());
+      }
+    }
+    worst_angle = std::max(worst_angle, q.angularDistance(sim.attitude[i + 1]));
+    const Eigen::Vector3d force = sim.attitude[i] *
+                                  sim.truth.acc.Apply(Eigen::Vector3d(sim.acc.col(i))) -
+                                  WorldGravity(sim.truth);
+    if (sim.still[i]) {
+      ++still;
+      EXPECT_LT(force.norm(), kNoiseFreeTolerance) << "pair " << i;
+    } else {
+      moving_force += force.squaredNorm() / 3;
+      moving_rate += sim.inertial.gyro.col(i * kHandheldInertialPerMag)
+                         .squaredNorm();
+    }
+  }
+  // The bias walks by 1e-4 rad/s per root second: 1e-5 rad over a pair.
+  EXPECT_LT(worst_angle, 1e-4);
+  EXPECT_GT(still, 0.08 * n);
+  EXPECT_LT(still, 0.2 * n);
+  // While moving: linear acceleration near 0.06 G per axis and a rate near
+  // 0.87 rad/s RMS, lower as the motions rise and fall.
+  EXPECT_GT(std::sqrt(moving_force / (n - still)), 0.03);
+  EXPECT_LT(std::sqrt(moving_force / (n - still)), 0.08);
+  EXPECT_GT(std::sqrt(moving_rate / (n - still)), 0.4);
+  EXPECT_LT(std::sqrt(moving_rate / (n - still)), 1.2);
+}
+
 TEST(Methods, NamesRoundTrip) {
   for (Method m : {Method::kNone, Method::kSeparate, Method::kTwoStep,
                    Method::kJoint, Method::kMl}) {

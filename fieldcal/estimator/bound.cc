@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <numeric>
 
 #include <ceres/ceres.h>
 #include <Eigen/Eigenvalues>
@@ -34,7 +35,7 @@ std::vector<Eigen::Quaterniond> MoveAttitudes(
 
 StatusOr<Uncertainty> BoundInGauge(
     const Calibration& truth, const std::vector<Eigen::Quaterniond>& attitudes,
-    const std::vector<int>* pose, double mag_noise, double acc_noise,
+    const PoseCounts& counts, double mag_noise, double acc_noise,
     Gauge gauge) {
   if (!HasInvertibleMatrices(truth)) {
     return InvalidInput("the calibration has a singular matrix");
@@ -48,14 +49,11 @@ StatusOr<Uncertainty> BoundInGauge(
     return InvalidInput(std::string("the bound in ") + GaugeName(gauge) +
                         " needs a truth with that gauge's sensor models");
   }
-  StatusOr<PoseCounts> counts =
-      CountPoses(static_cast<int>(attitudes.size()), pose);
-  if (!counts.ok()) return counts.status();
   const Calibration in_gauge = frame ? truth : ToGauge(truth, gauge);
   StatusOr<LatentInformation> information = ComputeLatentInformation(
       in_gauge,
       frame ? attitudes : MoveAttitudes(attitudes, GaugeRotation(truth, gauge)),
-      *counts, mag_noise, acc_noise, /*num_threads=*/1);
+      counts, mag_noise, acc_noise, /*num_threads=*/1);
   if (!information.ok()) return information.status();
   return InvertInformation(information->reduced, in_gauge);
 }
@@ -66,7 +64,9 @@ StatusOr<Uncertainty> CramerRaoBound(
     const Calibration& truth, const std::vector<Eigen::Quaterniond>& attitudes,
     double mag_noise, double acc_noise, Gauge gauge) {
   if (attitudes.empty()) return InvalidInput("no attitudes");
-  return BoundInGauge(truth, attitudes, nullptr, mag_noise, acc_noise, gauge);
+  const int n = static_cast<int>(attitudes.size());
+  return BoundInGauge(truth, attitudes, *CountPoses(n, nullptr), mag_noise,
+                      acc_noise, gauge);
 }
 
 StatusOr<Uncertainty> CramerRaoBound(
@@ -74,7 +74,25 @@ StatusOr<Uncertainty> CramerRaoBound(
     const std::vector<int>& pose, double mag_noise, double acc_noise,
     Gauge gauge) {
   if (pose.empty()) return InvalidInput("no samples");
-  return BoundInGauge(truth, attitudes, &pose, mag_noise, acc_noise, gauge);
+  StatusOr<PoseCounts> counts =
+      CountPoses(static_cast<int>(attitudes.size()), &pose);
+  if (!counts.ok()) return counts.status();
+  return BoundInGauge(truth, attitudes, *counts, mag_noise, acc_noise, gauge);
+}
+
+StatusOr<Uncertainty> CramerRaoBound(
+    const Calibration& truth, const std::vector<Eigen::Quaterniond>& attitudes,
+    const std::vector<bool>& acc_used, double mag_noise, double acc_noise,
+    Gauge gauge) {
+  const int n = static_cast<int>(attitudes.size());
+  if (n == 0 || acc_used.size() != attitudes.size()) {
+    return InvalidInput("one accelerometer flag per attitude is needed");
+  }
+  std::vector<int> own(n);
+  std::iota(own.begin(), own.end(), 0);
+  return BoundInGauge(truth, attitudes,
+                      CountReadings(n, own, std::vector<bool>(n, true), acc_used),
+                      mag_noise, acc_noise, gauge);
 }
 
 StatusOr<SurveyBound> SurveyCramerRaoBound(

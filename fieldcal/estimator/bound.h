@@ -40,6 +40,13 @@ StatusOr<Uncertainty> CramerRaoBound(
     const std::vector<int>& pose, double mag_noise, double acc_noise,
     Gauge gauge);
 
+/// Every magnetometer reading at its attitude, the accelerometer's only
+/// where acc_used (hand-held motion: the samples held still; a moving
+/// sample's attitude is then seen by the field alone).
+StatusOr<Uncertainty> CramerRaoBound(
+    const Calibration& truth, const std::vector<Eigen::Quaterniond>& attitudes,
+    const std::vector<bool>& acc_used, double mag_noise, double acc_noise,
+    Gauge gauge);
 /// The bound of survey shots (ComputeSurveyInformation, one sample at each
 /// of `attitudes`, group[i] its group or -1): `truth` in the acc_upper
 /// gauge, whose frame holds the pointing axis, `named_axis` tilted by `tilt`

@@ -31,6 +31,30 @@ Scenario Make(const std::string& name, const std::string& description,
   return scenario;
 }
 
+// A minute of hand-held motion at 50 Hz, 13 % held still, the still test
+// as calibrate runs it by default, without the gyroscope.
+Scenario Handheld() {
+  return Make("handheld",
+              "hand-held motion: one minute of smooth rotation (0.87 rad/s "
+              "RMS) at 50 Hz, 13 % of it held still in holds of 0.5 s, "
+              "linear acceleration 0.06 G per axis while moving; still "
+              "samples selected as calibrate does by default",
+              [](SimulationOptions* o) {
+                o->trajectory = Trajectory::kHandheld;
+                o->samples = 3000;
+              },
+              /*calibrate_defaults=*/true);
+}
+
+Scenario HandheldGyro() {
+  Scenario s = Handheld();
+  s.name = "handheld_gyro";
+  s.description += "; the still test also sees the gyroscope (rate below "
+                   "0.1 rad/s)";
+  s.with_gyro = true;
+  return s;
+}
+
 bool InChain(Method method) {
   return method == Method::kTwoStep || method == Method::kJoint ||
          method == Method::kMl;
@@ -115,8 +139,15 @@ std::map<Method, Estimate> RunChain(const Recording& recording,
 
 // The bound's variances for the simulation's true attitudes, in `gauge`:
 // of the samples that are what the model says (an estimator that knew the
-// outliers could do no better), and with the survey groups' constraint.
+// outliers could do no better), of hand-held motion's accelerometer readings
+// only those held still, and with the survey groups' constraint.
 StatusOr<Eigen::VectorXd> BoundVariance(const Simulation& sim, Gauge gauge) {
+  if (!sim.still.empty()) {
+    StatusOr<Uncertainty> bound = CramerRaoBound(
+        sim.truth, sim.attitude, sim.still, sim.mag_noise, sim.acc_noise, gauge);
+    if (!bound.ok()) return bound.status();
+    return Eigen::VectorXd(bound->covariance.diagonal());
+  }
   if (!sim.group.empty()) {
     StatusOr<SurveyBound> bound =
         SurveyCramerRaoBound(sim.truth, sim.attitude, sim.group, sim.named_axis,
@@ -240,6 +271,8 @@ const std::vector<Scenario>& Scenarios() {
              o->acc_noise = 0.0035;
              o->angle_deg = 157.0;
            }),
+      Handheld(),
+      HandheldGyro(),
   };
   return kScenarios;
 }
@@ -256,7 +289,7 @@ StatusOr<Scenario> FindScenario(const std::string& name) {
 std::vector<Estimate> RunMethods(const Simulation& simulation,
                                  const std::vector<Method>& methods,
                                  const MethodOptions& options) {
-  const Recording recording = RecordingOf(simulation);
+  const Recording recording = RecordingOf(simulation, options.with_gyro);
   CalibrationOptions pipeline = PipelineOptions(simulation, options, methods);
   Method deepest = Method::kNone;
   for (Method m : methods) {

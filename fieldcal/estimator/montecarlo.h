@@ -35,12 +35,14 @@ struct Scenario {
   std::string name;         ///< e.g. "seed_paper"
   std::string description;  ///< one line
   SimulationOptions simulation;
-  /// MethodOptions::calibrate_defaults for this scenario.
+  /// MethodOptions::calibrate_defaults and with_gyro for this scenario.
   bool calibrate_defaults = false;
+  bool with_gyro = false;
 };
 
 /// The presets: seed_paper, tilt45, tilt20, noise05, noise10, outliers,
-/// equator, raw_units, static_poses, static_poses_scale20, survey.
+/// equator, raw_units, static_poses, static_poses_scale20, survey,
+/// handheld, handheld_gyro.
 const std::vector<Scenario>& Scenarios();
 /// The preset called `name`; InvalidInput listing the names otherwise.
 StatusOr<Scenario> FindScenario(const std::string& name);
@@ -63,6 +65,8 @@ struct MethodOptions {
   /// sample is fitted, with no robust start (only poses held still give the
   /// selection anything to find).
   bool calibrate_defaults = false;
+  /// A hand-held simulation's gyroscope readings reach the still test.
+  bool with_gyro = false;
   int num_threads = 1;  ///< the joint's solver threads within one estimate
 };
 

@@ -1,5 +1,6 @@
 #include "fieldcal/estimator/simulate.h"
 
+#include <algorithm>
 #include <cmath>
 #include <random>
 #include <string>
@@ -41,6 +42,21 @@ Status SimulationOptions::Check() const {
   }
   if (survey_groups > 0 && static_poses > 0) {
     return InvalidInput("survey groups and static poses do not combine");
+  }
+  if (trajectory == Trajectory::kHandheld &&
+      (survey_groups > 0 || static_poses > 0 || disturbance_fraction > 0 ||
+       motion_fraction > 0 || tilt_limit_deg < 180)) {
+    return InvalidInput("the hand-held trajectory does not combine with "
+                        "static poses, survey groups, outlier fractions or a "
+                        "tilt limit");
+  }
+  if (!(held_fraction > 0 && held_fraction < 1) ||
+      !(linear_acceleration >= 0 && linear_acceleration <= 10) ||
+      !(gyro_noise >= 0 && gyro_noise <= 10) ||
+      !(gyro_bias >= 0 && gyro_bias <= 10)) {
+    return InvalidInput("the hand-held motion needs a held fraction within "
+                        "(0, 1) and linear acceleration, gyroscope noise and "
+                        "bias within [0, 10]");
   }
   for (double f : {disturbance_fraction, motion_fraction}) {
     if (!(f >= 0 && f <= 1)) {
@@ -177,6 +193,102 @@ std::vector<Eigen::Quaterniond> SurveyGroups(const SimulationOptions& options,
   return attitudes;
 }
 
+// An Ornstein-Uhlenbeck process's step of dt with correlation time tau,
+// stationary stddev sigma per axis.
+Eigen::Vector3d SmoothStep(const Eigen::Vector3d& x, double dt, double tau,
+                           double sigma, std::mt19937_64* rng) {
+  std::normal_distribution<double> normal;
+  const double a = std::exp(-dt / tau);
+  return a * x + sigma * std::sqrt(1 - a * a) *
+                     Eigen::Vector3d(normal(*rng), normal(*rng), normal(*rng));
+}
+
+// How much the board moves at each of `steps` steps of dt, within [0, 1]:
+// holds (0; exponential, mean 0.5 s, at least 0.2 s) alternate with motions
+// (mean chosen for held_fraction), a hold first; a motion rises and falls as
+// sin^2 over 0.25 s at each end, so that rate and acceleration are
+// continuous.
+Eigen::VectorXd MotionEnvelope(int steps, double dt, double held_fraction,
+                               std::mt19937_64* rng) {
+  constexpr double kMeanHold = 0.5, kMinHold = 0.2, kRamp = 0.25;
+  std::exponential_distribution<double> hold(1 / (kMeanHold - kMinHold));
+  std::exponential_distribution<double> motion(
+      held_fraction / (kMeanHold * (1 - held_fraction)));
+  Eigen::VectorXd envelope = Eigen::VectorXd::Zero(steps);
+  int k = 0;
+  while (k < steps) {
+    k += static_cast<int>((kMinHold + hold(*rng)) / dt);
+    const int length = static_cast<int>(motion(*rng) / dt);
+    for (int j = 0; j < length && k + j < steps; ++j) {
+      const double edge = std::min(j, length - j) * dt / kRamp;
+      envelope[k + j] = std::pow(std::sin(M_PI / 2 * std::min(edge, 1.0)), 2);
+    }
+    k += length;
+  }
+  return envelope;
+}
+
+// The readings of SimulationOptions::trajectory kHandheld. The rate in the
+// body frame and the world-frame linear acceleration are smooth random
+// processes scaled by the motion's envelope; the attitude integrates the
+// rate, held constant over each inertial step.
+void SimulateHandheld(const SimulationOptions& o, Simulation* sim,
+                      std::mt19937_64* rng) {
+  constexpr double kRateStddev = 0.5;  // rad/s per axis: 0.87 rad/s RMS
+  constexpr double kRateTau = 0.5, kAccelerationTau = 0.3;  // seconds
+  constexpr double kBiasWalk = 1e-4;  // rad/s per root second
+  std::normal_distribution<double> normal;
+  auto noise = [&] {
+    return Eigen::Vector3d(normal(*rng), normal(*rng), normal(*rng));
+  };
+  const int n = o.samples;
+  const int steps = n * kHandheldInertialPerMag;
+  const double dt = 1 / (kHandheldMagRateHz * kHandheldInertialPerMag);
+  const Eigen::VectorXd envelope =
+      MotionEnvelope(steps, dt, o.held_fraction, rng);
+  const Eigen::Vector3d h_w = WorldField(sim->truth);
+  const Eigen::Vector3d g_w = WorldGravity(sim->truth);
+  Eigen::Vector3d rate = kRateStddev * noise();
+  Eigen::Vector3d acceleration = o.linear_acceleration * noise();
+  Eigen::Vector3d bias = o.gyro_bias * noise();
+  Eigen::Quaterniond q = RandomAttitude(M_PI, rng);
+  InertialStream& inertial = sim->inertial;
+  inertial.acc.resize(3, steps);
+  inertial.gyro.resize(3, steps);
+  inertial.time.resize(steps);
+  sim->mag.resize(3, n);
+  sim->acc.resize(3, n);
+  sim->time.resize(n);
+  sim->outlier.assign(n, false);
+  for (int k = 0; k < steps; ++k) {
+    const Eigen::Vector3d w = envelope[k] * rate;
+    const Eigen::Vector3d f_w =
+        g_w + envelope[k] * sim->truth.gravity_norm * acceleration;
+    inertial.time[k] = k * dt;
+    inertial.acc.col(k) =
+        sim->truth.acc.Invert(q.conjugate() * f_w) + o.acc_noise * noise();
+    inertial.gyro.col(k) = w + bias + o.gyro_noise * noise();
+    if (k % kHandheldInertialPerMag == 0) {
+      const int i = k / kHandheldInertialPerMag;
+      sim->time[i] = inertial.time[k];
+      sim->attitude.push_back(q);
+      sim->still.push_back(envelope[k] == 0);
+      sim->mag.col(i) =
+          sim->truth.mag.Invert(q.conjugate() * h_w) + o.mag_noise * noise();
+      sim->acc.col(i) = inertial.acc.col(k);
+    }
+    if (w.norm() > 0) {
+      q = (q * Eigen::Quaterniond(Eigen::AngleAxisd(w.norm() * dt,
+                                                    w.normalized())))
+              .normalized();
+    }
+    rate = SmoothStep(rate, dt, kRateTau, kRateStddev, rng);
+    acceleration = SmoothStep(acceleration, dt, kAccelerationTau,
+                              o.linear_acceleration, rng);
+    bias += kBiasWalk * std::sqrt(dt) * noise();
+  }
+}
+
 }  // namespace
 
 Simulation Simulate(const SimulationOptions& options) {
@@ -198,6 +310,10 @@ Simulation Simulate(const SimulationOptions& options) {
                         .asDiagonal();
   sim.mag_noise = options.mag_noise;
   sim.acc_noise = options.acc_noise;
+  if (options.trajectory == Trajectory::kHandheld) {
+    SimulateHandheld(options, &sim, &rng);
+    return sim;
+  }
   const Eigen::Vector3d h_w = WorldField(sim.truth);
   const Eigen::Vector3d g_w = WorldGravity(sim.truth);
   const double tilt_limit = options.tilt_limit_deg / kRadToDeg;
@@ -243,10 +359,13 @@ Simulation Simulate(const SimulationOptions& options) {
   return sim;
 }
 
-Recording RecordingOf(const Simulation& simulation) {
+Recording RecordingOf(const Simulation& simulation, bool with_gyro) {
   Recording recording;
   recording.mag = simulation.mag;
   recording.acc = simulation.acc;
+  recording.time = simulation.time;
+  recording.inertial = simulation.inertial;
+  if (!with_gyro) recording.inertial.gyro.resize(3, 0);
   recording.group = simulation.group;
   for (int g : simulation.group) {
     while (g >= static_cast<int>(recording.group_names.size())) {

@@ -17,6 +17,19 @@
 
 namespace fieldcal {
 
+/// How the attitudes follow one another.
+enum class Trajectory {
+  /// Each sample (or static pose) its own random attitude, no time.
+  kIndependent,
+  /// A hand-held recording (docs/DESIGN.md §5, "Hand-held motion"): one
+  /// smooth random rotation, the magnetometer at kHandheldMagRateHz and the
+  /// accelerometer and gyroscope at kHandheldInertialPerMag times that,
+  /// short holds between motions with linear acceleration.
+  kHandheld,
+};
+constexpr double kHandheldMagRateHz = 50.0;
+constexpr int kHandheldInertialPerMag = 4;
+
 struct SimulationOptions {
   int samples = 300;             ///< sample pairs
   uint64_t seed = 1;             ///< random seed; same seed, same data
@@ -58,6 +71,17 @@ struct SimulationOptions {
   double survey_aiming_deg = 0.0;
   Eigen::Vector2d pointing_tilt_deg{0.5, -1.0};
 
+  Trajectory trajectory = Trajectory::kIndependent;
+  /// kHandheld: the fraction of the time held still, in holds of 0.5 s on
+  /// average; the stddev per axis of the linear acceleration while moving
+  /// (world frame, relative to G; 0.06 is 0.6 m/s^2); the gyroscope's noise
+  /// per reading and its initial bias per axis (stddev, rad/s; the bias
+  /// then walks by 1e-4 rad/s per root second).
+  double held_fraction = 0.13;
+  double linear_acceleration = 0.06;
+  double gyro_noise = 0.005;
+  double gyro_bias = 0.01;
+
   /// Sample pairs simulated: `samples` and the survey groups' shots.
   int NumSamples() const { return samples + survey_groups * shots_per_group; }
 
@@ -73,6 +97,15 @@ struct Simulation {
   std::vector<Eigen::Quaterniond> attitude;  ///< R_i, sensor -> world
   std::vector<int> pose;  ///< static pose index per sample, empty if none
   std::vector<bool> outlier;  ///< sample disturbed or moving
+  /// kHandheld: each pair's time (seconds), whether the board was held
+  /// still then (its accelerometer reading is gravity and noise only), and
+  /// the accelerometer and the gyroscope at their own rate (the pairs'
+  /// accelerometer readings are every kHandheldInertialPerMag-th of them).
+  /// The gyroscope reads the body frame's rate (the frame the calibrated
+  /// vectors are in) plus its bias and noise.
+  Eigen::VectorXd time;
+  std::vector<bool> still;
+  InertialStream inertial;
   /// Survey shots: the group of each sample (-1: free), empty without
   /// groups; the named pointing axis, and its true tilt (radians).
   std::vector<int> group;
@@ -92,8 +125,9 @@ Calibration DefaultTruth(double field_norm, double gravity_norm,
 Simulation Simulate(const SimulationOptions& options);
 
 /// The simulation's readings as a recording, with its survey groups (named
-/// group_0, group_1, ...).
-Recording RecordingOf(const Simulation& simulation);
+/// group_0, group_1, ...) and its times and inertial stream; the gyroscope's
+/// readings only `with_gyro`.
+Recording RecordingOf(const Simulation& simulation, bool with_gyro = false);
 
 /// World-frame field and specific force of a calibration's geometry.
 Eigen::Vector3d WorldField(const Calibration& calibration);

@@ -256,6 +256,46 @@ Status KeepWhere(const InputOptions& options, Table* table) {
   return Status::Ok();
 }
 
+// The gyroscope's file, interpolated to the accelerometer's times; the
+// accelerometer's readings outside the gyroscope's span are dropped.
+Status ReadGyroStream(const InputOptions& options, Recording* order,
+                      Streams* streams) {
+  if (options.acc_path.empty() || options.gyro_columns.empty()) {
+    return InvalidInput("--gyro_input needs the accelerometer in a file of "
+                        "its own (--acc_input) and --gyro_columns");
+  }
+  StatusOr<Table> table = ReadTable(options.gyro_path);
+  if (!table.ok()) return table.status();
+  if (Status s = OrderInTime(options, &*table, order); !s.ok()) return s;
+  StatusOr<Stream> gyro = ExtractStream(*table, options.gyro_columns,
+                                        "--gyro_columns", options.time_column);
+  if (!gyro.ok()) return gyro.status();
+  if (Status s = CheckStreamTimes(*gyro); !s.ok()) return s;
+  gyro->time.array() += options.acc_time_offset;
+  Stream& acc = streams->acc;
+  if (Status s = CheckStreamTimes(acc); !s.ok()) return s;
+  const double first = gyro->time[0], last = gyro->time[gyro->time.size() - 1];
+  std::vector<int> kept;
+  for (Eigen::Index k = 0; k < acc.time.size(); ++k) {
+    if (acc.time[k] >= first && acc.time[k] <= last) kept.push_back(k);
+  }
+  if (kept.empty()) {
+    return InvalidInput("no time overlap between " + Span(acc) + " and " +
+                        Span(*gyro));
+  }
+  Stream inside{acc.name, Samples3(3, kept.size()),
+                Eigen::VectorXd(kept.size()), {}};
+  streams->gyro.resize(3, kept.size());
+  for (size_t j = 0; j < kept.size(); ++j) {
+    inside.xyz.col(j) = acc.xyz.col(kept[j]);
+    inside.time[j] = acc.time[kept[j]];
+    inside.lines.push_back(acc.lines[kept[j]]);
+    streams->gyro.col(j) = Interpolate(*gyro, inside.time[j]);
+  }
+  acc = std::move(inside);
+  return Status::Ok();
+}
+
 }  // namespace
 
 StatusOr<Streams> ReadStreams(const InputOptions& options) {
@@ -305,7 +345,9 @@ StatusOr<Streams> ReadStreams(const InputOptions& options) {
   if (!acc.ok()) return acc.status();
   streams.acc = std::move(*acc);
   streams.acc.time.array() += options.acc_time_offset;
-  if (!options.gyro_columns.empty()) {
+  if (!options.gyro_path.empty()) {
+    if (Status s = ReadGyroStream(options, &order, &streams); !s.ok()) return s;
+  } else if (!options.gyro_columns.empty()) {
     StatusOr<Stream> gyro =
         ExtractStream(acc_table, options.gyro_columns, "--gyro_columns", "");
     if (!gyro.ok()) return gyro.status();

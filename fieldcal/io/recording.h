@@ -26,8 +26,14 @@ struct InputOptions {
   /// Time column, in seconds, in each file; empty: none. Required when the
   /// sensors are in two files.
   std::string time_column;
-  /// Gyroscope columns in the accelerometer's table; empty: none.
+  /// Gyroscope columns in the accelerometer's table, or in gyro_path's;
+  /// empty: none.
   std::string gyro_columns;
+  /// Table holding the gyroscope readings at their own times (time_column,
+  /// on the accelerometer's clock); empty: none, or in the accelerometer's.
+  /// Needs acc_path: the gyroscope is interpolated to the accelerometer's
+  /// times, and the accelerometer's readings outside its span are dropped.
+  std::string gyro_path;
   /// Seconds added to the accelerometer's times before the two files are
   /// aligned (positive: its readings were taken later than its clock says,
   /// as when the magnetometer's stream lags); two files only.
