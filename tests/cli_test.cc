@@ -1075,6 +1075,14 @@ std::vector<CliCase> Cases() {
        kIoError,
        {"taken: cannot write"}},
       {"SimulateNoOutput", {"simulate"}, kBadInput, {"--output"}},
+      {"SimulateHandheldWithoutInertialOutput",
+       {"simulate", "--output", "sim.csv", "--trajectory", "handheld"},
+       kBadInput,
+       {"--acc_output", "--trajectory handheld"}},
+      {"SimulateUnknownTrajectory",
+       {"simulate", "--output", "sim.csv", "--trajectory", "spiral"},
+       kBadInput,
+       {"--trajectory", "spiral"}},
       {"SimulateNoSamples",
        Simulate({"--samples", "0"}),
        kBadInput,
@@ -1423,6 +1431,35 @@ TEST_F(CliPipeline, SimulateCalibrateApply) {
   ASSERT_EQ(applied.size(), 401u);
   EXPECT_EQ(applied[0],
             "t,mx,my,mz,ax,ay,az,field_norm,gravity_norm,angle_deg");
+}
+
+// A hand-held simulation's two files calibrate as a phone's do; the
+// gyroscope's file (here the accelerometer's own) reaches the still test,
+// which then keeps fewer samples: those turning faster than 0.1 rad/s go.
+TEST_F(CliPipeline, SimulatedHandheldFilesCalibrateWithTheirGyroscope) {
+  Succeed({"simulate", "--trajectory", "handheld", "--samples", "1500",
+           "--seed", "3", "--output", "mag.csv", "--acc_output", "acc.csv"});
+  const std::vector<std::string> calibrate = {
+      "calibrate", "--input", "mag.csv", "--acc_input", "acc.csv",
+      "--time_column", "t", "--output", "c.json"};
+  Succeed(calibrate);
+  const json without = json::parse(ReadFile(dir_ / "c.json"));
+  std::vector<std::string> with_gyro = calibrate;
+  with_gyro.insert(with_gyro.end(), {"--gyro_input", "acc.csv",
+                                     "--gyro_columns", "gx,gy,gz"});
+  Succeed(with_gyro);
+  const json with = json::parse(ReadFile(dir_ / "c.json"));
+  EXPECT_EQ(without["samples"]["used"], 1500);
+  EXPECT_EQ(with["samples"]["used"], 1500);
+  int held = 0;
+  const std::vector<std::string> rows = Split(ReadFile(dir_ / "mag.csv"), '\n');
+  for (size_t r = 1; r < rows.size(); ++r) {
+    held += !rows[r].empty() && rows[r].back() == '1';
+  }
+  const int still_with = with["samples"]["still"];
+  EXPECT_GT(held, 100);
+  EXPECT_LT(still_with, without["samples"]["still"].get<int>());
+  EXPECT_LT(still_with, 2 * held);
 }
 
 // --alignment fixed: each full model becomes symmetric (the shape without a
