@@ -526,6 +526,14 @@ py::dict SimulateArrays(const py::kwargs& kwargs) {
                                                      "three numbers")) {
     o.acc_scale_error = Eigen::Vector3d((*e)[0], (*e)[1], (*e)[2]);
   }
+  const std::string trajectory = kw.String("trajectory").value_or("independent");
+  if (trajectory == "handheld") {
+    o.trajectory = Trajectory::kHandheld;
+  } else if (trajectory != "independent") {
+    throw py::value_error("trajectory must be 'independent' or 'handheld', "
+                          "not '" + trajectory + "'");
+  }
+  o.held_fraction = kw.Number("held_fraction").value_or(o.held_fraction);
   kw.Done();
   if (Status s = o.Check(); !s.ok()) Raise(s);
   std::optional<Simulation> sim;
@@ -550,6 +558,16 @@ py::dict SimulateArrays(const py::kwargs& kwargs) {
   out["truth"] = FromFile(io::TruthToJson(*sim), "simulate");
   out["mag_noise"] = sim->mag_noise;
   out["acc_noise"] = sim->acc_noise;
+  if (o.trajectory == Trajectory::kHandheld) {
+    out["times"] = py::array(py::cast(std::vector<double>(
+        sim->time.data(), sim->time.data() + sim->time.size())));
+    out["still"] = py::array(py::cast(sim->still));
+    const InertialStream& inertial = sim->inertial;
+    out["inertial_times"] = py::array(py::cast(std::vector<double>(
+        inertial.time.data(), inertial.time.data() + inertial.time.size())));
+    out["inertial_acc"] = ToArray(inertial.acc);
+    out["gyro"] = ToArray(inertial.gyro);
+  }
   return out;
 }
 
@@ -798,7 +816,11 @@ Options, named as the tool's flags: samples, seed, mag_noise, acc_noise
 (raw units, default 0.01), field_norm, gravity_norm, angle_deg,
 tilt_limit_deg (degrees), static_poses, disturbance_fraction,
 motion_fraction, random_truth, acc_scale_error (three numbers e: each raw
-accelerometer axis reads (1 + e) times what it would).)");
+accelerometer axis reads (1 + e) times what it would), trajectory
+('independent' or 'handheld': one continuous hand-held rotation at 50 Hz)
+and held_fraction. A hand-held simulation adds times and still (per
+sample), and the accelerometer and gyroscope at 200 Hz: inertial_times,
+inertial_acc and gyro (rad/s).)");
 
   m.def("crlb", &Crlb, py::arg("truth"), py::arg("attitudes"), py::kw_only(),
         py::arg("mag_noise"), py::arg("acc_noise"),

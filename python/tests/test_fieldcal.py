@@ -398,6 +398,25 @@ def test_calibration_options_are_refused_as_the_tool_refuses_them():
         fieldcal.calibrate(sim["mag"], sim["acc"], prior="prior.json")
 
 
+def test_handheld_simulation_matches_the_tool(tmp_path):
+    mag_csv, acc_csv = tmp_path / "mag.csv", tmp_path / "acc.csv"
+    run_tool("simulate", "--trajectory", "handheld", "--samples", "500",
+             "--seed", "4", "--output", str(mag_csv), "--acc_output",
+             str(acc_csv))
+    sim = fieldcal.simulate(trajectory="handheld", samples=500, seed=4)
+    table = np.genfromtxt(mag_csv, delimiter=",", names=True)
+    np.testing.assert_array_equal(table["t"], sim["times"])
+    np.testing.assert_array_equal(table["still"] == 1, sim["still"])
+    inertial = np.genfromtxt(acc_csv, delimiter=",", names=True)
+    np.testing.assert_array_equal(
+        np.column_stack([inertial[c] for c in ("gx", "gy", "gz")]), sim["gyro"])
+    # The pairs' accelerometer readings are every fourth inertial one.
+    np.testing.assert_array_equal(sim["inertial_acc"][::4], sim["acc"])
+    assert sim["inertial_times"][4] == sim["times"][1]
+    with pytest.raises(ValueError, match="trajectory"):
+        fieldcal.simulate(trajectory="spiral")
+
+
 def test_simulated_scale_errors_are_the_truths():
     plain = fieldcal.simulate(samples=50, seed=3)
     scaled = fieldcal.simulate(samples=50, seed=3, acc_scale_error=[0.2, -0.2, 0.1])
