@@ -123,6 +123,30 @@ TEST(HandheldSimulation, FollowsOneRotationThatTheGyroscopeMeasures) {
   EXPECT_LT(std::sqrt(moving_rate / (n - still)), 1.2);
 }
 
+// The joint's row is the estimate `calibrate --method joint` gives, the
+// same whether the ML is asked for too: on a hand-held recording the
+// accelerometer is decoupled (the estimate then in acc_upper), which a chain
+// going on to the ML does not do.
+TEST(RunMethods, JointIsTheJointsOwnChainWithTheMlOrWithout) {
+  const Scenario scenario = *FindScenario("handheld");
+  SimulationOptions options = scenario.simulation;
+  options.samples = 1500;
+  const Simulation sim = Simulate(options);
+  MethodOptions method;
+  method.calibrate_defaults = scenario.calibrate_defaults;
+  const std::vector<Estimate> alone = RunMethods(sim, {Method::kJoint}, method);
+  const std::vector<Estimate> with_ml =
+      RunMethods(sim, {Method::kJoint, Method::kMl}, method);
+  ASSERT_TRUE(alone[0].status.ok()) << alone[0].status.message();
+  ASSERT_TRUE(with_ml[0].status.ok()) << with_ml[0].status.message();
+  EXPECT_EQ(alone[0].calibration.gauge, Gauge::kAccUpper);  // decoupled
+  EXPECT_EQ(with_ml[0].calibration.gauge, Gauge::kAccUpper);
+  EXPECT_EQ(ParameterError(with_ml[0].calibration, alone[0].calibration,
+                           Gauge::kMagUpper)
+                .norm(),
+            0.0);
+}
+
 TEST(Methods, NamesRoundTrip) {
   for (Method m : {Method::kNone, Method::kSeparate, Method::kTwoStep,
                    Method::kJoint, Method::kMl}) {

@@ -297,6 +297,15 @@ std::vector<Estimate> RunMethods(const Simulation& simulation,
   }
   std::map<Method, Estimate> chain;
   if (deepest != Method::kNone) chain = RunChain(recording, pipeline, deepest);
+  // The joint's estimate is what `calibrate --method joint` gives, which
+  // decouples the accelerometer where its dot products pull it; a chain that
+  // goes on to the ML does not.
+  if (deepest == Method::kMl &&
+      std::find(methods.begin(), methods.end(), Method::kJoint) !=
+          methods.end()) {
+    chain[Method::kJoint] = RunChain(recording, pipeline, Method::kJoint)
+                                .at(Method::kJoint);
+  }
   std::vector<Estimate> estimates;
   for (Method method : methods) {
     if (InChain(method)) {
