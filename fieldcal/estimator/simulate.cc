@@ -215,10 +215,15 @@ Eigen::VectorXd MotionEnvelope(int steps, double dt, double held_fraction,
   std::exponential_distribution<double> motion(
       held_fraction / (kMeanHold * (1 - held_fraction)));
   Eigen::VectorXd envelope = Eigen::VectorXd::Zero(steps);
+  // Lengths in steps, at most the recording's (a tiny held fraction draws
+  // motions longer than an int counts).
+  const auto in_steps = [&](double seconds) {
+    return static_cast<int>(std::min(seconds / dt, double(steps)));
+  };
   int k = 0;
   while (k < steps) {
-    k += static_cast<int>((kMinHold + hold(*rng)) / dt);
-    const int length = static_cast<int>(motion(*rng) / dt);
+    k += in_steps(kMinHold + hold(*rng));
+    const int length = in_steps(motion(*rng));
     for (int j = 0; j < length && k + j < steps; ++j) {
       const double edge = std::min(j, length - j) * dt / kRamp;
       envelope[k + j] = std::pow(std::sin(M_PI / 2 * std::min(edge, 1.0)), 2);
