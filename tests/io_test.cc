@@ -378,6 +378,14 @@ TEST_F(TwoFileTest, GyroscopeFileIsInterpolatedToTheAccelerometer) {
   ExpectError(LoadRecording(options_).status(), StatusCode::kInvalidInput,
               {"--gyro_input", "--gyro_columns"});
   options_.gyro_columns = "gx,gy,gz";
+  InputOptions one_file = options_;  // the accelerometer has no times
+  one_file.acc_path = "";
+  one_file.mag_path = Write("both.txt", "t mx my mz ax ay az\n0 1 0 0 0 0 1\n");
+  ExpectError(LoadRecording(one_file).status(), StatusCode::kInvalidInput,
+              {"--gyro_input", "--acc_input"});
+  options_.gyro_path = Write("no_rows.txt", "t gx gy gz\n");
+  EXPECT_FALSE(LoadRecording(options_).ok());
+  options_.gyro_columns = "gx,gy,gz";
   options_.gyro_path = Write("late_gyro.txt", "t gx gy gz\n9 0 0 0\n10 0 0 0\n");
   ExpectError(LoadRecording(options_).status(), StatusCode::kInvalidInput,
               {"no time overlap", options_.gyro_path});

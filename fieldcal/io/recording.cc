@@ -260,9 +260,11 @@ Status KeepWhere(const InputOptions& options, Table* table) {
 // accelerometer's readings outside the gyroscope's span are dropped.
 Status ReadGyroStream(const InputOptions& options, Recording* order,
                       Streams* streams) {
-  if (options.acc_path.empty() || options.gyro_columns.empty()) {
+  Stream& acc = streams->acc;
+  if (acc.time.size() == 0 || options.gyro_columns.empty()) {
     return InvalidInput("--gyro_input needs the accelerometer in a file of "
-                        "its own (--acc_input) and --gyro_columns");
+                        "its own (--acc_input, with --time_column) and "
+                        "--gyro_columns");
   }
   StatusOr<Table> table = ReadTable(options.gyro_path);
   if (!table.ok()) return table.status();
@@ -271,9 +273,11 @@ Status ReadGyroStream(const InputOptions& options, Recording* order,
                                         "--gyro_columns", options.time_column);
   if (!gyro.ok()) return gyro.status();
   if (Status s = CheckStreamTimes(*gyro); !s.ok()) return s;
-  gyro->time.array() += options.acc_time_offset;
-  Stream& acc = streams->acc;
   if (Status s = CheckStreamTimes(acc); !s.ok()) return s;
+  if (gyro->time.size() == 0) {
+    return InvalidInput(options.gyro_path + " has no readings");
+  }
+  gyro->time.array() += options.acc_time_offset;
   const double first = gyro->time[0], last = gyro->time[gyro->time.size() - 1];
   std::vector<int> kept;
   for (Eigen::Index k = 0; k < acc.time.size(); ++k) {
