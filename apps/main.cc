@@ -43,7 +43,7 @@ const std::vector<std::string> kFileInputFlags = {
     "prior",           "mag_calibration", "acc_calibration", "truth",
     "peer_input",      "reference_attitude"};
 const std::vector<std::string> kFileOutputFlags = {
-    "output", "rejected_output", "truth_output", "markdown"};
+    "output", "rejected_output", "truth_output", "acc_output", "markdown"};
 
 std::vector<std::string> Concat(std::vector<std::string> a,
                                 const std::vector<std::string>& b) {
