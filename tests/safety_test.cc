@@ -151,6 +151,26 @@ Result Wait(const Child& child) {
   return result;
 }
 
+// Waits until the child catches `signal` (its SigCgt in /proc), so that a
+// signal sent next meets the tool's handler, not the default action, however
+// slowly the process starts (under a sanitizer on a loaded machine, it took
+// more than the half second the tests wait into the work).
+void AwaitHandler(pid_t pid, int signal) {
+  const auto deadline = std::chrono::steady_clock::now() + kTimeout;
+  const std::string status = "/proc/" + std::to_string(pid) + "/status";
+  while (std::chrono::steady_clock::now() < deadline) {
+    std::ifstream in(status);
+    std::string line;
+    while (std::getline(in, line)) {
+      if (line.rfind("SigCgt:", 0) != 0) continue;
+      const unsigned long long caught = std::stoull(line.substr(7), nullptr, 16);
+      if (caught >> (signal - 1) & 1) return;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  ADD_FAILURE() << "signal " << signal << " never caught by " << pid;
+}
+
 Result RunFieldcal(const fs::path& dir, const std::vector<std::string>& args,
            const Launch& launch = {}) {
   return Wait(Start(dir, args, launch));
@@ -305,6 +325,7 @@ TEST_F(SafetyTest, InterruptedBatchLeavesWholeDevicesOnly) {
   const std::vector<std::string> args = {"batch", "--manifest", "devices.csv",
                                          "--output_dir", "out", "--jobs", "2"};
   const Child child = Start(dir_, args);
+  AwaitHandler(child.pid, SIGTERM);
   std::this_thread::sleep_for(std::chrono::milliseconds(1500));
   kill(child.pid, SIGTERM);
   const Result r = Wait(child);
@@ -413,19 +434,21 @@ TEST_F(SafetyTest, ColumnNamedTwiceIsRefused) {
   }
 }
 
-// A long run stopped by a signal: its code, one line, no file left.
+// A long run stopped by a signal `delay` after its handler is up: its code,
+// one line, no file left.
 void ExpectInterrupted(const fs::path& dir, const std::vector<std::string>& args,
                        int signal, const std::string& line,
                        std::chrono::milliseconds delay,
                        const Launch& launch = {}) {
   const std::set<std::string> before = Listing(dir);
   const Child child = Start(dir, args, launch);
+  AwaitHandler(child.pid, signal);
   std::this_thread::sleep_for(delay);
   kill(child.pid, signal);
   const Result r = Wait(child);
   EXPECT_EQ(r.exit_code, 128 + signal) << Show(args) << "\n" << r.err;
   // Progress lines may come first; the last line says why it stopped.
-  EXPECT_GE(r.err.size(), line.size()) << r.err;
+  ASSERT_GE(r.err.size(), line.size()) << r.err;
   EXPECT_EQ(r.err.substr(r.err.size() - line.size()), line) << r.err;
   EXPECT_EQ(Listing(dir), before) << Show(args);
 }
