@@ -57,8 +57,9 @@ void PrintChoice(const ModelChoice& choice, std::ostream& out) {
   }
 }
 
-// The calibration's parameters with one sigma, its matrices and the
-// derived quantities.
+// The calibration's parameters with one sigma (none where the diagnosis
+// finds errors the covariance omits), its matrices and the derived
+// quantities.
 void PrintParameters(const CalibrationResult& result, std::ostream& out) {
   const Calibration& c = result.calibration;
   out << "v = K (u - b); field norm " << c.field_norm << ", gravity norm "
@@ -70,11 +71,20 @@ void PrintParameters(const CalibrationResult& result, std::ostream& out) {
   const Eigen::VectorXd stddev =
       uncertainty ? uncertainty->Stddev()
                   : Eigen::VectorXd::Constant(values.size(), NAN);
-  out << "\nparameters (free in this gauge, +- one sigma):\n";
+  // NaN where the diagnosis finds errors the covariance omits (0: held).
+  const auto sigma = [&](const std::string& name, double s) {
+    return s == 0.0 || result.SigmaReliable(name) ? s : NAN;
+  };
+  out << "\nparameters (free in this gauge, +- one sigma";
+  if (uncertainty && !result.uncertainty_reliable()) {
+    out << "; none where the diagnosis finds errors the covariance omits";
+  }
+  out << "):\n";
   for (int i = 0; i < values.size(); ++i) {
     char line[64];
     std::snprintf(line, sizeof line, "  %-10s", names[i].c_str());
-    out << line << ValueWithSigma(values[i], stddev[i]) << "\n";
+    out << line << ValueWithSigma(values[i], sigma(names[i], stddev[i]))
+        << "\n";
   }
   out << "\nmagnetometer K:\n" << c.mag.K << "\nmagnetometer b: "
       << c.mag.b.transpose() << "\naccelerometer K:\n" << c.acc.K
@@ -83,7 +93,7 @@ void PrintParameters(const CalibrationResult& result, std::ostream& out) {
   for (const DerivedQuantity& q : result.derived) {
     char line[64];
     std::snprintf(line, sizeof line, "  %-30s", q.name.c_str());
-    out << line << ValueWithSigma(q.value, q.stddev) << "\n";
+    out << line << ValueWithSigma(q.value, sigma(q.name, q.stddev)) << "\n";
   }
 }
 
@@ -128,6 +138,13 @@ void PrintRefinement(const CalibrationResult& result,
                 : std::string(" x their noise (field norm, gravity norm, dot "
                               "product)"))
         << "; the covariance is widened for it\n";
+    if (*std::max_element(m.correlation.begin(), m.correlation.end()) > 1) {
+      out << Format("  residuals correlated over %.1f, %.1f", m.correlation[0],
+                    m.correlation[1])
+          << Format(", %.1f samples", m.correlation[2])
+          << " (field norm, gravity norm, dot product: each that many count "
+             "as one)\n";
+    }
   }
   int iterations = 0, solves = 0;
   double seconds = 0.0;

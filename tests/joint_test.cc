@@ -12,6 +12,7 @@
 #include <random>
 
 #include "fieldcal/estimator/compressed_cost.h"
+#include "fieldcal/estimator/covariance.h"
 #include "fieldcal/estimator/joint_cost.h"
 #include "fieldcal/estimator/linear.h"
 #include "fieldcal/estimator/parameters.h"
@@ -390,6 +391,80 @@ TEST(Joint, CovarianceWidensForTheDotProductsMisfit) {
   ASSERT_EQ(fit[1].uncertainty.names.back(), "angle_rad");
   EXPECT_GT(angle_sigma(fit[1]),
             0.7 * fit[1].misfit.spread[kDotProduct] * angle_sigma(fit[0]));
+}
+
+// Integrated autocorrelation time of an AR(1) series x_k = rho x_k-1 + e_k:
+// (1 + rho) / (1 - rho). With every other value missing (NaN), that of the
+// values kept; white noise counts each value as one.
+TEST(CorrelationTime, OfAutoregressiveSeries) {
+  constexpr int kN = 20000;
+  std::mt19937_64 rng(3);
+  std::normal_distribution<double> normal;
+  for (const double rho : {0.0, 0.5, 0.9}) {
+    Eigen::VectorXd x(kN), gaps(kN);
+    double state = 0.0;
+    for (int k = 0; k < kN; ++k) {
+      state = rho * state + normal(rng);
+      x[k] = state;
+      gaps[k] = k % 2 == 0 ? state : NAN;
+    }
+    const double tau = (1 + rho) / (1 - rho);
+    EXPECT_NEAR(CorrelationTime(x, INFINITY), tau, 0.15 * tau) << rho;
+    if (rho > 0) {
+      // The kept values are an AR(1) series of rho^2.
+      const double kept_tau = (1 + rho * rho) / (1 - rho * rho);
+      EXPECT_NEAR(CorrelationTime(gaps, INFINITY), kept_tau, 0.15 * kept_tau)
+          << rho;
+    }
+  }
+}
+
+// A hand-held trajectory (attitudes that change slowly from sample to
+// sample) with accelerometer errors that follow an AR(1) process, rho 0.95,
+// 0.02 per axis: consecutive gravity residuals move together, so the
+// covariance computed as if they were independent is far too small. The
+// correlation is measured and the covariance widened for it.
+TEST(Joint, CovarianceWidensForResidualsCorrelatedInTime) {
+  constexpr int kRuns = 8;
+  constexpr double kRho = 0.95;
+  double nees[2] = {0.0, 0.0};  // widened, not
+  for (int run = 0; run < kRuns; ++run) {
+    SimulationOptions options;
+    options.trajectory = Trajectory::kHandheld;
+    options.samples = 1500;
+    options.linear_acceleration = 0.0;
+    options.seed = 40 + run;
+    Simulation sim = Simulate(options);
+    std::mt19937_64 rng(run);
+    std::normal_distribution<double> normal;
+    Eigen::Vector3d state = Eigen::Vector3d::Zero();
+    for (int i = 0; i < sim.acc.cols(); ++i) {
+      const Eigen::Vector3d e(normal(rng), normal(rng), normal(rng));
+      state = kRho * state + std::sqrt(1 - kRho * kRho) * 0.02 * e;
+      sim.acc.col(i) += state;
+    }
+    StatusOr<Calibration> start = testing::TwoStep(sim);
+    ASSERT_TRUE(start.ok()) << start.status().message();
+    for (const bool widen : {true, false}) {
+      JointOptions joint;
+      joint.widen_for_correlation = widen;
+      StatusOr<JointResult> fit =
+          CalibrateJoint(sim.mag, sim.acc, *start, joint);
+      ASSERT_TRUE(fit.ok()) << fit.status().message();
+      const Eigen::VectorXd error =
+          ParameterError(fit->calibration, sim.truth, Gauge::kMagUpper);
+      nees[widen ? 0 : 1] += Nees(error, fit->uncertainty) / error.size();
+      if (widen) {
+        EXPECT_GT(fit->misfit.correlation[kGravityNorm], 5.0) << run;
+        EXPECT_TRUE(fit->misfit.covariance_widened) << run;
+      } else {
+        EXPECT_EQ(fit->misfit.correlation[kGravityNorm], 1.0);
+      }
+    }
+  }
+  EXPECT_GT(nees[1] / kRuns, 4.0);
+  EXPECT_LT(nees[0] / kRuns, 2.0);
+  EXPECT_GT(nees[0] / kRuns, 0.3);
 }
 
 TEST(Joint, CauchyLossResistsDisturbancesAndMotion) {

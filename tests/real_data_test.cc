@@ -11,15 +11,17 @@
 #include <string>
 #include <vector>
 
+#include "fieldcal/estimator/joint_cost.h"
 #include "fieldcal/estimator/pipeline.h"
 #include "fieldcal/io/recording.h"
+#include "fieldcal/io/result_file.h"
 
 namespace fieldcal {
 namespace {
 
 // The local field the phone's data were recorded in (data/nexus5/README.md).
-constexpr double kFieldNorm = 47.06;
-constexpr double kGravityNorm = 9.80665;
+constexpr double kLocalFieldNorm = 47.06;
+constexpr double kLocalGravityNorm = 9.80665;
 
 std::string Folder(const std::string& recording) {
   return std::string(FIELDCAL_SOURCE_DIR) + "/data/nexus5/" + recording + "/";
@@ -39,8 +41,8 @@ CalibrationResult CalibrateDefault(const std::string& recording,
   if (!loaded.ok()) return CalibrationResult();
   *read = std::move(*loaded);
   CalibrationOptions options;
-  options.two_step.field_norm = kFieldNorm;
-  options.two_step.gravity_norm = kGravityNorm;
+  options.two_step.field_norm = kLocalFieldNorm;
+  options.two_step.gravity_norm = kLocalGravityNorm;
   options.choice.choose_mag = options.choice.choose_acc = auto_models;
   StatusOr<CalibrationResult> result = Calibrate(*read, options);
   EXPECT_TRUE(result.ok()) << recording << ": " << result.status().message();
@@ -59,7 +61,9 @@ std::vector<double> DisturbedTimes(const std::string& recording) {
     double t, x, y, z;
     if (!(fields >> t >> x >> y >> z)) continue;
     const double norm = std::sqrt(x * x + y * y + z * z);
-    if (norm > 1.5 * kFieldNorm || norm < 0.5 * kFieldNorm) times.push_back(t);
+    if (norm > 1.5 * kLocalFieldNorm || norm < 0.5 * kLocalFieldNorm) {
+      times.push_back(t);
+    }
   }
   return times;
 }
@@ -74,8 +78,8 @@ TEST(RealData, HandHeldCalibrationsFitTheField) {
     // An undisturbed hand-held recording: one field, nothing left out.
     EXPECT_EQ(result.num_init_rejected, 0);
     EXPECT_LE(result.diagnosis.consistency.field_norm_spread, 0.015);
-    EXPECT_NEAR(result.diagnosis.consistency.field_norm_mean, kFieldNorm,
-                0.01 * kFieldNorm);
+    EXPECT_NEAR(result.diagnosis.consistency.field_norm_mean, kLocalFieldNorm,
+                0.01 * kLocalFieldNorm);
   }
 }
 
@@ -136,6 +140,10 @@ TEST(RealData, AutoModelsKeepTheSoftIron) {
 // pull each sensor off its own norm far beyond chance, and the diagnosis
 // says the numbers and their uncertainties do not hold. The hand-held d2,
 // undisturbed, passes the same test.
+// No sigma is written for what they touch: the magnetometer and the
+// rotation between the sensors (calib_acc d2 puts it at -33 deg about z,
+// where the other recordings say 1-2), while the accelerometer, fitted to
+// its own norm, keeps its sigmas.
 TEST(RealData, ConflictingSensorsAreReportedUnreliable) {
   for (const std::string recording :
        {"calib_acc_Nexus5_d1", "calib_acc_Nexus5_d2"}) {
@@ -145,11 +153,25 @@ TEST(RealData, ConflictingSensorsAreReportedUnreliable) {
     EXPECT_TRUE(result.diagnosis.mag_pull.significant)
         << result.diagnosis.mag_pull.statistic;
     EXPECT_EQ(result.diagnosis.verdict, Verdict::kPoor);
+    const nlohmann::json file = io::ResultToJson(result, CalibrationOptions());
+    EXPECT_EQ(file["uncertainty"]["reliable"], false);
+    const nlohmann::json& derived = file["derived"];
+    for (const std::string name :
+         {"misalignment_z_deg", "angle_deg", "mag.scale_x"}) {
+      EXPECT_TRUE(derived.contains(name)) << name;
+      EXPECT_FALSE(derived[name].contains("stddev")) << name;
+    }
+    EXPECT_GT(derived["acc.scale_x"].value("stddev", 0.0), 0.0);
   }
   io::Recording read;
   const CalibrationResult d2 = CalibrateDefault("calib_mag_Nexus5_d2", &read);
   EXPECT_FALSE(d2.diagnosis.mag_pull.significant);
   EXPECT_FALSE(d2.diagnosis.acc_pull.significant);
+  EXPECT_TRUE(d2.uncertainty_reliable());
+  EXPECT_GT(io::ResultToJson(d2, CalibrationOptions())["derived"]
+                ["misalignment_z_deg"]
+                    .value("stddev", 0.0),
+            0.0);
 }
 
 // The same two recordings hold the phone still on each face. Where the
@@ -197,6 +219,13 @@ TEST(RealData, WalkCalibratesByDefault) {
   EXPECT_EQ(result.num_init_rejected, 0);
   EXPECT_LE(result.diagnosis.consistency.field_norm_spread, 0.02);
   EXPECT_NE(result.diagnosis.verdict, Verdict::kPoor);
+  // The phone is never still: the walk's bounce, and the field changing
+  // along the way, move consecutive residuals together, and the covariance
+  // is widened for it.
+  const ResidualMisfit& misfit = result.joint->misfit;
+  EXPECT_GT(misfit.correlation[kFieldNorm], 10.0);
+  EXPECT_GT(misfit.correlation[kGravityNorm], 2.0);
+  EXPECT_TRUE(misfit.covariance_widened);
 }
 
 // One survey instrument of data/sap6 (README there) as benchmarks/survey.sh

@@ -299,4 +299,38 @@ Uncertainty SecondOrderUncertainty(const Uncertainty& first_order,
   return out;
 }
 
+double CorrelationTime(const Eigen::VectorXd& row, double clip) {
+  constexpr int kMaxLag = 200;
+  Eigen::VectorXd r = row;
+  for (double& x : r) {
+    if (std::isfinite(x)) x = std::clamp(x, -clip, clip);
+  }
+  const double n = static_cast<double>(r.array().isFinite().count());
+  if (n < 2) return 1.0;
+  // The correlation at lag k times the share of the values that have a
+  // partner k samples on: its weight in the variance of their sum.
+  const auto weighted_rho = [&](int k) {
+    double product = 0.0, square = 0.0;
+    int pairs = 0;
+    for (Eigen::Index i = 0; i + k < r.size(); ++i) {
+      if (std::isfinite(r[i]) && std::isfinite(r[i + k])) {
+        product += r[i] * r[i + k];
+        square += 0.5 * (r[i] * r[i] + r[i + k] * r[i + k]);
+        ++pairs;
+      }
+    }
+    return square > 0 ? product / square * pairs / n : 0.0;
+  };
+  const double rho_1 = weighted_rho(1);
+  const double rho_2 = weighted_rho(2);
+  if (rho_1 + rho_2 < 3.0 * std::sqrt(2.0 / n)) return 1.0;
+  double tau = 1.0 + 2.0 * rho_1;
+  double pair = rho_2 + weighted_rho(3);
+  for (int k = 4; pair > 0 && k + 1 < kMaxLag; k += 2) {
+    tau += 2.0 * pair;
+    pair = weighted_rho(k) + weighted_rho(k + 1);
+  }
+  return std::max(tau, 1.0);
+}
+
 }  // namespace fieldcal

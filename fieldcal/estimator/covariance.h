@@ -81,4 +81,19 @@ Eigen::MatrixXd PropagateCovariance(
 Uncertainty SecondOrderUncertainty(const Uncertainty& first_order,
                                    const Calibration& calibration);
 
+/// How many residuals of `row` (in sample order; NaN: not used), each
+/// clipped to +-clip, count as one independent residual: the factor by
+/// which their correlation from sample to sample multiplies the variance of
+/// their sum, 1 + 2 sum_k w_k rho_k, rho_k the correlation of used
+/// residuals k samples apart and w_k the share of used residuals with a
+/// used partner k samples on. Summed over pairs of lags while the pair is
+/// positive (Geyer's initial positive sequence), up to lag 200. 1 where
+/// rho_1 + rho_2 is within three standard errors of 0: independent
+/// residuals, as in every simulation with independent attitudes. Residuals
+/// that follow a motion changing slowly from sample to sample (a hand's
+/// acceleration) give more than 1, and a covariance computed as if they
+/// were independent is then too small by about that factor (docs/DESIGN.md
+/// §3, "Misfit").
+double CorrelationTime(const Eigen::VectorXd& row, double clip);
+
 }  // namespace fieldcal

@@ -278,9 +278,12 @@ bool BeyondChance(double mean_square, int n) {
   return mean_square > 1.0 + 3.0 * std::sqrt(2.0 / n);
 }
 
-// Each family's spread, and whether one is significantly above 1.
+// Each family's spread and correlation, and whether one is significantly
+// above 1.
+// The correlation is measured only when `correlated` (else 1).
 ResidualMisfit MeasureMisfit(const Eigen::Matrix<double, 3, Eigen::Dynamic>& r,
-                             bool robust, const CalibrationBlocks& blocks) {
+                             bool robust, double loss_scale, bool correlated,
+                             const CalibrationBlocks& blocks) {
   const int parameters[kNumFamilies] = {
       FreeParameters(blocks, kMagMatrix, kMagBias),
       FreeParameters(blocks, kAccMatrix, kAccBias),
@@ -291,8 +294,13 @@ ResidualMisfit MeasureMisfit(const Eigen::Matrix<double, 3, Eigen::Dynamic>& r,
     const int n = static_cast<int>(row.array().isFinite().count());
     if (n == 0) continue;
     misfit.spread[f] = ResidualScale(row, robust, parameters[f]);
+    if (correlated) {
+      misfit.correlation[f] =
+          CorrelationTime(row, robust ? loss_scale : INFINITY);
+    }
     misfit.covariance_widened |=
-        BeyondChance(misfit.spread[f] * misfit.spread[f], n);
+        BeyondChance(misfit.spread[f] * misfit.spread[f], n) ||
+        misfit.correlation[f] > 1.0;
   }
   return misfit;
 }
@@ -300,14 +308,18 @@ ResidualMisfit MeasureMisfit(const Eigen::Matrix<double, 3, Eigen::Dynamic>& r,
 // The covariance of the estimate when its residuals spread as `misfit`
 // says: the sandwich with each family's residuals scaled by its spread
 // (never below 1: a family tighter than its noise model is not trusted to
-// narrow the covariance). Leaves the problem built with `noise`.
+// narrow the covariance) and by the root of its correlation time (tau
+// consecutive residuals that move together carry the information of one,
+// where their Jacobian rows change little over tau samples). Leaves the
+// problem built with `noise`.
 Uncertainty WidenForMisfit(const Uncertainty& weighted,
                            const ResidualMisfit& misfit, NoiseModel noise,
                            int num_threads, JointProblem* joint) {
   const NoiseModel fitted = noise;
   for (int f = 0; f < kNumFamilies; ++f) {
     const double s = misfit.spread[f];
-    noise.family_scale[f] = std::isfinite(s) ? std::max(1.0, s) : 1.0;
+    noise.family_scale[f] = (std::isfinite(s) ? std::max(1.0, s) : 1.0) *
+                            std::sqrt(misfit.correlation[f]);
   }
   const double g = misfit.group_spread;
   noise.group_scale = std::isfinite(g) ? std::max(1.0, g) : 1.0;
@@ -319,14 +331,16 @@ Uncertainty WidenForMisfit(const Uncertainty& weighted,
 }
 
 // The factor on the tilts' covariance for the misfit: the largest of the
-// families' and the groups' spreads squared (at least 1). The tilts' sandwich
+// families' spreads squared times their correlation times and the groups'
+// spread squared (at least 1). The tilts' sandwich
 // covariance is H_t^-1 M H_t^-1 with M at most that factor times H_t, the
 // tilts' reduced information, so this never narrows it; it is exact when
 // every family spreads alike.
 double TiltWidening(const ResidualMisfit& misfit) {
   double factor = 1.0;
-  for (double s : misfit.spread) {
-    if (std::isfinite(s)) factor = std::max(factor, s * s);
+  for (int f = 0; f < kNumFamilies; ++f) {
+    const double s = misfit.spread[f];
+    if (std::isfinite(s)) factor = std::max(factor, s * s * misfit.correlation[f]);
   }
   const double g = misfit.group_spread;
   if (std::isfinite(g)) factor = std::max(factor, g * g);
@@ -382,7 +396,8 @@ StatusOr<JointResult> CalibrateJoint(const Samples3& mag, const Samples3& acc,
     result.rejected = Rejected(r, options.loss_scale);
   }
   result.misfit =
-      MeasureMisfit(r, options.loss != LossType::kNone, *joint.blocks());
+      MeasureMisfit(r, options.loss != LossType::kNone, options.loss_scale,
+                    options.widen_for_correlation, *joint.blocks());
   result.group_misfit = joint.GroupMisfit();
   if (joint.group_dof() > 0) {
     result.misfit.group_spread = std::sqrt(result.group_misfit);

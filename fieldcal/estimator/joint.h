@@ -38,6 +38,11 @@ struct JointOptions : RefinementOptions {
   std::vector<int> group;
   int num_groups = 0;
   SurveyOptions survey;
+  /// Widen the covariance for the residuals' correlation from sample to
+  /// sample (ResidualMisfit::correlation), not only for their spread. Off
+  /// in the model choice, which judges what the attitudes determine at the
+  /// noise level (docs/DESIGN.md §3, "Misfit").
+  bool widen_for_correlation = true;
 };
 
 /// How far each residual family spreads beyond the noise model.
@@ -47,13 +52,20 @@ struct ResidualMisfit {
   /// corrected for the parameters fitted to it: 1 where the noise model
   /// holds; NaN for a family with no residual.
   std::array<double, 3> spread{NAN, NAN, NAN};
+  /// Per family, how many samples' residuals count as one independent
+  /// residual (the integrated autocorrelation time over consecutive
+  /// samples, docs/DESIGN.md §3 "Misfit"): 1 where the lag-one correlation
+  /// is within chance; above 1 where the residuals follow a motion that
+  /// moves slowly from sample to sample, as a hand's acceleration does.
+  std::array<double, 3> correlation{1.0, 1.0, 1.0};
   /// The same of survey groups' residuals: the square root of their sum of
   /// squares per degree of freedom (JointResult::group_misfit); NaN
   /// without groups.
   double group_spread = NAN;
   /// Whether some family's spread (or the groups') exceeds 1 by more than
   /// chance allows (its square beyond 1 + 3 sqrt(2 / n), n its residuals or
-  /// degrees of freedom), and the covariance was widened for it.
+  /// degrees of freedom) or its correlation is above 1, and the covariance
+  /// was widened for it.
   bool covariance_widened = false;
 };
 

@@ -301,9 +301,9 @@ StatusOr<ModelChoice> ChooseModels(const Samples3& mag, const Samples3& acc,
   out.models = models;
   JointOptions weighed = joint;
   weighed.compute_covariance = true;
+  weighed.widen_for_correlation = false;
   const bool have_noise_given = joint.mag_noise > 0 && joint.acc_noise > 0;
   bool have_noise = have_noise_given;
-  std::vector<std::optional<JointResult>> fits;  // per candidate
   const PullReferences pulls{
       NormPullReference(mag, joint.mag_used, two_step.field_norm),
       NormPullReference(acc, joint.acc_used, two_step.gravity_norm)};
@@ -325,13 +325,10 @@ StatusOr<ModelChoice> ChooseModels(const Samples3& mag, const Samples3& acc,
       out.candidates.push_back(
           FitCandidate(mag, acc, two_step, pair, choice, weighed, pulls,
                        &fit));
-      // A fit at the options' own noise is the joint's fit of that pair.
-      fits.push_back(have_noise_given || !have_noise ? std::move(fit)
-                                                     : std::nullopt);
       if (!have_noise && out.candidates.back().fitted) {
         // The richest fit sets the yardstick for all the others.
-        weighed.mag_noise = fits.back()->mag_noise;
-        weighed.acc_noise = fits.back()->acc_noise;
+        weighed.mag_noise = fit->mag_noise;
+        weighed.acc_noise = fit->acc_noise;
         have_noise = true;
       }
     }
@@ -351,7 +348,6 @@ StatusOr<ModelChoice> ChooseModels(const Samples3& mag, const Samples3& acc,
   if (out.chosen < 0) return Degenerate(NoModelDetermined(out.candidates));
   out.models.mag_model = out.candidates[out.chosen].mag_model;
   out.models.acc_model = out.candidates[out.chosen].acc_model;
-  out.chosen_fit = std::move(fits[out.chosen]);
   return out;
 }
 

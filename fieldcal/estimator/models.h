@@ -94,10 +94,6 @@ struct ModelChoice {
   double mag_noise = 0.0;
   double acc_noise = 0.0;
   double max_relative_stddev = 0.0;  ///< the bound the candidates met
-  /// The chosen pair's fit when it is the fit CalibrateJoint with the
-  /// choice's `joint` options would give (the noise given, or estimated by
-  /// this candidate itself), with its covariance; else empty.
-  std::optional<JointResult> chosen_fit;
 };
 
 /// Chooses per sensor (those `choice` leaves to it) the model the data

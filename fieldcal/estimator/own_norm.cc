@@ -183,10 +183,16 @@ StatusOr<OwnNormFit> FitOwnNorm(const Samples3& raw,
   fit.sensor.K = ExpandMatrix(MatrixForm::kUpper, upper);
   fit.sensor.b = Eigen::Vector3d(bias[0], bias[1], bias[2]);
   // The residuals were normalised at sigma; they spread by `spread`.
-  const double spread =
-      MadSigma(Residuals(fit.kept, upper, bias, norm, sigma,
-                         options.correct_bias));
-  fit.covariance = normalised * spread * spread;
+  const Eigen::VectorXd residuals =
+      Residuals(fit.kept, upper, bias, norm, sigma, options.correct_bias);
+  const double spread = MadSigma(residuals);
+  // In sample order, with the readings not used as gaps.
+  Eigen::VectorXd in_order = Eigen::VectorXd::Constant(raw.cols(), NAN);
+  for (size_t j = 0; j < columns.size(); ++j) {
+    in_order[columns[j]] = residuals[j] / spread;
+  }
+  fit.covariance = normalised * spread * spread *
+                   CorrelationTime(in_order, options.loss_scale);
   fit.sigma = sigma;
   return fit;
 }

@@ -162,10 +162,9 @@ Status Refine(const Recording& recording, const CalibrationOptions& options,
               CalibrationResult* result) {
   const SelectedSamples& fit = result->selection.fit;
   const bool ml = options.method == Method::kMl;
-  if (result->model_choice && result->model_choice->chosen_fit) {
-    result->joint = std::move(result->model_choice->chosen_fit);
-    result->model_choice->chosen_fit.reset();
-  } else {
+  {
+    // After a model choice too: its candidates' covariances leave out the
+    // residuals' correlation (JointOptions::widen_for_correlation).
     StageTimer timer("joint", &result->timings);
     JointOptions joint = RefinementFor<JointOptions>(options, *result, !ml);
     joint.prior = options.prior;
@@ -740,6 +739,19 @@ const Uncertainty* CalibrationResult::uncertainty() const {
   const RefinementResult* r = refinement();
   return r != nullptr && !r->uncertainty.names.empty() ? &r->uncertainty
                                                        : nullptr;
+}
+
+bool CalibrationResult::SigmaReliable(const std::string& name) const {
+  const bool mag = !diagnosis.mag_pull.significant && !decoupled_acc_pull;
+  const bool acc = !diagnosis.acc_pull.significant &&
+                   (decoupled_acc_pull || !diagnosis.mag_pull.significant);
+  if (name.rfind("mag.", 0) == 0) return mag;
+  if (name.rfind("acc.", 0) == 0) return acc;
+  return mag && acc;
+}
+
+bool CalibrationResult::uncertainty_reliable() const {
+  return SigmaReliable("");
 }
 
 StatusOr<CalibrationResult> Calibrate(const Recording& recording,

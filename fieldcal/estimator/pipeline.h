@@ -137,6 +137,17 @@ struct CalibrationResult {
   const RefinementResult* refinement() const;
   /// Its covariance; null when there is none.
   const Uncertainty* uncertainty() const;
+  /// Whether the sigma of a parameter or derived quantity (by name) holds,
+  /// or the diagnosis finds errors the covariance omits. A sensor's ("mag."
+  /// and "acc." names) holds unless its norm is pulled beyond chance; the
+  /// accelerometer's also needs the magnetometer unpulled, unless it was
+  /// decoupled to its own norm; the magnetometer's, no decoupling (the
+  /// dot products it was refitted with pulled). The others (the angle,
+  /// the dip, the rotation between the sensors) need all of these. (A parameter the
+  /// model holds has sigma 0 whatever this says.)
+  bool SigmaReliable(const std::string& name) const;
+  /// SigmaReliable for every name.
+  bool uncertainty_reliable() const;
 };
 
 /// Calibrates the recording. Errors: InvalidInput (options, sizes, too few

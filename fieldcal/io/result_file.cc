@@ -197,17 +197,17 @@ nlohmann::json ResultToJson(const CalibrationResult& result,
   }
   if (const Uncertainty* uncertainty = result.uncertainty()) {
     out["uncertainty"] = UncertaintyToJson(*uncertainty);
-    // A sensor's norm pulled beyond chance: errors the covariance omits.
-    out["uncertainty"]["reliable"] =
-        !(result.diagnosis.mag_pull.significant ||
-          result.diagnosis.acc_pull.significant ||
-          result.decoupled_acc_pull.has_value());
+    out["uncertainty"]["reliable"] = result.uncertainty_reliable();
   }
   if (result.joint && !result.ml) {
     const ResidualMisfit& m = result.joint->misfit;
     out["misfit"] = {{"field_norm", m.spread[0]},
                      {"gravity_norm", m.spread[1]},
                      {"dot_product", m.spread[2]},
+                     {"correlation",
+                      {{"field_norm", m.correlation[0]},
+                       {"gravity_norm", m.correlation[1]},
+                       {"dot_product", m.correlation[2]}}},
                      {"covariance_widened", m.covariance_widened}};
     if (std::isfinite(m.group_spread)) {
       out["misfit"]["survey_groups"] = m.group_spread;
@@ -224,7 +224,12 @@ nlohmann::json ResultToJson(const CalibrationResult& result,
   nlohmann::json derived = nlohmann::json::object();
   for (const DerivedQuantity& q : result.derived) {
     derived[q.name] = {{"value", q.value}};
-    if (!std::isnan(q.stddev)) derived[q.name]["stddev"] = q.stddev;
+    // A stddev only where it holds (CalibrationResult::SigmaReliable), or
+    // is 0: held by the model.
+    if (!std::isnan(q.stddev) &&
+        (q.stddev == 0.0 || result.SigmaReliable(q.name))) {
+      derived[q.name]["stddev"] = q.stddev;
+    }
   }
   out["derived"] = derived;
   return out;
