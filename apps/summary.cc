@@ -146,6 +146,13 @@ void PrintRefinement(const CalibrationResult& result,
              "as one)\n";
     }
   }
+  if (result.ml && std::max(result.ml->correlation[0],
+                            result.ml->correlation[1]) > 1) {
+    out << Format("misfit: residuals correlated over %.1f, %.1f samples",
+                  result.ml->correlation[0], result.ml->correlation[1])
+        << " (magnetometer, accelerometer: each that many count as one); "
+           "the covariance is widened for it\n";
+  }
   int iterations = 0, solves = 0;
   double seconds = 0.0;
   const auto add = [&](const RefinementResult& stage) {

@@ -313,6 +313,28 @@ TEST(CalibrateMl, MonteCarloAtTheBound) {
             << " (per parameter " << ratio.transpose() << ")\n";
 }
 
+// Accelerometer errors correlated from sample to sample on a hand-held
+// trajectory (testing::HandheldWithCorrelatedAccError, rho 0.95): the
+// accelerometer's residuals are measured correlated (and the
+// magnetometer's, through the attitudes they share), and the covariance
+// widened for it has NEES per dof under 3 (the joint's computed as if
+// independent: 21-33, joint_test).
+TEST(CalibrateMl, CovarianceWidensForResidualsCorrelatedInTime) {
+  constexpr int kRuns = 8;
+  double nees = 0.0;
+  for (int run = 0; run < kRuns; ++run) {
+    const Simulation sim =
+        testing::HandheldWithCorrelatedAccError(40 + run, 1500, 0.95, 0.02);
+    StatusOr<MlResult> result = MlFromTwoStep(sim);
+    ASSERT_TRUE(result.ok()) << result.status().message();
+    EXPECT_GT(result->correlation[1], 5.0) << run;
+    nees += NormalizedError(*result, sim.truth) / kFree;
+  }
+  EXPECT_LT(nees / kRuns, 3.0);
+  EXPECT_GT(nees / kRuns, 0.5);
+  std::cout << "NEES per dof " << nees / kRuns << "\n";
+}
+
 // At sigma 0.1 the ML with one attitude per sample is biased by up to
 // about 0.9 sigma (the incidental-parameter bias, which more samples do not
 // shrink); its first-order correction removes it. The measure is the sum

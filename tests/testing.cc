@@ -41,6 +41,25 @@ void TwoStepAndJoint(const Simulation& sim, LossType loss,
   *joint = *result;
 }
 
+Simulation HandheldWithCorrelatedAccError(uint64_t seed, int samples,
+                                          double rho, double sigma) {
+  SimulationOptions options;
+  options.trajectory = Trajectory::kHandheld;
+  options.samples = samples;
+  options.linear_acceleration = 0.0;
+  options.seed = seed;
+  Simulation sim = Simulate(options);
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> normal;
+  Eigen::Vector3d error = Eigen::Vector3d::Zero();
+  for (int i = 0; i < sim.acc.cols(); ++i) {
+    const Eigen::Vector3d e(normal(rng), normal(rng), normal(rng));
+    error = rho * error + std::sqrt(1 - rho * rho) * sigma * e;
+    sim.acc.col(i) += error;
+  }
+  return sim;
+}
+
 Calibration Perturbed(const Calibration& calibration, double size,
                       uint64_t seed) {
   std::mt19937_64 rng(seed);

@@ -54,6 +54,14 @@ struct Sim : SimulationOptions {
   }
 };
 
+/// A hand-held trajectory of `samples` pairs (attitudes that change slowly
+/// from sample to sample) without linear acceleration, its accelerometer
+/// readings carrying an extra AR(1) error per axis: `rho` from sample to
+/// sample, `sigma` stationary. Consecutive gravity residuals then move
+/// together, about (1 + rho) / (1 - rho) of them as one.
+Simulation HandheldWithCorrelatedAccError(uint64_t seed, int samples,
+                                          double rho, double sigma);
+
 /// The two-step options with the truth's norms, the result in `gauge`.
 TwoStepOptions TwoStepFor(const Calibration& truth,
                           Gauge gauge = Gauge::kMagUpper);

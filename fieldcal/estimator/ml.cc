@@ -1,6 +1,7 @@
 #include "fieldcal/estimator/ml.h"
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <memory>
@@ -10,6 +11,7 @@
 #include <ceres/ceres.h>
 
 #include "fieldcal/estimator/bound.h"
+#include "fieldcal/estimator/covariance.h"
 #include "fieldcal/estimator/joint_cost.h"
 #include "fieldcal/estimator/latent_information.h"
 #include "fieldcal/estimator/linear.h"
@@ -449,33 +451,68 @@ int PosesOf(int n, const MlOptions& options, std::vector<int>* of_sample) {
   return 1 + *std::max_element(of_sample->begin(), of_sample->end());
 }
 
+// Per sensor, the largest CorrelationTime over its three axes of the raw
+// residuals (rows 0-2 magnetometer, 3-5 accelerometer) of the readings `use`
+// keeps, each in units of its noise and clipped at `clip`.
+std::array<double, 2> SensorCorrelation(
+    const Eigen::Matrix<double, 6, Eigen::Dynamic>& raw, const ReadingUse& use,
+    const NoiseModel& noise, double clip) {
+  std::array<double, 2> tau{1.0, 1.0};
+  for (int s = 0; s < 2; ++s) {
+    const std::vector<bool>& used = s == 0 ? use.mag : use.acc;
+    const double sigma = s == 0 ? noise.mag_sigma : noise.acc_sigma;
+    for (int axis = 0; axis < 3; ++axis) {
+      Eigen::VectorXd row = raw.row(3 * s + axis).transpose() / sigma;
+      for (Eigen::Index i = 0; i < row.size(); ++i) {
+        if (!used[i]) row[i] = NAN;
+      }
+      tau[s] = std::max(tau[s], CorrelationTime(row, clip));
+    }
+  }
+  return tau;
+}
+
 // The covariance (with the attitudes eliminated) and the bias correction at
-// the estimate, from the readings `use` keeps.
+// the estimate, from the readings `use` keeps. The bias is that of the
+// noise; the covariance is that of each sensor's noise times the root of
+// its correlation time.
 Status AddCovarianceAndBias(const std::vector<int>& of_sample, int num_poses,
                             const ReadingUse& use, const NoiseModel& noise,
                             const MlOptions& options, MlResult* result) {
   const auto start = std::chrono::steady_clock::now();
-  StatusOr<LatentInformation> information = ComputeLatentInformation(
-      result->calibration, result->attitudes,
-      CountReadings(num_poses, of_sample, use.mag, use.acc), noise.mag_sigma,
-      noise.acc_sigma, options.num_threads);
-  if (!information.ok()) return information.status();
+  const PoseCounts counts =
+      CountReadings(num_poses, of_sample, use.mag, use.acc);
+  const auto invert = [&](double mag_sigma, double acc_sigma,
+                          Eigen::VectorXd* attitude_bias)
+      -> StatusOr<Uncertainty> {
+    StatusOr<LatentInformation> information = ComputeLatentInformation(
+        result->calibration, result->attitudes, counts, mag_sigma, acc_sigma,
+        options.num_threads);
+    if (!information.ok()) return information.status();
+    if (attitude_bias != nullptr) *attitude_bias = information->attitude_bias;
+    return InvertInformation(information->reduced, result->calibration);
+  };
+  Eigen::VectorXd attitude_bias;
   StatusOr<Uncertainty> uncertainty =
-      InvertInformation(information->reduced, result->calibration);
+      invert(noise.mag_sigma, noise.acc_sigma, &attitude_bias);
   if (!uncertainty.ok()) return uncertainty.status();
   if (options.correct_bias) {
     CalibrationBlocks blocks =
         CalibrationBlocks::FromCalibration(result->calibration);
-    const Eigen::VectorXd bias =
-        uncertainty->covariance * information->attitude_bias;
-    blocks.Unpack(blocks.Pack() - bias);
+    blocks.Unpack(blocks.Pack() - uncertainty->covariance * attitude_bias);
     result->calibration = blocks.ToCalibration(result->calibration);
   }
-  if (options.compute_covariance) {
-    result->uncertainty =
-        SecondOrderUncertainty(*uncertainty, result->calibration);
-    result->covariance_seconds = Seconds(start);
+  if (!options.compute_covariance) return Status::Ok();
+  const std::array<double, 2>& tau = result->correlation;
+  if (tau[0] > 1.0 || tau[1] > 1.0) {
+    // With the widened noise (at the corrected calibration).
+    uncertainty = invert(noise.mag_sigma * std::sqrt(tau[0]),
+                         noise.acc_sigma * std::sqrt(tau[1]), nullptr);
+    if (!uncertainty.ok()) return uncertainty.status();
   }
+  result->uncertainty =
+      SecondOrderUncertainty(*uncertainty, result->calibration);
+  result->covariance_seconds = Seconds(start);
   return Status::Ok();
 }
 
@@ -549,6 +586,8 @@ StatusOr<MlResult> CalibrateMl(const Samples3& mag, const Samples3& acc,
     return FitFailed(
         "the latent-attitude fit gave a singular calibration matrix");
   }
+  result.correlation = SensorCorrelation(
+      ml.RawResiduals(), use, noise, robust ? options.loss_scale : INFINITY);
   if (options.compute_covariance || options.correct_bias) {
     if (Status s = AddCovarianceAndBias(of_sample, num_poses, use, noise,
                                         options, &result);

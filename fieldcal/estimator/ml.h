@@ -10,6 +10,7 @@
 // estimate (RefinementOptions::correct_bias).
 #pragma once
 
+#include <array>
 #include <vector>
 
 #include <Eigen/Geometry>
@@ -60,6 +61,12 @@ struct MlResult : RefinementResult {
   /// R (sensor -> world) per pose, or per sample without poses, in the
   /// frame of `calibration`. Entries of unused pose indices are identity.
   std::vector<Eigen::Quaterniond> attitudes;
+  /// Per sensor (magnetometer, accelerometer), how many samples' residuals
+  /// count as one: CorrelationTime of its readings' residuals at the
+  /// estimate, the largest over the three axes. The covariance is that of
+  /// noise levels larger by its square root (docs/DESIGN.md §4); 1 for
+  /// independent attitudes.
+  std::array<double, 2> correlation{1.0, 1.0};
 };
 
 /// Refines `initial` (in practice the joint solution) with attitudes

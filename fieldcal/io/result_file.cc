@@ -199,6 +199,11 @@ nlohmann::json ResultToJson(const CalibrationResult& result,
     out["uncertainty"] = UncertaintyToJson(*uncertainty);
     out["uncertainty"]["reliable"] = result.uncertainty_reliable();
   }
+  if (result.ml) {
+    out["misfit"] = {{"correlation",
+                      {{"magnetometer", result.ml->correlation[0]},
+                       {"accelerometer", result.ml->correlation[1]}}}};
+  }
   if (result.joint && !result.ml) {
     const ResidualMisfit& m = result.joint->misfit;
     out["misfit"] = {{"field_norm", m.spread[0]},
