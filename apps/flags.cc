@@ -114,7 +114,8 @@ DEFINE_string(truth, "",
 DEFINE_string(scenario, "seed_paper",
               "montecarlo: seed_paper, tilt45, "
               "tilt20, noise05, noise10, outliers, equator, raw_units, "
-              "static_poses, static_poses_scale20, survey");
+              "static_poses, static_poses_scale20, survey, handheld, "
+              "handheld_gyro");
 DEFINE_int32(runs, 100,
              "montecarlo: seeded simulations (run r uses "
              "--seed + r)");
