@@ -52,6 +52,10 @@ Status ParseSimulationOptions(SimulationOptions* o) {
     return InvalidInput("--trajectory must be independent or handheld, not '" +
                         FLAGS_trajectory + "'");
   }
+  if (o->trajectory != Trajectory::kHandheld &&
+      !gflags::GetCommandLineFlagInfoOrDie("held_fraction").is_default) {
+    return InvalidInput("--held_fraction goes with --trajectory handheld");
+  }
   o->held_fraction = FLAGS_held_fraction;
   if (Status s = ParseScaleError(FLAGS_acc_scale_error, &o->acc_scale_error);
       !s.ok()) {

@@ -237,7 +237,13 @@ void PrintSummary(const CalibrationResult& result,
     out << "decoupled: the accelerometer from its own norm (the joint's dot "
            "products pulled it: norm pull "
         << Format("%.3g", result.decoupled_acc_pull->statistic)
-        << "), the magnetometer and the angle refitted with it held\n";
+        << "), the magnetometer and the angle refitted with it held";
+    if (result.calibration.gauge != options.two_step.gauge) {
+      out << "; gauge " << GaugeName(result.calibration.gauge) << ", not "
+          << GaugeName(options.two_step.gauge)
+          << ": the accelerometer's own fit is upper triangular";
+    }
+    out << "\n";
   }
   out << "\n";
   PrintParameters(result, out);

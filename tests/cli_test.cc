@@ -1084,6 +1084,10 @@ std::vector<CliCase> Cases() {
         "--acc_output", "sim.csv"},
        kBadInput,
        {"--acc_output 'sim.csv' is the --output file; refusing to overwrite it"}},
+      {"SimulateHeldFractionWithoutHandheld",
+       {"simulate", "--output", "sim.csv", "--held_fraction", "0.5"},
+       kBadInput,
+       {"--held_fraction goes with --trajectory handheld"}},
       {"SimulateUnknownTrajectory",
        {"simulate", "--output", "sim.csv", "--trajectory", "spiral"},
        kBadInput,
@@ -1976,13 +1980,27 @@ TEST_F(CliPipeline, DisturbedRecordingSaysTheAccelerometerWasDecoupled) {
   ASSERT_TRUE(out.contains("decoupling")) << run.out;
   EXPECT_EQ(out["decoupling"]["accelerometer"], "own norm");
   const double pull = out["decoupling"]["coupled_norm_pull"].get<double>();
-  char line[160];
+  char line[256];
   std::snprintf(line, sizeof line,
                 "decoupled: the accelerometer from its own norm (the joint's "
                 "dot products pulled it: norm pull %.3g), the magnetometer "
-                "and the angle refitted with it held\n",
+                "and the angle refitted with it held; gauge acc_upper, not "
+                "mag_upper: the accelerometer's own fit is upper triangular\n",
                 pull);
   EXPECT_NE(run.out.find(line), std::string::npos) << run.out;
+  // The summary's sigmas: the accelerometer's, fitted to its own norm, and
+  // none for the rotation between the sensors.
+  const auto summary_line = [&](const std::string& name) {
+    const size_t at = run.out.find("\n  " + name + " ");
+    return at == std::string::npos
+               ? std::string()
+               : run.out.substr(at + 1, run.out.find('\n', at + 1) - at - 1);
+  };
+  EXPECT_NE(summary_line("acc.scale_x").find("+-"), std::string::npos)
+      << run.out;
+  const std::string rotation = summary_line("misalignment_z_deg");
+  ASSERT_FALSE(rotation.empty()) << run.out;
+  EXPECT_EQ(rotation.find("+-"), std::string::npos) << rotation;
 }
 
 // The survey block and summary of a bundled instrument (README's survey
