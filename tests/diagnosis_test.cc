@@ -9,6 +9,7 @@
 
 #include "fieldcal/estimator/joint.h"
 #include "fieldcal/estimator/linear.h"
+#include "fieldcal/estimator/montecarlo.h"
 #include "fieldcal/estimator/parameters.h"
 #include "fieldcal/estimator/pipeline.h"
 #include "fieldcal/estimator/simulate.h"
@@ -219,13 +220,8 @@ TEST(Decoupling, DisturbedFieldDirectionLeavesTheAccelerometerAlone) {
   ASSERT_TRUE(clean.ok()) << clean.status().message();
   EXPECT_FALSE(clean->decoupled_acc_pull.has_value());
 
-  const SensorCalibration& mag = sim.truth.mag;
-  const Eigen::Matrix3d turn =
-      Eigen::AngleAxisd(4.0 * M_PI / 180.0, Eigen::Vector3d(1, 1, 0).normalized())
-          .toRotationMatrix();
-  for (int i = 0; i < recording.mag.cols() / 3; ++i) {
-    recording.mag.col(i) = mag.Invert(turn * mag.Apply(Eigen::Vector3d(recording.mag.col(i))));
-  }
+  testing::TurnFieldDirection(sim.truth.mag, 4.0, recording.mag.cols() / 3,
+                              &recording.mag);
   StatusOr<CalibrationResult> disturbed = testing::CalibrateUnitNorms(recording);
   ASSERT_TRUE(disturbed.ok()) << disturbed.status().message();
   ASSERT_TRUE(disturbed->decoupled_acc_pull.has_value());
@@ -246,6 +242,34 @@ TEST(Decoupling, DisturbedFieldDirectionLeavesTheAccelerometerAlone) {
     e[a] = error[acc[a]];
     for (int b = 0; b < 9; ++b) C(a, b) = u->covariance(acc[a], acc[b]);
   }
+  EXPECT_LT(e.dot(C.ldlt().solve(e)), kNormPullThreshold) << e.transpose();
+}
+
+// Hand-held motion without a gyroscope (the `handheld` scenario): moving
+// samples pass the still test and the dot products pull the accelerometer
+// off its own norm, but the magnetometer fits its own. The accelerometer's
+// still samples are then the suspect, not the field, and its own norm is
+// no better: it is not decoupled, and the result stays in the gauge asked
+// for; the magnetometer's nine parameters lie within their covariance of
+// the truth. (Seed 1 was decoupled before: accelerometer pull 348,
+// magnetometer 9.0.)
+TEST(Decoupling, HandHeldMotionIsNotBlamedOnTheMagnetometer) {
+  SimulationOptions options = FindScenario("handheld")->simulation;
+  options.seed = 1;
+  const Simulation sim = Simulate(options);
+  StatusOr<CalibrationResult> result =
+      testing::CalibrateUnitNorms(RecordingOf(sim));
+  ASSERT_TRUE(result.ok()) << result.status().message();
+  EXPECT_FALSE(result->decoupled_acc_pull.has_value());
+  EXPECT_EQ(result->calibration.gauge, Gauge::kMagUpper);
+  const Eigen::VectorXd error =
+      ParameterError(result->calibration, sim.truth, Gauge::kMagUpper);
+  const Uncertainty* u = result->uncertainty();
+  ASSERT_NE(u, nullptr);
+  ASSERT_EQ(u->names[0], "mag.K00");
+  ASSERT_EQ(u->names[8], "mag.b2");
+  const Eigen::VectorXd e = error.head(9);
+  const Eigen::MatrixXd C = u->covariance.topLeftCorner(9, 9);
   EXPECT_LT(e.dot(C.ldlt().solve(e)), kNormPullThreshold) << e.transpose();
 }
 

@@ -124,16 +124,15 @@ TEST(HandheldSimulation, FollowsOneRotationThatTheGyroscopeMeasures) {
 }
 
 // The joint's row is the estimate `calibrate --method joint` gives, the
-// same whether the ML is asked for too: on a hand-held recording the
-// accelerometer is decoupled (the estimate then in acc_upper), which a chain
-// going on to the ML does not do.
+// same whether the ML is asked for too: with the field's direction turned
+// by 4 deg over a third of the static poses the accelerometer is decoupled
+// (the estimate then in acc_upper; diagnosis_test's Decoupling), which a
+// chain going on to the ML does not do.
 TEST(RunMethods, JointIsTheJointsOwnChainWithTheMlOrWithout) {
-  const Scenario scenario = *FindScenario("handheld");
-  SimulationOptions options = scenario.simulation;
-  options.samples = 1500;
-  const Simulation sim = Simulate(options);
+  Simulation sim = Simulate(testing::Sim().Samples(1500).StaticPoses(30).Seed(5));
+  testing::TurnFieldDirection(sim.truth.mag, 4.0, sim.mag.cols() / 3, &sim.mag);
   MethodOptions method;
-  method.calibrate_defaults = scenario.calibrate_defaults;
+  method.calibrate_defaults = true;
   const std::vector<Estimate> alone = RunMethods(sim, {Method::kJoint}, method);
   const std::vector<Estimate> with_ml =
       RunMethods(sim, {Method::kJoint, Method::kMl}, method);

@@ -5,6 +5,7 @@
 #include <random>
 
 #include <Eigen/Cholesky>
+#include <Eigen/Geometry>
 #include <glog/logging.h>
 #include <gtest/gtest.h>
 
@@ -58,6 +59,17 @@ Simulation HandheldWithCorrelatedAccError(uint64_t seed, int samples,
     sim.acc.col(i) += error;
   }
   return sim;
+}
+
+void TurnFieldDirection(const SensorCalibration& truth, double degrees,
+                        int count, Samples3* raw) {
+  const Eigen::Matrix3d turn =
+      Eigen::AngleAxisd(degrees * M_PI / 180.0,
+                        Eigen::Vector3d(1, 1, 0).normalized())
+          .toRotationMatrix();
+  for (int i = 0; i < count; ++i) {
+    raw->col(i) = truth.Invert(turn * truth.Apply(Eigen::Vector3d(raw->col(i))));
+  }
 }
 
 Calibration Perturbed(const Calibration& calibration, double size,

@@ -62,6 +62,12 @@ struct Sim : SimulationOptions {
 Simulation HandheldWithCorrelatedAccError(uint64_t seed, int samples,
                                           double rho, double sigma);
 
+/// `raw` (magnetometer readings of `truth`) with the field's direction
+/// turned by `degrees` about (1, 1, 0) in its first `count` readings, the
+/// norm kept: a disturbance the magnetometer's own norm cannot see.
+void TurnFieldDirection(const SensorCalibration& truth, double degrees,
+                        int count, Samples3* raw);
+
 /// The two-step options with the truth's norms, the result in `gauge`.
 TwoStepOptions TwoStepFor(const Calibration& truth,
                           Gauge gauge = Gauge::kMagUpper);

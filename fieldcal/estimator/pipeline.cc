@@ -246,11 +246,14 @@ Uncertainty CombineCovariance(const Eigen::MatrixXd& C_acc,
 }
 
 // Where the dot products pull the joint's accelerometer away from what its
-// own norm says (MeasureNormPull significant; both models full), the
-// accelerometer is taken from its own norm (FitOwnNorm) and held, and the
-// magnetometer and the angle are refitted: a disturbed magnetometer or
-// unsynchronised sensors then cost the rotation between the sensors and the
-// angle, not the accelerometer. The result is in the gauge acc_upper. The
+// own norm says (MeasureNormPull significant; both models full) and the
+// magnetometer is off its own norm too (its pull significant, or not
+// measurable), the accelerometer is taken from its own norm (FitOwnNorm)
+// and held, and the magnetometer and the angle are refitted: a disturbed
+// magnetometer or unsynchronised sensors then cost the rotation between the
+// sensors and the angle, not the accelerometer. A magnetometer that fits
+// its own norm is not the suspect: there the accelerometer's still samples
+// are (hand-held motion taken as still), and its own norm is no better. The result is in the gauge acc_upper. The
 // accelerometer's covariance is its own fit's, carried into the rest
 // through d(rest)/d(acc), central differences of the refit at one-sigma
 // steps: C_rest = C_rest|acc + G C_acc G^T, C_rest,acc = G C_acc.
@@ -273,6 +276,10 @@ void DecoupleAccelerometer(const CalibrationOptions& options,
       MeasureNormPull(fit.acc, fit.acc_used, coupled.acc, coupled.gravity_norm,
                       options.refinement, &own);
   if (!pull.significant || !own) return;
+  const NormPull mag_pull =
+      MeasureNormPull(fit.mag, {}, coupled.mag, coupled.field_norm,
+                      options.refinement);
+  if (mag_pull.statistic <= kNormPullThreshold) return;
   StatusOr<JointResult> held =
       RefitWithAccelerometer(options, *result, coupled, own->sensor, nullptr);
   if (!held.ok() || held->uncertainty.names.empty()) return;
