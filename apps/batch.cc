@@ -2,6 +2,8 @@
 // report run as child processes of this binary, --jobs at a time, so one
 // device's failure (or crash) stops no other; then the table of all.
 #include <fcntl.h>
+#include <pthread.h>
+#include <signal.h>
 #include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -152,7 +154,7 @@ struct Job {
 };
 
 // Starts this binary with `args`, stdin and stdout /dev/null, stderr to
-// `err`; -1 if it cannot.
+// `err`, no signal blocked; -1 if it cannot.
 pid_t Spawn(const std::string& binary, const std::vector<std::string>& args,
             std::FILE* err) {
   std::vector<std::string> strings = {binary};
@@ -165,11 +167,18 @@ pid_t Spawn(const std::string& binary, const std::vector<std::string>& args,
   posix_spawn_file_actions_addopen(&actions, 0, "/dev/null", O_RDONLY, 0);
   posix_spawn_file_actions_addopen(&actions, 1, "/dev/null", O_WRONLY, 0);
   posix_spawn_file_actions_adddup2(&actions, fileno(err), 2);
+  posix_spawnattr_t attributes;
+  posix_spawnattr_init(&attributes);
+  sigset_t none;
+  sigemptyset(&none);
+  posix_spawnattr_setsigmask(&attributes, &none);
+  posix_spawnattr_setflags(&attributes, POSIX_SPAWN_SETSIGMASK);
   pid_t pid = -1;
-  if (posix_spawn(&pid, binary.c_str(), &actions, nullptr, argv.data(),
+  if (posix_spawn(&pid, binary.c_str(), &actions, &attributes, argv.data(),
                   environ) != 0) {
     pid = -1;
   }
+  posix_spawnattr_destroy(&attributes);
   posix_spawn_file_actions_destroy(&actions);
   return pid;
 }
@@ -282,9 +291,18 @@ class Batch {
     Job& job = (*running)[slot];
     job = {d, report, 0, std::tmpfile(), Clock::now()};
     if (job.err == nullptr) return IoError("cannot create a temporary file");
+    // SIGINT and SIGTERM wait while the child starts and is registered:
+    // arriving in between, the handler would not know it, and it would
+    // run on after the batch.
+    sigset_t stop, before;
+    sigemptyset(&stop);
+    sigaddset(&stop, SIGINT);
+    sigaddset(&stop, SIGTERM);
+    pthread_sigmask(SIG_BLOCK, &stop, &before);
     job.pid = Spawn(binary_, devices_[d].Arguments(report), job.err);
+    if (job.pid > 0) SetChild(static_cast<int>(slot), job.pid);
+    pthread_sigmask(SIG_SETMASK, &before, nullptr);
     if (job.pid < 0) return IoError("cannot start " + binary_);
-    SetChild(static_cast<int>(slot), job.pid);
     return Status::Ok();
   }
 
