@@ -127,7 +127,9 @@ TEST(HandheldSimulation, FollowsOneRotationThatTheGyroscopeMeasures) {
 // same whether the ML is asked for too: with the field's direction turned
 // by 4 deg over a third of the static poses the accelerometer is decoupled
 // (the estimate then in acc_upper; diagnosis_test's Decoupling), which a
-// chain going on to the ML does not do.
+// chain going on to the ML does not do. The two-step's row is likewise its
+// own (where the full joint fails, the model choice's fallback changes the
+// chain's start: `handheld_gyro` seed 7, too slow to run here).
 TEST(RunMethods, JointIsTheJointsOwnChainWithTheMlOrWithout) {
   Simulation sim = Simulate(testing::Sim().Samples(1500).StaticPoses(30).Seed(5));
   testing::TurnFieldDirection(sim.truth.mag, 4.0, sim.mag.cols() / 3, &sim.mag);
@@ -135,7 +137,13 @@ TEST(RunMethods, JointIsTheJointsOwnChainWithTheMlOrWithout) {
   method.calibrate_defaults = true;
   const std::vector<Estimate> alone = RunMethods(sim, {Method::kJoint}, method);
   const std::vector<Estimate> with_ml =
-      RunMethods(sim, {Method::kJoint, Method::kMl}, method);
+      RunMethods(sim, {Method::kJoint, Method::kMl, Method::kTwoStep}, method);
+  const std::vector<Estimate> two_step =
+      RunMethods(sim, {Method::kTwoStep}, method);
+  EXPECT_EQ(ParameterError(with_ml[2].calibration, two_step[0].calibration,
+                           Gauge::kMagUpper)
+                .norm(),
+            0.0);
   ASSERT_TRUE(alone[0].status.ok()) << alone[0].status.message();
   ASSERT_TRUE(with_ml[0].status.ok()) << with_ml[0].status.message();
   EXPECT_EQ(alone[0].calibration.gauge, Gauge::kAccUpper);  // decoupled

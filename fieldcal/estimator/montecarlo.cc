@@ -297,14 +297,16 @@ std::vector<Estimate> RunMethods(const Simulation& simulation,
   }
   std::map<Method, Estimate> chain;
   if (deepest != Method::kNone) chain = RunChain(recording, pipeline, deepest);
-  // The joint's estimate is what `calibrate --method joint` gives, which
-  // decouples the accelerometer where its dot products pull it; a chain that
-  // goes on to the ML does not.
-  if (deepest == Method::kMl &&
-      std::find(methods.begin(), methods.end(), Method::kJoint) !=
-          methods.end()) {
-    chain[Method::kJoint] = RunChain(recording, pipeline, Method::kJoint)
-                                .at(Method::kJoint);
+  // Each method's estimate is what `calibrate --method M` gives. A chain
+  // that goes on differs before its end: the joint decouples the
+  // accelerometer only as the last stage, and where the full joint fails,
+  // the model choice that takes over replaces the two-step's start with its
+  // chosen models'. So every method asked for short of the deepest runs its
+  // own chain.
+  for (Method m : methods) {
+    if (InChain(m) && m < deepest) {
+      chain[m] = RunChain(recording, pipeline, m).at(m);
+    }
   }
   std::vector<Estimate> estimates;
   for (Method method : methods) {
