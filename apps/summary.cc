@@ -71,10 +71,6 @@ void PrintParameters(const CalibrationResult& result, std::ostream& out) {
   const Eigen::VectorXd stddev =
       uncertainty ? uncertainty->Stddev()
                   : Eigen::VectorXd::Constant(values.size(), NAN);
-  // NaN where the diagnosis finds errors the covariance omits (0: held).
-  const auto sigma = [&](const std::string& name, double s) {
-    return s == 0.0 || result.SigmaReliable(name) ? s : NAN;
-  };
   out << "\nparameters (free in this gauge, +- one sigma";
   if (uncertainty && !result.uncertainty_reliable()) {
     out << "; none where the diagnosis finds errors the covariance omits";
@@ -83,7 +79,8 @@ void PrintParameters(const CalibrationResult& result, std::ostream& out) {
   for (int i = 0; i < values.size(); ++i) {
     char line[64];
     std::snprintf(line, sizeof line, "  %-10s", names[i].c_str());
-    out << line << ValueWithSigma(values[i], sigma(names[i], stddev[i]))
+    out << line << ValueWithSigma(values[i],
+                                  result.ReportedStddev(names[i], stddev[i]))
         << "\n";
   }
   out << "\nmagnetometer K:\n" << c.mag.K << "\nmagnetometer b: "
@@ -93,7 +90,9 @@ void PrintParameters(const CalibrationResult& result, std::ostream& out) {
   for (const DerivedQuantity& q : result.derived) {
     char line[64];
     std::snprintf(line, sizeof line, "  %-30s", q.name.c_str());
-    out << line << ValueWithSigma(q.value, sigma(q.name, q.stddev)) << "\n";
+    out << line
+        << ValueWithSigma(q.value, result.ReportedStddev(q.name, q.stddev))
+        << "\n";
   }
 }
 

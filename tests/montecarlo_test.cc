@@ -131,7 +131,8 @@ TEST(HandheldSimulation, FollowsOneRotationThatTheGyroscopeMeasures) {
 // own (where the full joint fails, the model choice's fallback changes the
 // chain's start: `handheld_gyro` seed 7, too slow to run here).
 TEST(RunMethods, JointIsTheJointsOwnChainWithTheMlOrWithout) {
-  Simulation sim = Simulate(testing::Sim().Samples(1500).StaticPoses(30).Seed(5));
+  Simulation sim =
+      Simulate(testing::Sim().Samples(1500).StaticPoses(30).Seed(5));
   testing::TurnFieldDirection(sim.truth.mag, 4.0, sim.mag.cols() / 3, &sim.mag);
   MethodOptions method;
   method.calibrate_defaults = true;

@@ -68,7 +68,8 @@ void TurnFieldDirection(const SensorCalibration& truth, double degrees,
                         Eigen::Vector3d(1, 1, 0).normalized())
           .toRotationMatrix();
   for (int i = 0; i < count; ++i) {
-    raw->col(i) = truth.Invert(turn * truth.Apply(Eigen::Vector3d(raw->col(i))));
+    raw->col(i) =
+        truth.Invert(turn * truth.Apply(Eigen::Vector3d(raw->col(i))));
   }
 }
 

@@ -278,9 +278,8 @@ bool BeyondChance(double mean_square, int n) {
   return mean_square > 1.0 + 3.0 * std::sqrt(2.0 / n);
 }
 
-// Each family's spread and correlation, and whether one is significantly
-// above 1.
-// The correlation is measured only when `correlated` (else 1).
+// Each family's spread and, when `correlated` (else 1), its correlation
+// time, and whether either says the covariance must be widened.
 ResidualMisfit MeasureMisfit(const Eigen::Matrix<double, 3, Eigen::Dynamic>& r,
                              bool robust, double loss_scale, bool correlated,
                              const CalibrationBlocks& blocks) {
@@ -340,7 +339,9 @@ double TiltWidening(const ResidualMisfit& misfit) {
   double factor = 1.0;
   for (int f = 0; f < kNumFamilies; ++f) {
     const double s = misfit.spread[f];
-    if (std::isfinite(s)) factor = std::max(factor, s * s * misfit.correlation[f]);
+    if (std::isfinite(s)) {
+      factor = std::max(factor, s * s * misfit.correlation[f]);
+    }
   }
   const double g = misfit.group_spread;
   if (std::isfinite(g)) factor = std::max(factor, g * g);

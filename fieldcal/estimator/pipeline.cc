@@ -253,7 +253,8 @@ Uncertainty CombineCovariance(const Eigen::MatrixXd& C_acc,
 // magnetometer or unsynchronised sensors then cost the rotation between the
 // sensors and the angle, not the accelerometer. A magnetometer that fits
 // its own norm is not the suspect: there the accelerometer's still samples
-// are (hand-held motion taken as still), and its own norm is no better. The result is in the gauge acc_upper. The
+// are (hand-held motion taken as still), and its own norm is no better.
+// The result is in the gauge acc_upper. The
 // accelerometer's covariance is its own fit's, carried into the rest
 // through d(rest)/d(acc), central differences of the refit at one-sigma
 // steps: C_rest = C_rest|acc + G C_acc G^T, C_rest,acc = G C_acc.
@@ -279,7 +280,7 @@ void DecoupleAccelerometer(const CalibrationOptions& options,
   const NormPull mag_pull =
       MeasureNormPull(fit.mag, {}, coupled.mag, coupled.field_norm,
                       options.refinement);
-  if (mag_pull.statistic <= kNormPullThreshold) return;
+  if (mag_pull.statistic <= kNormPullThreshold) return;  // NaN goes on
   StatusOr<JointResult> held =
       RefitWithAccelerometer(options, *result, coupled, own->sensor, nullptr);
   if (!held.ok() || held->uncertainty.names.empty()) return;
@@ -759,6 +760,11 @@ bool CalibrationResult::SigmaReliable(const std::string& name) const {
 
 bool CalibrationResult::uncertainty_reliable() const {
   return SigmaReliable("");
+}
+
+double CalibrationResult::ReportedStddev(const std::string& name,
+                                         double stddev) const {
+  return stddev == 0.0 || SigmaReliable(name) ? stddev : NAN;
 }
 
 StatusOr<CalibrationResult> Calibrate(const Recording& recording,

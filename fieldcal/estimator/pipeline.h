@@ -141,13 +141,15 @@ struct CalibrationResult {
   /// or the diagnosis finds errors the covariance omits. A sensor's ("mag."
   /// and "acc." names) holds unless its norm is pulled beyond chance; the
   /// accelerometer's also needs the magnetometer unpulled, unless it was
-  /// decoupled to its own norm; the magnetometer's, no decoupling (the
-  /// dot products it was refitted with pulled). The others (the angle,
-  /// the dip, the rotation between the sensors) need all of these. (A parameter the
-  /// model holds has sigma 0 whatever this says.)
+  /// decoupled to its own norm; the magnetometer's, no decoupling (the dot
+  /// products it was refitted with pulled). The others (the angle, the
+  /// dip, the rotation between the sensors) need all of these.
   bool SigmaReliable(const std::string& name) const;
   /// SigmaReliable for every name.
   bool uncertainty_reliable() const;
+  /// The sigma to report for `name`: `stddev` where it holds or is 0 (held
+  /// by the model), NaN where the diagnosis finds errors it omits.
+  double ReportedStddev(const std::string& name, double stddev) const;
 };
 
 /// Calibrates the recording. Errors: InvalidInput (options, sizes, too few

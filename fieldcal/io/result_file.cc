@@ -229,12 +229,8 @@ nlohmann::json ResultToJson(const CalibrationResult& result,
   nlohmann::json derived = nlohmann::json::object();
   for (const DerivedQuantity& q : result.derived) {
     derived[q.name] = {{"value", q.value}};
-    // A stddev only where it holds (CalibrationResult::SigmaReliable), or
-    // is 0: held by the model.
-    if (!std::isnan(q.stddev) &&
-        (q.stddev == 0.0 || result.SigmaReliable(q.name))) {
-      derived[q.name]["stddev"] = q.stddev;
-    }
+    const double stddev = result.ReportedStddev(q.name, q.stddev);
+    if (!std::isnan(stddev)) derived[q.name]["stddev"] = stddev;
   }
   out["derived"] = derived;
   return out;
