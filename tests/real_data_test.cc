@@ -4,6 +4,7 @@
 // lists what does not hold yet.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <map>
@@ -13,6 +14,7 @@
 
 #include "fieldcal/estimator/joint_cost.h"
 #include "fieldcal/estimator/pipeline.h"
+#include "fieldcal/io/calibration_file.h"
 #include "fieldcal/io/recording.h"
 #include "fieldcal/io/result_file.h"
 
@@ -162,12 +164,31 @@ TEST(RealData, ConflictingSensorsAreReportedUnreliable) {
       EXPECT_FALSE(derived[name].contains("stddev")) << name;
     }
     EXPECT_GT(derived["acc.scale_x"].value("stddev", 0.0), 0.0);
+    // The file lists what it writes without a sigma, and a prior taken
+    // from it keeps the accelerometer only.
+    const auto without_sigma =
+        file["uncertainty"]["without_sigma"].get<std::vector<std::string>>();
+    for (const std::string name : {"misalignment_z_deg", "mag.K00", "angle_rad"})
+      EXPECT_EQ(std::count(without_sigma.begin(), without_sigma.end(), name), 1)
+          << name;
+    const StatusOr<ParameterPrior> prior =
+        io::PriorFromJson(file, recording, result.calibration);
+    ASSERT_TRUE(prior.ok()) << prior.status().message();
+    EXPECT_EQ(prior->names.size(), 9u);
+    for (const std::string& name : prior->names) {
+      EXPECT_EQ(name.rfind("acc.", 0), 0u) << name;
+      EXPECT_EQ(std::count(without_sigma.begin(), without_sigma.end(), name), 0)
+          << name;
+    }
   }
   io::Recording read;
   const CalibrationResult d2 = CalibrateDefault("calib_mag_Nexus5_d2", &read);
   EXPECT_FALSE(d2.diagnosis.mag_pull.significant);
   EXPECT_FALSE(d2.diagnosis.acc_pull.significant);
   EXPECT_TRUE(d2.uncertainty_reliable());
+  EXPECT_TRUE(io::ResultToJson(d2, CalibrationOptions())["uncertainty"]
+                  ["without_sigma"]
+                      .empty());
   EXPECT_GT(io::ResultToJson(d2, CalibrationOptions())["derived"]
                 ["misalignment_z_deg"]
                     .value("stddev", 0.0),

@@ -173,6 +173,37 @@ TEST_F(BuildReportTest, PageOfTheTruth) {
   EXPECT_NE(page->find("estimated here, robustly"), std::string::npos);
 }
 
+// A sigma the file lists in uncertainty.without_sigma is not shown, as
+// calibrate's summary shows none; the others are.
+TEST_F(BuildReportTest, NoSigmaWhereTheFileSaysTheDataDoNotSupportIt) {
+  const CalibrationBlocks blocks = CalibrationBlocks::FromCalibration(
+      *io::CalibrationFromJson(file_, "cal.json"));
+  Uncertainty u;
+  u.names = blocks.Names();
+  u.covariance = 1e-6 * Eigen::MatrixXd::Identity(u.names.size(),
+                                                  u.names.size());
+  file_["uncertainty"] = io::UncertaintyToJson(u);
+  file_["uncertainty"]["without_sigma"] = {"mag.K00", "misalignment_x_deg"};
+  const StatusOr<std::string> page = Build();
+  ASSERT_TRUE(page.ok()) << page.status().message();
+  // The table row of `name`, or "" when there is none.
+  const auto row_of = [&](const std::string& name) {
+    const size_t start = page->find("<tr><td>" + name + "</td>");
+    if (start == std::string::npos) return std::string();
+    return page->substr(start, page->find("</tr>", start) - start);
+  };
+  for (const std::string name : {"mag.K00", "misalignment_x_deg"}) {
+    EXPECT_NE(row_of(name).find("&ndash;"), std::string::npos) << name;
+  }
+  for (const std::string name : {"acc.K00", "misalignment_y_deg"}) {
+    EXPECT_FALSE(row_of(name).empty()) << name;
+    EXPECT_EQ(row_of(name).find("&ndash;"), std::string::npos) << name;
+  }
+  EXPECT_NE(row_of("acc.K00").find("<td>0.001</td>"), std::string::npos);
+  file_["uncertainty"]["without_sigma"] = 3;
+  ExpectBadInput("without_sigma");
+}
+
 // Survey shots: each group's directions before (raw) and after (the
 // truth) the calibration, along the file's pointing axis. Under the truth a
 // group spreads by its noise alone (hundredths of a degree to tenths); raw,

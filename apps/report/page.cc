@@ -29,6 +29,8 @@ struct ReportInput {
   nlohmann::json file;  // the calibration file as read
   Calibration calibration;
   std::optional<Uncertainty> uncertainty;
+  // Sigmas the data do not support (the file's uncertainty.without_sigma).
+  std::vector<std::string> without_sigma;
   // Raw-noise stddev per axis used to normalise the residuals.
   double mag_noise = 0.0;
   double acc_noise = 0.0;
@@ -308,25 +310,28 @@ std::string ParameterTable(const ReportInput& in) {
   std::string s = "<div class=\"row\"><table><tr><th>parameter (gauge " +
                   std::string(GaugeName(in.calibration.gauge)) +
                   ")</th><th>value</th><th>&plusmn; one sigma</th></tr>";
-  for (size_t i = 0; i < names.size(); ++i) {
-    s += "<tr><td>" + Escape(names[i]) + "</td><td>" +
-         Format("%.6g", values[i]) + "</td><td>" +
-         (std::isnan(sigma[i]) ? "&ndash;" : Format("%.3g", sigma[i])) +
+  const auto row = [&](const std::string& name, double value, double stddev) {
+    const bool shown =
+        !std::isnan(stddev) && std::count(in.without_sigma.begin(),
+                                          in.without_sigma.end(), name) == 0;
+    s += "<tr><td>" + Escape(name) + "</td><td>" + Format("%.6g", value) +
+         "</td><td>" + (shown ? Format("%.3g", stddev) : "&ndash;") +
          "</td></tr>";
-  }
+  };
+  for (size_t i = 0; i < names.size(); ++i) row(names[i], values[i], sigma[i]);
   s += "</table><table><tr><th>derived</th><th>value</th><th>&plusmn; one "
        "sigma</th></tr>";
   for (const DerivedQuantity& q : DeriveQuantities(
            in.calibration, has_sigma ? &*in.uncertainty : nullptr)) {
-    s += "<tr><td>" + Escape(q.name) + "</td><td>" + Format("%.6g", q.value) +
-         "</td><td>" +
-         (std::isnan(q.stddev) ? "&ndash;" : Format("%.3g", q.stddev)) +
-         "</td></tr>";
+    row(q.name, q.value, q.stddev);
   }
   s += "</table></div>";
   if (!has_sigma) {
     s += "<p>No covariance in the calibration file (the two-step method "
          "writes none).</p>";
+  } else if (!in.without_sigma.empty()) {
+    s += "<p>No sigma where the diagnosis finds errors the covariance omits "
+         "(the file's <code>uncertainty.without_sigma</code>).</p>";
   }
   return s + "\n";
 }
@@ -600,6 +605,10 @@ StatusOr<std::string> BuildReport(const nlohmann::json& file,
   in.file = file;
   in.calibration = *calibration;
   in.uncertainty = *uncertainty;
+  StatusOr<std::vector<std::string>> without_sigma =
+      io::WithoutSigmaFromJson(file, calibration_path);
+  if (!without_sigma.ok()) return without_sigma.status();
+  in.without_sigma = *without_sigma;
   if (in.uncertainty &&
       in.uncertainty->names !=
           CalibrationBlocks::FromCalibration(in.calibration).Names()) {

@@ -209,6 +209,23 @@ StatusOr<std::optional<Uncertainty>> UncertaintyFromJson(
   return std::optional<Uncertainty>(out);
 }
 
+StatusOr<std::vector<std::string>> WithoutSigmaFromJson(
+    const json& root, const std::string& path) {
+  std::vector<std::string> names;
+  if (!root.is_object() || !root.contains("uncertainty")) return names;
+  const json& u = root.at("uncertainty");
+  if (!u.is_object() || !u.contains("without_sigma")) return names;
+  const json& list = u.at("without_sigma");
+  const Status bad = InvalidInput(
+      path + ": 'uncertainty.without_sigma' must be a list of names");
+  if (!list.is_array()) return bad;
+  for (const json& name : list) {
+    if (!name.is_string()) return bad;
+    names.push_back(name.get<std::string>());
+  }
+  return names;
+}
+
 StatusOr<std::optional<SurveyOptions>> SurveyAxisFromJson(
     const json& root, const std::string& path) {
   if (!root.is_object() || !root.contains("survey")) {
@@ -257,21 +274,36 @@ StatusOr<ParameterPrior> PriorFromJson(const json& root,
     return InvalidInput(path + ": a prior needs 'uncertainty' with 'names' "
                                "and 'covariance'");
   }
-  ParameterPrior prior;
+  StatusOr<std::vector<std::string>> without_sigma =
+      WithoutSigmaFromJson(root, path);
+  if (!without_sigma.ok()) return without_sigma.status();
   const CalibrationBlocks blocks = CalibrationBlocks::FromCalibration(*c);
   const std::vector<std::string> names = blocks.Names();
   const Eigen::VectorXd values = blocks.Pack();
-  prior.names = (*u)->names;
-  prior.covariance = (*u)->covariance;
-  prior.mean.resize(prior.names.size());
-  for (size_t i = 0; i < prior.names.size(); ++i) {
-    const auto it = std::find(names.begin(), names.end(), prior.names[i]);
+  // A Gaussian's marginal is its sub-block: rows kept, the others dropped.
+  std::vector<int> kept;
+  std::vector<double> mean;
+  ParameterPrior prior;
+  for (size_t i = 0; i < (*u)->names.size(); ++i) {
+    const std::string& name = (*u)->names[i];
+    const auto it = std::find(names.begin(), names.end(), name);
     if (it == names.end()) {
-      return InvalidInput(path + ": uncertainty names '" + prior.names[i] +
+      return InvalidInput(path + ": uncertainty names '" + name +
                           "', not a parameter of its gauge");
     }
-    prior.mean[i] = values[it - names.begin()];
+    if (std::count(without_sigma->begin(), without_sigma->end(), name)) {
+      continue;
+    }
+    kept.push_back(static_cast<int>(i));
+    prior.names.push_back(name);
+    mean.push_back(values[it - names.begin()]);
   }
+  if (kept.empty()) {
+    return InvalidInput(path + ": the data support no parameter's sigma "
+                               "(uncertainty.without_sigma), so it is no prior");
+  }
+  prior.mean = Eigen::Map<const Eigen::VectorXd>(mean.data(), mean.size());
+  prior.covariance = (*u)->covariance(kept, kept);
   return prior;
 }
 

@@ -4,6 +4,7 @@
 
 #include <optional>
 #include <string>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 
@@ -38,10 +39,17 @@ StatusOr<Calibration> CalibrationFromJson(const nlohmann::json& json,
 StatusOr<std::optional<Uncertainty>> UncertaintyFromJson(
     const nlohmann::json& json, const std::string& path);
 
+/// The file's "uncertainty.without_sigma": the parameters and derived
+/// quantities whose sigma the data do not support (calibrate writes them
+/// without one); empty when the file has none. Errors name the file.
+StatusOr<std::vector<std::string>> WithoutSigmaFromJson(
+    const nlohmann::json& json, const std::string& path);
+
 /// A Gaussian prior from a calibration file's JSON with `uncertainty`: the
-/// means are the file's parameter values, the covariance its covariance. The
-/// file must be in the same gauge and models as `like`; `path` only names
-/// the source in messages.
+/// means are the file's parameter values, the covariance its covariance,
+/// marginalised over the parameters in `without_sigma`. The file must be in
+/// the same gauge and models as `like`; `path` only names the source in
+/// messages.
 StatusOr<ParameterPrior> PriorFromJson(const nlohmann::json& json,
                                        const std::string& path,
                                        const Calibration& like);
