@@ -155,6 +155,42 @@ TEST(RunMethods, JointIsTheJointsOwnChainWithTheMlOrWithout) {
             0.0);
 }
 
+// An estimate's NEES is taken in its own gauge and parameters: a decoupled
+// accelerometer's estimate is in acc_upper, and the model choice's, where the
+// full models fail, in the magnetometer's frame with fewer parameters (the
+// Monte Carlo's NEES used to set a 14-parameter covariance against the 22
+// errors of the options' gauge). Each case: the truth seen through the
+// estimate's gauge and models, its accelerometer bias off by d, covariance
+// s^2 I, so the NEES per parameter is |d|^2 / (s^2 k).
+TEST(NeesPerDof, IsTakenInTheEstimatesGaugeAndParameters) {
+  const Calibration truth = Simulate(SimulationOptions()).truth;
+  const Eigen::Vector3d d(0.003, -0.004, 0.0);
+  constexpr double kSigma = 0.01;
+  Calibration decoupled = ToGauge(truth, Gauge::kAccUpper);
+  Calibration chosen = ToGauge(truth, Gauge::kMagSymmetric);
+  chosen.gauge = Gauge::kMagFrame;
+  chosen.mag_model = SensorModel::kSymmetric;
+  chosen.acc_model = SensorModel::kSphere;
+  chosen.acc.K = chosen.acc.K.trace() / 3.0 * Eigen::Matrix3d::Identity();
+  for (Calibration* estimate : {&decoupled, &chosen}) {
+    estimate->acc.b += d;
+    Uncertainty u;
+    u.names = CalibrationBlocks::FromCalibration(*estimate).Names();
+    const int k = static_cast<int>(u.names.size());
+    u.covariance = kSigma * kSigma * Eigen::MatrixXd::Identity(k, k);
+    EXPECT_NEAR(NeesPerDof(*estimate, truth, u),
+                d.squaredNorm() / (kSigma * kSigma * k), 1e-9)
+        << GaugeName(estimate->gauge) << ", " << k << " parameters";
+  }
+  EXPECT_EQ(CalibrationBlocks::FromCalibration(chosen).Names().size(), 14u);
+  // A diagonal magnetometer's frame: the truth's soft iron has no place in it.
+  chosen.mag_model = SensorModel::kDiagonal;
+  Uncertainty u;
+  u.names = CalibrationBlocks::FromCalibration(chosen).Names();
+  u.covariance = Eigen::MatrixXd::Identity(u.names.size(), u.names.size());
+  EXPECT_TRUE(std::isnan(NeesPerDof(chosen, truth, u)));
+}
+
 TEST(Methods, NamesRoundTrip) {
   for (Method m : {Method::kNone, Method::kSeparate, Method::kTwoStep,
                    Method::kJoint, Method::kMl}) {

@@ -190,11 +190,8 @@ RunRecord RunOne(const MonteCarloOptions& options, int run) {
     if (estimate.status.ok()) {
       method_run.error =
           ParameterError(estimate.calibration, sim.truth, gauge);
-      const Uncertainty& u = estimate.uncertainty;
-      method_run.nees = u.names.empty()
-                            ? NAN
-                            : method_run.error.dot(
-                                  u.covariance.ldlt().solve(method_run.error));
+      method_run.nees_per_dof =
+          NeesPerDof(estimate.calibration, sim.truth, estimate.uncertainty);
       method_run.attitude_error_deg =
           TriadAttitudeErrorDeg(estimate.calibration, sim);
     }
@@ -322,6 +319,25 @@ std::vector<Estimate> RunMethods(const Simulation& simulation,
   return estimates;
 }
 
+double NeesPerDof(const Calibration& estimate, const Calibration& truth,
+                  const Uncertainty& uncertainty) {
+  Gauge gauge = estimate.gauge;
+  if (gauge == Gauge::kMagFrame && estimate.mag_model == SensorModel::kSymmetric)
+    gauge = Gauge::kMagSymmetric;
+  const CalibrationBlocks blocks = CalibrationBlocks::FromCalibration(estimate);
+  if (gauge == Gauge::kMagFrame || gauge == Gauge::kAccFrame ||
+      uncertainty.names.empty() || blocks.Names() != uncertainty.names) {
+    return NAN;
+  }
+  Calibration truth_seen = ToGauge(truth, gauge);
+  truth_seen.gauge = estimate.gauge;
+  truth_seen.mag_model = estimate.mag_model;
+  truth_seen.acc_model = estimate.acc_model;
+  const Eigen::VectorXd error =
+      blocks.Pack() - CalibrationBlocks::FromCalibration(truth_seen).Pack();
+  return error.dot(uncertainty.covariance.ldlt().solve(error)) / error.size();
+}
+
 double TriadAttitudeErrorDeg(const Calibration& calibration,
                              const Simulation& simulation) {
   const Calibration& truth = simulation.truth;
@@ -376,7 +392,7 @@ MethodSummary Summarize(const std::vector<RunRecord>& runs, int method_index,
     } else {
       bound = false;
     }
-    if (std::isfinite(m.nees)) nees.push_back(m.nees / p);
+    if (std::isfinite(m.nees_per_dof)) nees.push_back(m.nees_per_dof);
     seconds += m.estimate.seconds;
     cpu_seconds += m.estimate.cpu_seconds;
     attitude += m.attitude_error_deg;

@@ -73,7 +73,10 @@ struct MethodOptions {
 /// One method's result on one data set.
 struct Estimate {
   Status status;            ///< not ok: the method failed, the rest unset
-  Calibration calibration;  ///< in MethodOptions::gauge
+  /// In MethodOptions::gauge, or in the gauge the pipeline chose
+  /// (acc_upper for a decoupled accelerometer, a frame gauge where the model
+  /// choice took over); `uncertainty` is in the same.
+  Calibration calibration;
   Uncertainty uncertainty;  ///< empty names without a covariance
   /// Wall time including the methods it starts from (joint: two-step +
   /// joint; ml: two-step + joint + ml).
@@ -90,6 +93,16 @@ struct Estimate {
 std::vector<Estimate> RunMethods(const Simulation& simulation,
                                  const std::vector<Method>& methods,
                                  const MethodOptions& options);
+
+/// The estimate's error against `truth`, error^T C^-1 error per parameter,
+/// in the estimate's own gauge and parameters, where its covariance is (a
+/// decoupled accelerometer's estimate is in acc_upper; where the full models
+/// fail, the model choice's holds some parameters): the truth is seen
+/// through the same gauge and models. NaN without a covariance, or where
+/// the truth has no place in that gauge (a frame gauge other than a
+/// symmetric magnetometer's).
+double NeesPerDof(const Calibration& estimate, const Calibration& truth,
+                  const Uncertainty& uncertainty);
 
 /// RMS over the simulation's true attitudes of the angle (degrees) between
 /// the TRIAD attitude from `calibration` applied to noise-free readings and
@@ -112,7 +125,10 @@ struct MonteCarloOptions {
 struct MethodRun {
   Estimate estimate;
   Eigen::VectorXd error;  ///< ParameterError, in the options' gauge
-  double nees = 0.0;      ///< error^T C^-1 error; NaN without a covariance
+  /// error^T C^-1 error per parameter, in the estimate's own gauge and
+  /// parameters (those of its covariance); NaN without a covariance or
+  /// where the truth has no place in them.
+  double nees_per_dof = NAN;
   double attitude_error_deg = 0.0;  ///< TriadAttitudeErrorDeg
 };
 
