@@ -111,8 +111,10 @@ std::string ResultToMarkdown(const Scenario& scenario,
       << (options.method.known_noise ? "given" : "estimated") << ".\n\n";
   out << "| method | runs ok | failed | total RMSE | RMSE at bound | "
          "RMSE / bound | mean param RMSE / bound | max | NEES / dof | "
-         "median NEES / dof | TRIAD error (deg) | ms / run | CPU ms / run |\n"
-         "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+         "median NEES / dof | NEES / dof of the sigmas reported (median; "
+         "runs withholding some) | TRIAD error (deg) | ms / run | CPU ms / "
+         "run |\n"
+         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
   for (const MethodSummary& s : result.methods) {
     out << "| " << MethodName(s.method) << " | " << s.runs_ok << " | "
         << s.failures << " | " << Format("%.4g", s.total_rmse) << " | "
@@ -122,6 +124,9 @@ std::string ResultToMarkdown(const Scenario& scenario,
         << Format("%.2f", s.max_parameter_ratio) << " | "
         << Format("%.3f", s.nees_per_dof) << " | "
         << Format("%.3f", s.nees_median_per_dof) << " | "
+        << Format("%.3f", s.reported_nees_per_dof) << " ("
+        << Format("%.3f", s.reported_nees_median_per_dof) << "; "
+        << s.runs_withholding_sigma << ") | "
         << Format("%.4f", s.attitude_error_deg) << " | "
         << Format("%.3f", 1e3 * s.seconds_per_run) << " | "
         << Format("%.3f", 1e3 * s.cpu_seconds_per_run) << " |\n";

@@ -232,15 +232,21 @@ void PrintSummary(const CalibrationResult& result,
     out << "models chosen (as --model auto): with the full models "
         << result.full_models_failed << "\n";
   }
-  if (result.decoupled_acc_pull) {
-    out << "decoupled: the accelerometer from its own norm (the joint's dot "
-           "products pulled it: norm pull "
-        << Format("%.3g", result.decoupled_acc_pull->statistic)
-        << "), the magnetometer and the angle refitted with it held";
+  if (const std::optional<Decoupling>& d = result.decoupling) {
+    const char* held = d->magnetometer_held ? "magnetometer" : "accelerometer";
+    out << "decoupled: the " << held
+        << " from its own norm (the joint's dot products pulled "
+        << (d->magnetometer_held ? "the accelerometer" : "it")
+        << ": norm pull " << Format("%.3g", d->acc_pull.statistic)
+        << (d->magnetometer_held
+                ? ", while the magnetometer fits its own: motion taken as "
+                  "still, most likely), the accelerometer"
+                : "), the magnetometer")
+        << " and the angle refitted with it held";
     if (result.calibration.gauge != options.two_step.gauge) {
       out << "; gauge " << GaugeName(result.calibration.gauge) << ", not "
-          << GaugeName(options.two_step.gauge)
-          << ": the accelerometer's own fit is upper triangular";
+          << GaugeName(options.two_step.gauge) << ": the " << held
+          << "'s own fit is upper triangular";
     }
     out << "\n";
   }

@@ -155,7 +155,7 @@ TEST(Diagnose, ManyNoisySamplesOfAnExactModelAreNotPulled) {
   const Diagnosis& d = result->diagnosis;
   EXPECT_FALSE(d.mag_pull.significant) << d.mag_pull.statistic;
   EXPECT_FALSE(d.acc_pull.significant) << d.acc_pull.statistic;
-  EXPECT_FALSE(result->decoupled_acc_pull.has_value());
+  EXPECT_FALSE(result->decoupling.has_value());
   EXPECT_NE(d.verdict, Verdict::kPoor) << Reasons(d);
 }
 
@@ -218,14 +218,15 @@ TEST(Decoupling, DisturbedFieldDirectionLeavesTheAccelerometerAlone) {
   Recording recording = RecordingOf(sim);
   StatusOr<CalibrationResult> clean = testing::CalibrateUnitNorms(recording);
   ASSERT_TRUE(clean.ok()) << clean.status().message();
-  EXPECT_FALSE(clean->decoupled_acc_pull.has_value());
+  EXPECT_FALSE(clean->decoupling.has_value());
 
   testing::TurnFieldDirection(sim.truth.mag, 4.0, recording.mag.cols() / 3,
                               &recording.mag);
   StatusOr<CalibrationResult> disturbed = testing::CalibrateUnitNorms(recording);
   ASSERT_TRUE(disturbed.ok()) << disturbed.status().message();
-  ASSERT_TRUE(disturbed->decoupled_acc_pull.has_value());
-  EXPECT_TRUE(disturbed->decoupled_acc_pull->significant);
+  ASSERT_TRUE(disturbed->decoupling.has_value());
+  EXPECT_FALSE(disturbed->decoupling->magnetometer_held);
+  EXPECT_TRUE(disturbed->decoupling->acc_pull.significant);
   EXPECT_EQ(disturbed->diagnosis.verdict, Verdict::kPoor);
   const Uncertainty* u = disturbed->uncertainty();
   ASSERT_NE(u, nullptr);
@@ -249,19 +250,24 @@ TEST(Decoupling, DisturbedFieldDirectionLeavesTheAccelerometerAlone) {
 // samples pass the still test and the dot products pull the accelerometer
 // off its own norm, but the magnetometer fits its own. The accelerometer's
 // still samples are then the suspect, not the field, and its own norm is
-// no better: it is not decoupled, and the result stays in the gauge asked
-// for; the magnetometer's nine parameters lie within their covariance of
-// the truth. (Seed 1 was decoupled before: accelerometer pull 348,
-// magnetometer 9.0.)
-TEST(Decoupling, HandHeldMotionIsNotBlamedOnTheMagnetometer) {
+// no better; its errors would reach the magnetometer through the dot
+// products, so the magnetometer is taken from its own norm and held, in
+// the gauge asked for. Its nine parameters then lie within their
+// covariance of the truth, its sigmas are reported and the accelerometer's
+// are not. (Seed 1: accelerometer pull 348, magnetometer 9.0; NEES 14.5.)
+TEST(Decoupling, HandHeldMotionHoldsTheMagnetometerAtItsOwnNorm) {
   SimulationOptions options = FindScenario("handheld")->simulation;
   options.seed = 1;
   const Simulation sim = Simulate(options);
   StatusOr<CalibrationResult> result =
       testing::CalibrateUnitNorms(RecordingOf(sim));
   ASSERT_TRUE(result.ok()) << result.status().message();
-  EXPECT_FALSE(result->decoupled_acc_pull.has_value());
+  ASSERT_TRUE(result->decoupling.has_value());
+  EXPECT_TRUE(result->decoupling->magnetometer_held);
   EXPECT_EQ(result->calibration.gauge, Gauge::kMagUpper);
+  EXPECT_TRUE(result->SigmaReliable("mag.K00"));
+  EXPECT_FALSE(result->SigmaReliable("acc.K00"));
+  EXPECT_FALSE(result->SigmaReliable("misalignment_x_deg"));
   const Eigen::VectorXd error =
       ParameterError(result->calibration, sim.truth, Gauge::kMagUpper);
   const Uncertainty* u = result->uncertainty();
@@ -270,7 +276,7 @@ TEST(Decoupling, HandHeldMotionIsNotBlamedOnTheMagnetometer) {
   ASSERT_EQ(u->names[8], "mag.b2");
   const Eigen::VectorXd e = error.head(9);
   const Eigen::MatrixXd C = u->covariance.topLeftCorner(9, 9);
-  EXPECT_LT(e.dot(C.ldlt().solve(e)), kNormPullThreshold) << e.transpose();
+  EXPECT_LT(e.dot(C.ldlt().solve(e)), 21.7) << e.transpose();  // 1 %
 }
 
 }  // namespace

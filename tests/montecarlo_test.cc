@@ -149,6 +149,12 @@ TEST(RunMethods, JointIsTheJointsOwnChainWithTheMlOrWithout) {
   ASSERT_TRUE(with_ml[0].status.ok()) << with_ml[0].status.message();
   EXPECT_EQ(alone[0].calibration.gauge, Gauge::kAccUpper);  // decoupled
   EXPECT_EQ(with_ml[0].calibration.gauge, Gauge::kAccUpper);
+  // As calibrate reports it: no sigma for the magnetometer refitted with
+  // the dot products, nor for the rotation between the sensors.
+  for (const std::string name : {"mag.b0", "angle_rad"}) {
+    EXPECT_EQ(std::count(alone[0].without_sigma.begin(),
+                         alone[0].without_sigma.end(), name), 1) << name;
+  }
   EXPECT_EQ(ParameterError(with_ml[0].calibration, alone[0].calibration,
                            Gauge::kMagUpper)
                 .norm(),
@@ -183,6 +189,14 @@ TEST(NeesPerDof, IsTakenInTheEstimatesGaugeAndParameters) {
         << GaugeName(estimate->gauge) << ", " << k << " parameters";
   }
   EXPECT_EQ(CalibrationBlocks::FromCalibration(chosen).Names().size(), 14u);
+  // Over the sigmas reported: the marginal of the others.
+  Uncertainty u22;
+  u22.names = CalibrationBlocks::FromCalibration(decoupled).Names();
+  u22.covariance = kSigma * kSigma * Eigen::MatrixXd::Identity(22, 22);
+  EXPECT_EQ(NeesPerDof(decoupled, truth, u22, {"acc.b0", "acc.b1"}), 0.0);
+  EXPECT_NEAR(NeesPerDof(decoupled, truth, u22, {"acc.b1"}),
+              d[0] * d[0] / (kSigma * kSigma * 21), 1e-9);
+  EXPECT_TRUE(std::isnan(NeesPerDof(decoupled, truth, u22, u22.names)));
   // A diagonal magnetometer's frame: the truth's soft iron has no place in it.
   chosen.mag_model = SensorModel::kDiagonal;
   Uncertainty u;

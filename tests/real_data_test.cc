@@ -209,8 +209,9 @@ TEST(RealData, DisturbedMagnetometerLeavesTheAccelerometerAlone) {
     SCOPED_TRACE(recording);
     io::Recording read;
     const CalibrationResult result = CalibrateDefault(recording, &read);
-    ASSERT_TRUE(result.decoupled_acc_pull.has_value());
-    EXPECT_TRUE(result.decoupled_acc_pull->significant);
+    ASSERT_TRUE(result.decoupling.has_value());
+    EXPECT_FALSE(result.decoupling->magnetometer_held);
+    EXPECT_TRUE(result.decoupling->acc_pull.significant);
     EXPECT_EQ(result.calibration.gauge, Gauge::kAccUpper);
     EXPECT_LE(result.diagnosis.consistency.gravity_norm_spread, 0.01);
     EXPECT_FALSE(result.diagnosis.acc_pull.significant);

@@ -90,7 +90,9 @@ CalibrationOptions PipelineOptions(const Simulation& simulation,
     o.survey.pointing_axis = simulation.named_axis;
     o.survey.hold_out = false;
   }
-  o.summarize = false;
+  // The diagnosis decides which sigmas calibrate reports (the reported
+  // NEES); it runs after the methods' timed stages.
+  o.summarize = options.compute_covariance;
   return o;
 }
 
@@ -111,6 +113,11 @@ Estimate EstimateOf(const CalibrationResult& result, Method method) {
   } else if (method == Method::kMl) {
     estimate.calibration = result.ml->calibration;
     estimate.uncertainty = result.ml->uncertainty;
+  }
+  // The diagnosis, and so what calibrate withholds, is the chain's last
+  // estimate's.
+  if (method == Method::kMl || (method == Method::kJoint && !result.ml)) {
+    estimate.without_sigma = result.NamesWithoutSigma();
   } else if (!InChain(method)) {
     estimate.calibration = result.calibration;
   }
@@ -192,6 +199,9 @@ RunRecord RunOne(const MonteCarloOptions& options, int run) {
           ParameterError(estimate.calibration, sim.truth, gauge);
       method_run.nees_per_dof =
           NeesPerDof(estimate.calibration, sim.truth, estimate.uncertainty);
+      method_run.reported_nees_per_dof =
+          NeesPerDof(estimate.calibration, sim.truth, estimate.uncertainty,
+                     estimate.without_sigma);
       method_run.attitude_error_deg =
           TriadAttitudeErrorDeg(estimate.calibration, sim);
     }
@@ -320,7 +330,8 @@ std::vector<Estimate> RunMethods(const Simulation& simulation,
 }
 
 double NeesPerDof(const Calibration& estimate, const Calibration& truth,
-                  const Uncertainty& uncertainty) {
+                  const Uncertainty& uncertainty,
+                  const std::vector<std::string>& left_out) {
   Gauge gauge = estimate.gauge;
   if (gauge == Gauge::kMagFrame && estimate.mag_model == SensorModel::kSymmetric)
     gauge = Gauge::kMagSymmetric;
@@ -335,7 +346,14 @@ double NeesPerDof(const Calibration& estimate, const Calibration& truth,
   truth_seen.acc_model = estimate.acc_model;
   const Eigen::VectorXd error =
       blocks.Pack() - CalibrationBlocks::FromCalibration(truth_seen).Pack();
-  return error.dot(uncertainty.covariance.ldlt().solve(error)) / error.size();
+  std::vector<int> kept;
+  for (int i = 0; i < error.size(); ++i) {
+    if (std::count(left_out.begin(), left_out.end(), uncertainty.names[i]) == 0)
+      kept.push_back(i);
+  }
+  if (kept.empty()) return NAN;
+  const Eigen::VectorXd e = error(kept);
+  return e.dot(uncertainty.covariance(kept, kept).ldlt().solve(e)) / e.size();
 }
 
 double TriadAttitudeErrorDeg(const Calibration& calibration,
@@ -360,6 +378,20 @@ double TriadAttitudeErrorDeg(const Calibration& calibration,
   return kRadToDeg * std::sqrt(sum / n);
 }
 
+namespace {
+
+// NaN for no values.
+void MeanAndMedian(const std::vector<double>& values, double* mean,
+                   double* median) {
+  *mean = *median = NAN;
+  if (values.empty()) return;
+  *mean = std::accumulate(values.begin(), values.end(), 0.0) / values.size();
+  *median = Median(Eigen::Map<const Eigen::VectorXd>(
+      values.data(), static_cast<Eigen::Index>(values.size())));
+}
+
+}  // namespace
+
 MethodSummary Summarize(const std::vector<RunRecord>& runs, int method_index,
                         Method method, const std::vector<std::string>& names) {
   const int p = static_cast<int>(names.size());
@@ -370,7 +402,7 @@ MethodSummary Summarize(const std::vector<RunRecord>& runs, int method_index,
   Eigen::VectorXd variance = Eigen::VectorXd::Zero(p);
   bool bound = true;
   double seconds = 0.0, cpu_seconds = 0.0, attitude = 0.0;
-  std::vector<double> nees;
+  std::vector<double> nees, reported_nees;
   for (const RunRecord& run : runs) {
     const MethodRun& m = run.methods[method_index];
     if (!m.estimate.status.ok()) {
@@ -393,6 +425,10 @@ MethodSummary Summarize(const std::vector<RunRecord>& runs, int method_index,
       bound = false;
     }
     if (std::isfinite(m.nees_per_dof)) nees.push_back(m.nees_per_dof);
+    if (std::isfinite(m.reported_nees_per_dof)) {
+      reported_nees.push_back(m.reported_nees_per_dof);
+    }
+    summary.runs_withholding_sigma += !m.estimate.without_sigma.empty();
     seconds += m.estimate.seconds;
     cpu_seconds += m.estimate.cpu_seconds;
     attitude += m.attitude_error_deg;
@@ -414,13 +450,9 @@ MethodSummary Summarize(const std::vector<RunRecord>& runs, int method_index,
       (squared.array() / variance.array()).sqrt().matrix();
   summary.mean_parameter_ratio = ratio.mean();
   summary.max_parameter_ratio = bound ? ratio.maxCoeff() : NAN;
-  summary.nees_per_dof = summary.nees_median_per_dof = NAN;
-  if (!nees.empty()) {
-    summary.nees_per_dof =
-        std::accumulate(nees.begin(), nees.end(), 0.0) / nees.size();
-    summary.nees_median_per_dof = Median(Eigen::Map<const Eigen::VectorXd>(
-        nees.data(), static_cast<Eigen::Index>(nees.size())));
-  }
+  MeanAndMedian(nees, &summary.nees_per_dof, &summary.nees_median_per_dof);
+  MeanAndMedian(reported_nees, &summary.reported_nees_per_dof,
+                &summary.reported_nees_median_per_dof);
   summary.attitude_error_deg = attitude / n;
   summary.seconds_per_run = seconds / n;
   summary.cpu_seconds_per_run = cpu_seconds / n;

@@ -78,6 +78,10 @@ struct Estimate {
   /// choice took over); `uncertainty` is in the same.
   Calibration calibration;
   Uncertainty uncertainty;  ///< empty names without a covariance
+  /// The names it gives no sigma for, as calibrate reports it
+  /// (CalibrationResult::NamesWithoutSigma): the diagnosis finds errors the
+  /// covariance omits.
+  std::vector<std::string> without_sigma;
   /// Wall time including the methods it starts from (joint: two-step +
   /// joint; ml: two-step + joint + ml).
   double seconds = 0.0;
@@ -101,8 +105,11 @@ std::vector<Estimate> RunMethods(const Simulation& simulation,
 /// through the same gauge and models. NaN without a covariance, or where
 /// the truth has no place in that gauge (a frame gauge other than a
 /// symmetric magnetometer's).
+/// With `left_out`, over the other parameters (the covariance's marginal);
+/// NaN when none is left.
 double NeesPerDof(const Calibration& estimate, const Calibration& truth,
-                  const Uncertainty& uncertainty);
+                  const Uncertainty& uncertainty,
+                  const std::vector<std::string>& left_out = {});
 
 /// RMS over the simulation's true attitudes of the angle (degrees) between
 /// the TRIAD attitude from `calibration` applied to noise-free readings and
@@ -129,6 +136,9 @@ struct MethodRun {
   /// parameters (those of its covariance); NaN without a covariance or
   /// where the truth has no place in them.
   double nees_per_dof = NAN;
+  /// The same over the parameters whose sigma calibrate reports (the
+  /// estimate's without_sigma left out): the promise it makes.
+  double reported_nees_per_dof = NAN;
   double attitude_error_deg = 0.0;  ///< TriadAttitudeErrorDeg
 };
 
@@ -162,12 +172,17 @@ struct MethodSummary {
   /// Mean and largest over the parameters of rmse / bound.
   double mean_parameter_ratio = 0.0;
   double max_parameter_ratio = 0.0;
-  /// Mean NEES / 22 over runs; NaN when the method has no covariance.
+  /// Mean NEES per dof over runs; NaN when the method has no covariance.
   double nees_per_dof = 0.0;
-  /// Median NEES / 22 (0.970 for a consistent covariance: the median of
+  /// Median NEES per dof (0.970 for a consistent covariance: the median of
   /// chi-square(22) / 22); far below the mean when a few runs, where the
   /// first-order covariance fails, dominate it.
   double nees_median_per_dof = 0.0;
+  /// Mean and median of MethodRun::reported_nees_per_dof, and the runs in
+  /// which calibrate withholds some sigma.
+  double reported_nees_per_dof = NAN;
+  double reported_nees_median_per_dof = NAN;
+  int runs_withholding_sigma = 0;
   double attitude_error_deg = 0.0;   ///< mean over runs of the per-run RMS
   double seconds_per_run = 0.0;      ///< wall
   double cpu_seconds_per_run = 0.0;  ///< CPU of the run's thread

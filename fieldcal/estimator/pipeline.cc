@@ -186,17 +186,21 @@ Status Refine(const Recording& recording, const CalibrationOptions& options,
   return Status::Ok();
 }
 
-// The accelerometer held at `acc` and the rest refitted from `start` (any
-// gauge): the magnetometer's full matrix then carries the rotation between
-// the sensors. `noise` > 0 (raw units, both) holds the noise levels.
-StatusOr<JointResult> RefitWithAccelerometer(
-    const CalibrationOptions& options, const CalibrationResult& result,
-    const Calibration& start, const SensorCalibration& acc,
-    const JointResult* noise) {
+// One sensor (the magnetometer when `magnetometer_held`) held at `held`
+// and the rest refitted from `start` (any gauge): the other sensor's full
+// matrix then carries the rotation between the sensors. `noise` > 0 (raw
+// units, both) holds the noise levels.
+StatusOr<JointResult> RefitWithSensorHeld(const CalibrationOptions& options,
+                                          const CalibrationResult& result,
+                                          const Calibration& start,
+                                          bool magnetometer_held,
+                                          const SensorCalibration& held_sensor,
+                                          const JointResult* noise) {
   const SelectedSamples& fit = result.selection.fit;
   ModelOptions models;
-  models.acc_model = SensorModel::kFixed;
-  models.acc_given = acc;
+  (magnetometer_held ? models.mag_model : models.acc_model) =
+      SensorModel::kFixed;
+  (magnetometer_held ? models.mag_given : models.acc_given) = held_sensor;
   StatusOr<Calibration> held =
       InitializeModels(start, fit.mag, fit.acc,
                        result.initialisation.mag_inlier, fit.acc_used, models);
@@ -210,24 +214,27 @@ StatusOr<JointResult> RefitWithAccelerometer(
   return CalibrateJoint(fit.mag, fit.acc, *held, joint);
 }
 
-// The covariance, over `names`, of the accelerometer's nine parameters
-// (upper-triangular K, then b: C_acc) and of the rest refitted with it held
-// (`rest`, conditional on it), the rest moving with the accelerometer by
-// G = d(rest)/d(acc): C_rest = C_rest|acc + G C_acc G^T, C_rest,acc = G C_acc.
-Uncertainty CombineCovariance(const Eigen::MatrixXd& C_acc,
+// The covariance, over `names`, of the held sensor's nine parameters
+// (`prefix` "mag." or "acc."; upper-triangular K, then b: C_h) and of the
+// rest refitted with it held (`rest`, conditional on it), the rest moving
+// with the held sensor by G = d(rest)/d(held): C_rest = C_rest|h + G C_h G^T,
+// C_rest,h = G C_h.
+Uncertainty CombineCovariance(const Eigen::MatrixXd& C_h,
                               const Eigen::MatrixXd& G,
-                              const Uncertainty& rest,
+                              const Uncertainty& rest, const std::string& prefix,
                               const std::vector<std::string>& names) {
   const int n_rest = static_cast<int>(rest.names.size());
-  Eigen::MatrixXd full(9 + n_rest, 9 + n_rest);  // acc first, then the rest
-  full.topLeftCorner(9, 9) = C_acc;
-  full.bottomLeftCorner(n_rest, 9) = G * C_acc;
-  full.topRightCorner(9, n_rest) = (G * C_acc).transpose();
+  Eigen::MatrixXd full(9 + n_rest, 9 + n_rest);  // held first, then the rest
+  full.topLeftCorner(9, 9) = C_h;
+  full.bottomLeftCorner(n_rest, 9) = G * C_h;
+  full.topRightCorner(9, n_rest) = (G * C_h).transpose();
   full.bottomRightCorner(n_rest, n_rest) =
-      rest.covariance + G * C_acc * G.transpose();
-  std::vector<std::string> full_names = {"acc.K00", "acc.K01", "acc.K02",
-                                         "acc.K11", "acc.K12", "acc.K22",
-                                         "acc.b0",  "acc.b1",  "acc.b2"};
+      rest.covariance + G * C_h * G.transpose();
+  std::vector<std::string> full_names;
+  for (const char* name :
+       {"K00", "K01", "K02", "K11", "K12", "K22", "b0", "b1", "b2"}) {
+    full_names.push_back(prefix + name);
+  }
   full_names.insert(full_names.end(), rest.names.begin(), rest.names.end());
   std::vector<int> at;
   for (const std::string& name : names) {
@@ -246,21 +253,23 @@ Uncertainty CombineCovariance(const Eigen::MatrixXd& C_acc,
 }
 
 // Where the dot products pull the joint's accelerometer away from what its
-// own norm says (MeasureNormPull significant; both models full) and the
-// magnetometer is off its own norm too (its pull significant, or not
-// measurable), the accelerometer is taken from its own norm (FitOwnNorm)
-// and held, and the magnetometer and the angle are refitted: a disturbed
-// magnetometer or unsynchronised sensors then cost the rotation between the
-// sensors and the angle, not the accelerometer. A magnetometer that fits
-// its own norm is not the suspect: there the accelerometer's still samples
-// are (hand-held motion taken as still), and its own norm is no better.
-// The result is in the gauge acc_upper. The
-// accelerometer's covariance is its own fit's, carried into the rest
-// through d(rest)/d(acc), central differences of the refit at one-sigma
-// steps: C_rest = C_rest|acc + G C_acc G^T, C_rest,acc = G C_acc.
+// own norm says (MeasureNormPull significant; both models full), one sensor
+// is taken from its own norm (FitOwnNorm) and held, and the rest refitted:
+// the one whose own norm contradicts it less (the smaller pull, both
+// chi-square on 9 degrees of freedom where the model holds):
+// - the accelerometer, where the magnetometer is further off its own norm
+//   (or its pull cannot be measured): a disturbed magnetometer or
+//   unsynchronised sensors then cost the rotation between the sensors and
+//   the angle, not the accelerometer (gauge acc_upper);
+// - else the magnetometer: the accelerometer's still samples are the
+//   suspect (hand-held motion taken as still), its own norm no better, and
+//   its errors would reach the magnetometer through the dot products (gauge
+//   mag_upper).
+// The held sensor's covariance is its own fit's, carried into the rest
+// through d(rest)/d(held), central differences of the refit at one-sigma
+// steps: C_rest = C_rest|h + G C_h G^T, C_rest,h = G C_h.
 // Nothing changes when the fallback cannot be computed.
-void DecoupleAccelerometer(const CalibrationOptions& options,
-                           CalibrationResult* result) {
+void Decouple(const CalibrationOptions& options, CalibrationResult* result) {
   const Calibration& coupled = result->calibration;
   const SelectedSamples& fit = result->selection.fit;
   // Fitted survey groups tie the accelerometer to the magnetometer through
@@ -273,23 +282,29 @@ void DecoupleAccelerometer(const CalibrationOptions& options,
   }
   StageTimer timer("decoupling", &result->timings);
   std::optional<OwnNormFit> own;
-  const NormPull pull =
+  const NormPull acc_pull =
       MeasureNormPull(fit.acc, fit.acc_used, coupled.acc, coupled.gravity_norm,
                       options.refinement, &own);
-  if (!pull.significant || !own) return;
+  if (!acc_pull.significant || !own) return;
   const NormPull mag_pull =
       MeasureNormPull(fit.mag, {}, coupled.mag, coupled.field_norm,
                       options.refinement);
-  if (mag_pull.statistic <= kNormPullThreshold) return;  // NaN goes on
-  StatusOr<JointResult> held =
-      RefitWithAccelerometer(options, *result, coupled, own->sensor, nullptr);
+  const bool magnetometer_held = mag_pull.statistic < acc_pull.statistic;
+  if (magnetometer_held) {
+    StatusOr<OwnNormFit> own_mag = FitOwnNorm(
+        fit.mag, {}, coupled.field_norm, options.refinement);
+    if (!own_mag.ok()) return;
+    own = std::move(*own_mag);
+  }
+  StatusOr<JointResult> held = RefitWithSensorHeld(
+      options, *result, coupled, magnetometer_held, own->sensor, nullptr);
   if (!held.ok() || held->uncertainty.names.empty()) return;
-  // The refit's free parameters of the accelerometer's nine.
+  // The refit's free parameters of the held sensor's nine.
   const auto rest = [&](const Eigen::VectorXd& p) {
-    const SensorCalibration acc{ExpandMatrix(MatrixForm::kUpper, p.data()),
-                                p.tail<3>()};
-    StatusOr<JointResult> refit = RefitWithAccelerometer(
-        options, *result, held->calibration, acc, &*held);
+    const SensorCalibration sensor{ExpandMatrix(MatrixForm::kUpper, p.data()),
+                                   p.tail<3>()};
+    StatusOr<JointResult> refit = RefitWithSensorHeld(
+        options, *result, held->calibration, magnetometer_held, sensor, &*held);
     return refit.ok() ? CalibrationBlocks::FromCalibration(refit->calibration)
                             .Pack()
                       : Eigen::VectorXd::Constant(held->uncertainty.names.size(),
@@ -299,16 +314,17 @@ void DecoupleAccelerometer(const CalibrationOptions& options,
       rest, OwnNormParameters(own->sensor),
       own->covariance.diagonal().cwiseSqrt());
   if (!G.allFinite()) return;
-  // Both in the layout of acc_upper with full models.
+  // Both in the layout of the held sensor's upper gauge with full models.
   Calibration c = held->calibration;
-  c.acc_model = SensorModel::kFull;
-  c.gauge = Gauge::kAccUpper;
-  held->uncertainty = CombineCovariance(own->covariance, G, held->uncertainty,
-                                        CalibrationBlocks::FromCalibration(c).Names());
+  c.mag_model = c.acc_model = SensorModel::kFull;
+  c.gauge = magnetometer_held ? Gauge::kMagUpper : Gauge::kAccUpper;
+  held->uncertainty = CombineCovariance(
+      own->covariance, G, held->uncertainty, magnetometer_held ? "mag." : "acc.",
+      CalibrationBlocks::FromCalibration(c).Names());
   held->calibration = c;
   result->joint = std::move(*held);
   result->calibration = c;
-  result->decoupled_acc_pull = pull;
+  result->decoupling = Decoupling{magnetometer_held, acc_pull};
 }
 
 Status Fit(const Recording& recording, const CalibrationOptions& options,
@@ -359,7 +375,7 @@ Status Fit(const Recording& recording, const CalibrationOptions& options,
   if (Status s = Refine(recording, options, result); !s.ok()) {
     return ChooseInstead(recording, options, s, result);
   }
-  DecoupleAccelerometer(options, result);
+  Decouple(options, result);
   return Status::Ok();
 }
 
@@ -466,9 +482,10 @@ void Summarize(const CalibrationOptions& options, CalibrationResult* result) {
       result->calibration, result->uncertainty(),
       static_cast<int>(result->rejected.size()) + result->num_init_rejected,
       diagnosis);
-  if (const std::optional<NormPull>& pull = result->decoupled_acc_pull) {
+  if (result->decoupling && !result->decoupling->magnetometer_held) {
     char statistic[32];
-    std::snprintf(statistic, sizeof statistic, "%.3g", pull->statistic);
+    std::snprintf(statistic, sizeof statistic, "%.3g",
+                  result->decoupling->acc_pull.statistic);
     result->diagnosis.AddConcern(
         Verdict::kPoor,
         std::string("the dot products pulled the accelerometer from its own "
@@ -750,9 +767,11 @@ const Uncertainty* CalibrationResult::uncertainty() const {
 }
 
 bool CalibrationResult::SigmaReliable(const std::string& name) const {
-  const bool mag = !diagnosis.mag_pull.significant && !decoupled_acc_pull;
-  const bool acc = !diagnosis.acc_pull.significant &&
-                   (decoupled_acc_pull || !diagnosis.mag_pull.significant);
+  const bool acc_held = decoupling && !decoupling->magnetometer_held;
+  const bool mag_held = decoupling && decoupling->magnetometer_held;
+  const bool mag = !diagnosis.mag_pull.significant && !acc_held;
+  const bool acc = !diagnosis.acc_pull.significant && !mag_held &&
+                   (acc_held || !diagnosis.mag_pull.significant);
   if (name.rfind("mag.", 0) == 0) return mag;
   if (name.rfind("acc.", 0) == 0) return acc;
   return mag && acc;
@@ -765,6 +784,20 @@ bool CalibrationResult::uncertainty_reliable() const {
 double CalibrationResult::ReportedStddev(const std::string& name,
                                          double stddev) const {
   return stddev == 0.0 || SigmaReliable(name) ? stddev : NAN;
+}
+
+std::vector<std::string> CalibrationResult::NamesWithoutSigma() const {
+  std::vector<std::string> names;
+  const Uncertainty* u = uncertainty();
+  if (u == nullptr) return names;
+  const auto add = [&](const std::string& name, double stddev) {
+    if (!std::isnan(stddev) && std::isnan(ReportedStddev(name, stddev)))
+      names.push_back(name);
+  };
+  const Eigen::VectorXd stddev = u->Stddev();
+  for (size_t i = 0; i < u->names.size(); ++i) add(u->names[i], stddev[i]);
+  for (const DerivedQuantity& q : derived) add(q.name, q.stddev);
+  return names;
 }
 
 StatusOr<CalibrationResult> Calibrate(const Recording& recording,

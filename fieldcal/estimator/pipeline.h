@@ -92,6 +92,17 @@ struct CalibrationOptions {
   void SetSurveyDefaults(bool gauge_given, bool robust_init_given);
 };
 
+/// One sensor taken from its own norm and held because the dot products
+/// pulled the joint's accelerometer from its own (CalibrationResult).
+struct Decoupling {
+  /// The magnetometer (its own norm contradicts it less than the
+  /// accelerometer's: the accelerometer's still samples are the suspect;
+  /// gauge mag_upper), else the accelerometer (the magnetometer is further
+  /// off its own norm, or not measurable; gauge acc_upper).
+  bool magnetometer_held = false;
+  NormPull acc_pull;  ///< the accelerometer's, under the coupled fit
+};
+
 struct CalibrationResult {
   Method method = Method::kJoint;
   Calibration calibration;  ///< the method's estimate
@@ -123,9 +134,9 @@ struct CalibrationResult {
   std::optional<int> first_num_still;
 
   /// Set when the joint's accelerometer was pulled from its own norm by the
-  /// dot products (this pull) and was taken from its own norm instead, the
-  /// rest refitted (gauge acc_upper; docs/DESIGN.md §3).
-  std::optional<NormPull> decoupled_acc_pull;
+  /// dot products and one sensor was taken from its own norm and held, the
+  /// rest refitted (docs/DESIGN.md §3).
+  std::optional<Decoupling> decoupling;
   /// A recording with survey groups: each shot's azimuth and inclination,
   /// each group's spread.
   std::optional<Survey> survey;
@@ -141,15 +152,21 @@ struct CalibrationResult {
   /// or the diagnosis finds errors the covariance omits. A sensor's ("mag."
   /// and "acc." names) holds unless its norm is pulled beyond chance; the
   /// accelerometer's also needs the magnetometer unpulled, unless it was
-  /// decoupled to its own norm; the magnetometer's, no decoupling (the dot
-  /// products it was refitted with pulled). The others (the angle, the
-  /// dip, the rotation between the sensors) need all of these.
+  /// decoupled to its own norm; the magnetometer's, the accelerometer not
+  /// held at its own norm (the dot products it was refitted with pulled);
+  /// the accelerometer's, the magnetometer not held (the accelerometer was
+  /// refitted with the dot products that pulled it). The others (the
+  /// angle, the dip, the rotation between the sensors) need all of these.
   bool SigmaReliable(const std::string& name) const;
   /// SigmaReliable for every name.
   bool uncertainty_reliable() const;
   /// The sigma to report for `name`: `stddev` where it holds or is 0 (held
   /// by the model), NaN where the diagnosis finds errors it omits.
   double ReportedStddev(const std::string& name, double stddev) const;
+  /// The parameters and derived quantities that have a sigma but get none
+  /// from ReportedStddev (the file's uncertainty.without_sigma); empty
+  /// without a covariance.
+  std::vector<std::string> NamesWithoutSigma() const;
 };
 
 /// Calibrates the recording. Errors: InvalidInput (options, sizes, too few

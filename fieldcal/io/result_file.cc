@@ -84,22 +84,6 @@ nlohmann::json PullToJson(const NormPull& pull) {
           {"significant", pull.significant}};
 }
 
-// The parameters and derived quantities that have a sigma but get none
-// (CalibrationResult::ReportedStddev), so that readers of the covariance
-// (the report, a prior) leave them out as the summary does.
-nlohmann::json NamesWithoutSigma(const CalibrationResult& result) {
-  nlohmann::json names = nlohmann::json::array();
-  const auto add = [&](const std::string& name, double stddev) {
-    if (!std::isnan(stddev) && std::isnan(result.ReportedStddev(name, stddev)))
-      names.push_back(name);
-  };
-  const Uncertainty& u = *result.uncertainty();
-  const Eigen::VectorXd stddev = u.Stddev();
-  for (size_t i = 0; i < u.names.size(); ++i) add(u.names[i], stddev[i]);
-  for (const DerivedQuantity& q : result.derived) add(q.name, q.stddev);
-  return names;
-}
-
 }  // namespace
 
 nlohmann::json DiagnosisToJson(const Diagnosis& d) {
@@ -192,10 +176,10 @@ nlohmann::json ResultToJson(const CalibrationResult& result,
   if (!result.full_models_failed.empty()) {
     out["full_models_failed"] = result.full_models_failed;
   }
-  if (result.decoupled_acc_pull) {
+  if (const std::optional<Decoupling>& d = result.decoupling) {
     out["decoupling"] = {
-        {"accelerometer", "own norm"},
-        {"coupled_norm_pull", result.decoupled_acc_pull->statistic}};
+        {d->magnetometer_held ? "magnetometer" : "accelerometer", "own norm"},
+        {"coupled_norm_pull", d->acc_pull.statistic}};
   }
   if (result.model_choice) {
     out["model_choice"] = ChoiceToJson(*result.model_choice);
@@ -214,7 +198,7 @@ nlohmann::json ResultToJson(const CalibrationResult& result,
   if (const Uncertainty* uncertainty = result.uncertainty()) {
     out["uncertainty"] = UncertaintyToJson(*uncertainty);
     out["uncertainty"]["reliable"] = result.uncertainty_reliable();
-    out["uncertainty"]["without_sigma"] = NamesWithoutSigma(result);
+    out["uncertainty"]["without_sigma"] = result.NamesWithoutSigma();
   }
   if (result.ml) {
     out["misfit"] = {{"correlation",
