@@ -113,13 +113,13 @@ Estimate EstimateOf(const CalibrationResult& result, Method method) {
   } else if (method == Method::kMl) {
     estimate.calibration = result.ml->calibration;
     estimate.uncertainty = result.ml->uncertainty;
+  } else if (!InChain(method)) {
+    estimate.calibration = result.calibration;
   }
   // The diagnosis, and so what calibrate withholds, is the chain's last
   // estimate's.
   if (method == Method::kMl || (method == Method::kJoint && !result.ml)) {
     estimate.without_sigma = result.NamesWithoutSigma();
-  } else if (!InChain(method)) {
-    estimate.calibration = result.calibration;
   }
   return estimate;
 }
