@@ -26,8 +26,8 @@ DEFINE_bool(strict_time, false, "Refuse a file whose times do not increase "
 
 // calibrate (some shared by crlb, simulate and montecarlo).
 DEFINE_string(output, "", "Output file (calibrate: the calibration JSON; "
-              "none: only the summary is printed; export: none or '-' is "
-              "standard output)");
+              "without it only the summary is printed; export: without it "
+              "or '-', standard output)");
 DEFINE_string(method, "joint", "Estimator: two_step (the linear seed-paper "
               "method), joint (Ceres refinement of all 22 parameters) or ml "
               "(latent-attitude maximum likelihood, started from joint)");
