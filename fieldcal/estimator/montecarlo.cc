@@ -346,11 +346,7 @@ double NeesPerDof(const Calibration& estimate, const Calibration& truth,
   truth_seen.acc_model = estimate.acc_model;
   const Eigen::VectorXd error =
       blocks.Pack() - CalibrationBlocks::FromCalibration(truth_seen).Pack();
-  std::vector<int> kept;
-  for (int i = 0; i < error.size(); ++i) {
-    if (std::count(left_out.begin(), left_out.end(), uncertainty.names[i]) == 0)
-      kept.push_back(i);
-  }
+  const std::vector<int> kept = IndicesNotIn(uncertainty.names, left_out);
   if (kept.empty()) return NAN;
   const Eigen::VectorXd e = error(kept);
   return e.dot(uncertainty.covariance(kept, kept).ldlt().solve(e)) / e.size();

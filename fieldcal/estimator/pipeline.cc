@@ -243,13 +243,7 @@ Uncertainty CombineCovariance(const Eigen::MatrixXd& C_h,
         full_names.begin()));
     CHECK_LT(at.back(), static_cast<int>(full_names.size())) << name;
   }
-  Uncertainty combined{names, Eigen::MatrixXd(names.size(), names.size())};
-  for (size_t i = 0; i < names.size(); ++i) {
-    for (size_t j = 0; j < names.size(); ++j) {
-      combined.covariance(i, j) = full(at[i], at[j]);
-    }
-  }
-  return combined;
+  return Uncertainty{names, full(at, at)};
 }
 
 // Where the dot products pull the joint's accelerometer away from what its
@@ -286,15 +280,20 @@ void Decouple(const CalibrationOptions& options, CalibrationResult* result) {
       MeasureNormPull(fit.acc, fit.acc_used, coupled.acc, coupled.gravity_norm,
                       options.refinement, &own);
   if (!acc_pull.significant || !own) return;
+  std::optional<OwnNormFit> own_mag;  // filled where the ellipsoid's pull
+                                      // was beyond chance
   const NormPull mag_pull =
       MeasureNormPull(fit.mag, {}, coupled.mag, coupled.field_norm,
-                      options.refinement);
+                      options.refinement, &own_mag);
   const bool magnetometer_held = mag_pull.statistic < acc_pull.statistic;
   if (magnetometer_held) {
-    StatusOr<OwnNormFit> own_mag = FitOwnNorm(
-        fit.mag, {}, coupled.field_norm, options.refinement);
-    if (!own_mag.ok()) return;
-    own = std::move(*own_mag);
+    if (!own_mag) {
+      StatusOr<OwnNormFit> fitted = FitOwnNorm(fit.mag, {}, coupled.field_norm,
+                                               options.refinement);
+      if (!fitted.ok()) return;
+      own_mag = std::move(*fitted);
+    }
+    own = std::move(own_mag);
   }
   StatusOr<JointResult> held = RefitWithSensorHeld(
       options, *result, coupled, magnetometer_held, own->sensor, nullptr);

@@ -280,29 +280,24 @@ StatusOr<ParameterPrior> PriorFromJson(const json& root,
   const CalibrationBlocks blocks = CalibrationBlocks::FromCalibration(*c);
   const std::vector<std::string> names = blocks.Names();
   const Eigen::VectorXd values = blocks.Pack();
-  // A Gaussian's marginal is its sub-block: rows kept, the others dropped.
-  std::vector<int> kept;
-  std::vector<double> mean;
-  ParameterPrior prior;
-  for (size_t i = 0; i < (*u)->names.size(); ++i) {
-    const std::string& name = (*u)->names[i];
-    const auto it = std::find(names.begin(), names.end(), name);
-    if (it == names.end()) {
+  for (const std::string& name : (*u)->names) {
+    if (std::find(names.begin(), names.end(), name) == names.end()) {
       return InvalidInput(path + ": uncertainty names '" + name +
                           "', not a parameter of its gauge");
     }
-    if (std::count(without_sigma->begin(), without_sigma->end(), name)) {
-      continue;
-    }
-    kept.push_back(static_cast<int>(i));
-    prior.names.push_back(name);
-    mean.push_back(values[it - names.begin()]);
   }
+  const std::vector<int> kept = IndicesNotIn((*u)->names, *without_sigma);
   if (kept.empty()) {
     return InvalidInput(path + ": the data support no parameter's sigma "
                                "(uncertainty.without_sigma), so it is no prior");
   }
-  prior.mean = Eigen::Map<const Eigen::VectorXd>(mean.data(), mean.size());
+  ParameterPrior prior;
+  prior.mean.resize(kept.size());
+  for (size_t k = 0; k < kept.size(); ++k) {
+    prior.names.push_back((*u)->names[kept[k]]);
+    prior.mean[k] = values[std::find(names.begin(), names.end(),
+                                     prior.names[k]) - names.begin()];
+  }
   prior.covariance = (*u)->covariance(kept, kept);
   return prior;
 }
