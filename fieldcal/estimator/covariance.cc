@@ -17,17 +17,6 @@
 
 namespace fieldcal {
 
-std::vector<int> IndicesNotIn(const std::vector<std::string>& names,
-                              const std::vector<std::string>& left_out) {
-  std::vector<int> kept;
-  for (size_t i = 0; i < names.size(); ++i) {
-    if (std::find(left_out.begin(), left_out.end(), names[i]) ==
-        left_out.end()) {
-      kept.push_back(static_cast<int>(i));
-    }
-  }
-  return kept;
-}
 namespace {
 
 // Relative eigenvalue of the information matrix under which a direction

@@ -19,11 +19,6 @@ struct Uncertainty {
   Eigen::VectorXd Stddev() const { return covariance.diagonal().cwiseSqrt(); }
 };
 
-/// The indices of `names` that `left_out` does not hold, in order: over
-/// them a Gaussian's marginal is the covariance's sub-block.
-std::vector<int> IndicesNotIn(const std::vector<std::string>& names,
-                              const std::vector<std::string>& left_out);
-
 /// Covariance of the five calibration blocks of a problem whose residuals are
 /// normalised to unit variance: the inverse of the 22 x 22 information J^T J
 /// at the solution, accumulated residual block by residual block on

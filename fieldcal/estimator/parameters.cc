@@ -1,5 +1,7 @@
 #include "fieldcal/estimator/parameters.h"
 
+#include <algorithm>
+
 #include <glog/logging.h>
 
 namespace fieldcal {
@@ -270,6 +272,18 @@ void CalibrationBlocks::Unpack(const Eigen::VectorXd& packed) {
     if (constant[b]) continue;
     for (int i = 0; i < sizes[b]; ++i) data[b][i] = packed[k++];
   }
+}
+
+std::vector<int> IndicesNotIn(const std::vector<std::string>& names,
+                              const std::vector<std::string>& left_out) {
+  std::vector<int> kept;
+  for (size_t i = 0; i < names.size(); ++i) {
+    if (std::find(left_out.begin(), left_out.end(), names[i]) ==
+        left_out.end()) {
+      kept.push_back(static_cast<int>(i));
+    }
+  }
+  return kept;
 }
 
 }  // namespace fieldcal

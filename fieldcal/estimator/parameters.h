@@ -104,4 +104,9 @@ Gauge ModelGauge(Gauge gauge, SensorModel mag_model, SensorModel acc_model);
 Eigen::VectorXd ParameterError(const Calibration& estimate,
                                const Calibration& truth, Gauge gauge);
 
+/// The indices of `names` that `left_out` does not hold, in order: over
+/// them a Gaussian's marginal is the covariance's sub-block.
+std::vector<int> IndicesNotIn(const std::vector<std::string>& names,
+                              const std::vector<std::string>& left_out);
+
 }  // namespace fieldcal
