@@ -145,6 +145,17 @@ TEST(DetectStatic, GyroscopeSeesRotationAboutGravity) {
   EXPECT_TRUE(with->still[2 * per_segment + per_segment / 2]);
 }
 
+// A raw rate off by a constant bias beyond the threshold (a phone's raw
+// gyroscope) does not make a still pose a turning one.
+TEST(DetectStatic, GyroscopeBiasIsNotRotation) {
+  Recording r = MakeRecording(5);
+  r.gyro.colwise() += Eigen::Vector3d(0.15, -0.1, 0.05);
+  const StatusOr<StaticDetection> d =
+      DetectStatic(r.acc, r.time, &r.gyro, HeldPoses());
+  ASSERT_TRUE(d.ok()) << d.status().message();
+  ExpectSegmentFlags(r, *d, static_cast<int>(0.3 * kRate));
+}
+
 TEST(DetectStatic, RefusesBadInput) {
   const Recording r = MakeRecording(6);
   StaticDetectorOptions options = HeldPoses();

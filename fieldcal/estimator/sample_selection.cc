@@ -97,22 +97,44 @@ StatusOr<SampleSelection> SelectFromRecording(const Recording& recording,
     calibrated = options.acc_calibration->Apply(stream.acc);
   }
   const Samples3& judged = options.acc_calibration ? calibrated : stream.acc;
-  StatusOr<StaticDetection> detection =
-      DetectStatic(judged, stream.time,
-                   stream.gyro.size() ? &stream.gyro : nullptr,
-                   options.detector);
-  if (!detection.ok()) return detection.status();
   // Still at a recording sample: every accelerometer sample it is
   // interpolated from is still.
-  s.still = And(Not(AtRecording(Not(detection->still), stream, recording)),
-                Not(s.acc_saturated));
-  s.intervals = IntervalsFromFlags(s.still, 1);
-  s.num_still = Count(s.still);
+  const auto detect = [&](bool with_gyro) -> Status {
+    StatusOr<StaticDetection> detection = DetectStatic(
+        judged, stream.time, with_gyro ? &stream.gyro : nullptr,
+        options.detector);
+    if (!detection.ok()) return detection.status();
+    s.still = And(Not(AtRecording(Not(detection->still), stream, recording)),
+                  Not(s.acc_saturated));
+    s.intervals = IntervalsFromFlags(s.still, 1);
+    s.num_still = Count(s.still);
+    return Status::Ok();
+  };
+  const auto too_few = [&] {
+    return s.num_still < kMinStillSamples ||
+           static_cast<int>(s.intervals.size()) < kMinStaticIntervals;
+  };
+  const bool gyro = stream.gyro.size() != 0;
+  if (Status st = detect(gyro); !st.ok()) return st;
+  // A recording that never stops turning (hand-held calibration motion)
+  // has no sample still by the gyroscope; its slow turning points, still by
+  // the accelerometer's tests, are then the best there is, as without a
+  // gyroscope.
+  if (options.select_static && gyro && too_few()) {
+    const std::string by_gyro =
+        std::to_string(s.num_still) + " in " +
+        std::to_string(s.intervals.size()) + " intervals";
+    if (Status st = detect(false); !st.ok()) return st;
+    if (!too_few()) {
+      s.note = "the recording never stops turning: the gyroscope's test "
+               "left " + by_gyro + " still, so the accelerometer's alone "
+               "chose the still samples";
+    }
+  }
 
   std::vector<bool> acc_used = Not(s.acc_saturated);
   if (options.select_static) {
-    if (s.num_still < kMinStillSamples ||
-        static_cast<int>(s.intervals.size()) < kMinStaticIntervals) {
+    if (too_few()) {
       s.fell_back = true;
       s.note = "static selection found " + std::to_string(s.num_still) +
                " still samples in " + std::to_string(s.intervals.size()) +

@@ -109,6 +109,24 @@ Status CheckOptions(const Samples3& acc, const Eigen::VectorXd& time,
   return Status::Ok();
 }
 
+// Per axis, the median of the readings flagged (zero where none is): a
+// gyroscope's bias from the samples the accelerometer calls still.
+Eigen::Vector3d StillMedian(const Samples3& readings,
+                            const std::vector<bool>& flagged) {
+  Eigen::Vector3d median = Eigen::Vector3d::Zero();
+  std::vector<double> axis;
+  for (int k = 0; k < 3; ++k) {
+    axis.clear();
+    for (Eigen::Index i = 0; i < readings.cols(); ++i) {
+      if (flagged[i]) axis.push_back(readings(k, i));
+    }
+    if (axis.empty()) return median;
+    median[k] = Median(Eigen::Map<const Eigen::VectorXd>(
+        axis.data(), static_cast<Eigen::Index>(axis.size())));
+  }
+  return median;
+}
+
 }  // namespace
 
 int StaticDetection::num_still() const {
@@ -179,10 +197,6 @@ StatusOr<StaticDetection> DetectStatic(const Samples3& acc,
                 quiet.data(), static_cast<Eigen::Index>(quiet.size())));
   if (!(out.reference_norm > 0)) return out;  // all readings zero: none still
 
-  Eigen::VectorXd rate_magnitude;
-  if (gyro != nullptr) rate_magnitude = gyro->colwise().norm().transpose();
-  const PrefixSums rate(rate_magnitude.transpose());
-  Eigen::VectorXd mean_rate(1);
   std::vector<bool> still(n);
   for (int i = 0; i < n; ++i) {
     out.window_stddev[i] = spread[i] / out.reference_norm;
@@ -191,7 +205,13 @@ StatusOr<StaticDetection> DetectStatic(const Samples3& acc,
     still[i] = window_ok[i] &&
                out.window_stddev[i] < options.stddev_threshold &&
                out.norm_deviation[i] < options.norm_threshold;
-    if (gyro != nullptr) {
+  }
+  if (gyro != nullptr) {
+    const Eigen::Vector3d bias = StillMedian(*gyro, still);
+    const PrefixSums rate(
+        (gyro->colwise() - bias).colwise().norm().eval());
+    Eigen::VectorXd mean_rate(1);
+    for (int i = 0; i < n; ++i) {
       rate.Mean(windows.first[i], windows.last[i], &mean_rate);
       still[i] = still[i] && mean_rate[0] < options.gyro_threshold;
     }

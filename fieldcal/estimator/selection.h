@@ -8,10 +8,13 @@
 //
 //   sqrt(trace(cov(a_j)))  < stddev_threshold * G_ref     (little change)
 //   | |a_i| - G_ref |      < norm_threshold * G_ref       (no steady push)
-//   mean_j |w_j|           < gyro_threshold               (no rotation)
+//   mean_j |w_j - b_w|     < gyro_threshold               (no rotation)
 //
 // with G_ref the median raw accelerometer norm of the low-variance samples,
-// so the thresholds are fractions of gravity whatever the raw units.
+// so the thresholds are fractions of gravity whatever the raw units, and
+// b_w the gyroscope's bias, its median reading (per axis) over the samples
+// the first two tests call still: a phone's raw rate is off by up to
+// 0.1 rad/s (the bundled Nexus 5's by 0.075), as much as the threshold.
 #pragma once
 
 #include <Eigen/Core>
@@ -46,7 +49,8 @@ struct StaticDetectorOptions {
   /// the pipeline then judges again through its first fit
   /// (SelectionOptions::acc_calibration).
   double norm_threshold = 0.05;
-  /// Largest mean angular-rate magnitude over the window, gyroscope units
+  /// Largest mean angular-rate magnitude over the window, less the
+  /// gyroscope's bias, gyroscope units
   /// (rad/s for SI data). Default 0.1 rad/s (about 6 deg/s). Used only when
   /// a gyroscope is given.
   double gyro_threshold = 0.1;
