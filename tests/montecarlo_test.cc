@@ -73,7 +73,8 @@ TEST(Scenarios, RawUnitsHasTheAskedHardIron) {
 }
 
 // A hand-held recording is one rotation: consecutive pairs' attitudes differ
-// by what the gyroscope (less its bias) integrates to between them; still
+// by what the gyroscope (less its bias; in the accelerometer's frame)
+// integrates to between them; still
 // pairs read gravity alone, moving ones gravity and linear acceleration.
 TEST(HandheldSimulation, FollowsOneRotationThatTheGyroscopeMeasures) {
   SimulationOptions options = FindScenario("handheld")->simulation;
@@ -86,6 +87,10 @@ TEST(HandheldSimulation, FollowsOneRotationThatTheGyroscopeMeasures) {
   ASSERT_EQ(sim.inertial.gyro.cols(), kHandheldInertialPerMag * n);
   ASSERT_EQ(sim.time.size(), n);
   const double dt = 1 / (kHandheldMagRateHz * kHandheldInertialPerMag);
+  // The gyroscope reads in the accelerometer's frame, the attitudes are in
+  // the truth's.
+  const Eigen::Matrix3d from_acc =
+      GaugeRotation(sim.truth, Gauge::kAccUpper).transpose();
   double worst_angle = 0, moving_force = 0, moving_rate = 0;
   int still = 0;
   for (int i = 0; i + 1 < n; ++i) {
@@ -93,7 +98,7 @@ TEST(HandheldSimulation, FollowsOneRotationThatTheGyroscopeMeasures) {
     Eigen::Quaterniond q = sim.attitude[i];
     for (int k = 0; k < kHandheldInertialPerMag; ++k) {
       const Eigen::Vector3d w =
-          sim.inertial.gyro.col(i * kHandheldInertialPerMag + k);
+          from_acc * sim.inertial.gyro.col(i * kHandheldInertialPerMag + k);
       if (w.norm() > 0) {
         q = q * Eigen::AngleAxisd(w.norm() * dt, w.normalized());
       }

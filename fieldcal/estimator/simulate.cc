@@ -236,11 +236,15 @@ Eigen::VectorXd MotionEnvelope(int steps, double dt, double held_fraction,
 // The readings of SimulationOptions::trajectory kHandheld. The rate in the
 // body frame and the world-frame linear acceleration are smooth random
 // processes scaled by the motion's envelope; the attitude integrates the
-// rate, held constant over each inertial step.
+// rate, held constant over each inertial step. The rate is an
+// Ornstein-Uhlenbeck process low-passed at kRateSmoothing: a hand's angular
+// rate has no white angular acceleration (which at 200 Hz would change it
+// by 0.07 rad/s a step, more than a gyroscope's noise).
 void SimulateHandheld(const SimulationOptions& o, Simulation* sim,
                       std::mt19937_64* rng) {
   constexpr double kRateStddev = 0.5;  // rad/s per axis: 0.87 rad/s RMS
   constexpr double kRateTau = 0.5, kAccelerationTau = 0.3;  // seconds
+  constexpr double kRateSmoothing = 0.05;                    // seconds
   constexpr double kBiasWalk = 1e-4;  // rad/s per root second
   std::normal_distribution<double> normal;
   auto noise = [&] {
@@ -253,10 +257,13 @@ void SimulateHandheld(const SimulationOptions& o, Simulation* sim,
       MotionEnvelope(steps, dt, o.held_fraction, rng);
   const Eigen::Vector3d h_w = WorldField(sim->truth);
   const Eigen::Vector3d g_w = WorldGravity(sim->truth);
-  Eigen::Vector3d rate = kRateStddev * noise();
+  Eigen::Vector3d rough_rate = kRateStddev * noise();
+  Eigen::Vector3d rate = rough_rate;
   Eigen::Vector3d acceleration = o.linear_acceleration * noise();
   Eigen::Vector3d bias = o.gyro_bias * noise();
   Eigen::Quaterniond q = RandomAttitude(M_PI, rng);
+  // The body frame (the truth's gauge) to the accelerometer's.
+  const Eigen::Matrix3d to_acc = GaugeRotation(sim->truth, Gauge::kAccUpper);
   InertialStream& inertial = sim->inertial;
   inertial.acc.resize(3, steps);
   inertial.gyro.resize(3, steps);
@@ -272,7 +279,8 @@ void SimulateHandheld(const SimulationOptions& o, Simulation* sim,
     inertial.time[k] = k * dt;
     inertial.acc.col(k) =
         sim->truth.acc.Invert(q.conjugate() * f_w) + o.acc_noise * noise();
-    inertial.gyro.col(k) = w + bias + o.gyro_noise * noise();
+    inertial.gyro.col(k) = to_acc * w + bias + o.gyro_noise * noise();
+    sim->mean_gyro_bias += bias / steps;
     if (k % kHandheldInertialPerMag == 0) {
       const int i = k / kHandheldInertialPerMag;
       sim->time[i] = inertial.time[k];
@@ -287,7 +295,8 @@ void SimulateHandheld(const SimulationOptions& o, Simulation* sim,
                                                     w.normalized())))
               .normalized();
     }
-    rate = SmoothStep(rate, dt, kRateTau, kRateStddev, rng);
+    rough_rate = SmoothStep(rough_rate, dt, kRateTau, kRateStddev, rng);
+    rate += (rough_rate - rate) * (dt / kRateSmoothing);
     acceleration = SmoothStep(acceleration, dt, kAccelerationTau,
                               o.linear_acceleration, rng);
     bias += kBiasWalk * std::sqrt(dt) * noise();

@@ -101,11 +101,14 @@ struct Simulation {
   /// still then (its accelerometer reading is gravity and noise only), and
   /// the accelerometer and the gyroscope at their own rate (the pairs'
   /// accelerometer readings are every kHandheldInertialPerMag-th of them).
-  /// The gyroscope reads the body frame's rate (the frame the calibrated
-  /// vectors are in) plus its bias and noise.
+  /// The gyroscope, on the accelerometer's chip, reads the body's rate in
+  /// the accelerometer's frame (the calibrated frame of the gauge
+  /// acc_upper), plus its bias and noise.
   Eigen::VectorXd time;
   std::vector<bool> still;
   InertialStream inertial;
+  /// kHandheld: the gyroscope's bias (it walks) averaged over the recording.
+  Eigen::Vector3d mean_gyro_bias = Eigen::Vector3d::Zero();
   /// Survey shots: the group of each sample (-1: free), empty without
   /// groups; the named pointing axis, and its true tilt (radians).
   std::vector<int> group;
