@@ -29,8 +29,18 @@ DEFINE_string(output, "", "Output file (calibrate: the calibration JSON; "
               "without it only the summary is printed; export: without it "
               "or '-', standard output)");
 DEFINE_string(method, "joint", "Estimator: two_step (the linear seed-paper "
-              "method), joint (Ceres refinement of all 22 parameters) or ml "
-              "(latent-attitude maximum likelihood, started from joint)");
+              "method), joint (Ceres refinement of all 22 parameters), ml "
+              "(latent-attitude maximum likelihood, started from joint) or "
+              "gyro (ml with the attitudes of consecutive samples tied by "
+              "the gyroscope, its bias estimated; needs --gyro_columns and "
+              "times)");
+DEFINE_double(gyro_noise, 0.0, "--method gyro: white noise of one gyroscope "
+              "reading, rad/s per axis (0: estimated from the second "
+              "differences of its readings)");
+DEFINE_bool(estimate_time_offset, true, "--method gyro: estimate the time "
+            "to add to the gyroscope's stamps to put them on the "
+            "magnetometer's clock (phones' sensor clocks differ by "
+            "milliseconds to tens of them)");
 DEFINE_string(gauge, "mag_upper", "How the common rotation is fixed: "
               "mag_upper, acc_upper or mag_symmetric");
 DEFINE_double(field_norm, 1.0, "Magnitude of the field in output units "
@@ -122,7 +132,7 @@ DEFINE_int32(runs, 100,
 DEFINE_string(methods, "two_step,joint,ml",
               "montecarlo: comma-separated "
               "methods: none, separate (an ellipsoid fit per sensor), "
-              "two_step, joint, ml");
+              "two_step, joint, ml, gyro (needs a gyroscope: handheld_gyro)");
 DEFINE_string(markdown, "", "montecarlo: Markdown table output file");
 DEFINE_bool(known_noise, false,
             "montecarlo: give joint and ml the "
@@ -350,8 +360,10 @@ Status EstimationFromFlags(CalibrationOptions* o) {
   if (!ParseMethod(FLAGS_method, &o->method) ||
       o->method == Method::kNone || o->method == Method::kSeparate) {
     return InvalidInput("unknown --method '" + FLAGS_method +
-                        "' (two_step, joint, ml)");
+                        "' (two_step, joint, ml, gyro)");
   }
+  o->gyro_noise = FLAGS_gyro_noise;
+  o->estimate_time_offset = FLAGS_estimate_time_offset;
   if (!ParseGauge(FLAGS_gauge, &o->two_step.gauge)) {
     return InvalidInput("unknown --gauge '" + FLAGS_gauge +
                         "' (mag_upper, acc_upper, mag_symmetric)");

@@ -64,7 +64,8 @@ const std::vector<std::string>& CalibrateFlags() {
               "loss", "loss_scale", "mag_noise", "acc_noise",
               "rejected_output", "num_threads", "model", "mag_model",
               "acc_model", "alignment", "timings", "mag_calibration",
-              "acc_calibration", "prior", "robust_init"}),
+              "acc_calibration", "prior", "robust_init", "gyro_noise",
+              "estimate_time_offset"}),
       SelectionFlagNames());
   return kFlags;
 }

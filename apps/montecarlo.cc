@@ -37,7 +37,7 @@ Status ParseMethods(const std::string& list, std::vector<Method>* methods) {
     if (!ParseMethod(name, &method)) {
       return InvalidInput("unknown method '" + name +
                           "' in --methods (none, separate, two_step, joint, "
-                          "ml)");
+                          "ml, gyro)");
     }
     methods->push_back(method);
   }

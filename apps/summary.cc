@@ -102,10 +102,33 @@ void PrintResiduals(const CalibrationResult& result, std::ostream& out) {
   out << "  two-step        " << Format("%12.5g   %12.5g", result.before.field_norm,
                                         result.before.gravity_norm)
       << Format("   %11.5g\n", result.before.angle_deg);
-  out << "  " << method << (method == "joint" ? "           " : "        ")
+  out << "  " << method
+      << std::string(std::max<size_t>(1, 14 - method.size()), ' ')
       << Format("%12.5g   %12.5g", result.after.field_norm,
                 result.after.gravity_norm)
       << Format("   %11.5g\n", result.after.angle_deg);
+}
+
+// The gyroscope-aided fit's gyroscope: its bias, its noise and its links.
+void PrintGyroscope(const GyroResult& gyro, std::ostream& out) {
+  const Eigen::Vector3d sigma = gyro.gyro_bias_covariance.diagonal().cwiseSqrt();
+  out << "gyroscope: bias";
+  for (int k = 0; k < 3; ++k) {
+    out << Format(" %.5f", gyro.gyro_bias[k]) << Format(" +- %.5f", sigma[k]);
+  }
+  out << " rad/s; noise " << Format("%.4g", gyro.gyro_noise) << " rad/s; "
+      << gyro.links << " links between consecutive samples";
+  if (gyro.time_offset_stddev > 0) {
+    out << Format("; time offset %+.2f", 1e3 * gyro.time_offset)
+        << Format(" +- %.2f ms (added to its stamps, as --acc_time_offset "
+                  "adds to the accelerometer's)",
+                  1e3 * gyro.time_offset_stddev);
+  }
+  if (gyro.link_scale > 1) {
+    out << Format("; their sigma widened %.2f x for their misfit",
+                  gyro.link_scale);
+  }
+  out << "\n";
 }
 
 // The start, the rejections, the noise and the solver of a refinement.
@@ -125,7 +148,8 @@ void PrintRefinement(const CalibrationResult& result,
   out << "\nnoise (" << (r.noise_estimated ? "estimated" : "given")
       << ", raw units): magnetometer " << r.mag_noise << ", accelerometer "
       << r.acc_noise << "\n";
-  if (result.joint && !result.ml && result.joint->misfit.covariance_widened) {
+  if (result.joint && result.refinement() == &*result.joint &&
+      result.joint->misfit.covariance_widened) {
     const ResidualMisfit& m = result.joint->misfit;
     out << Format("misfit: residuals spread %.2f, %.2f", m.spread[0],
                   m.spread[1])
@@ -152,6 +176,7 @@ void PrintRefinement(const CalibrationResult& result,
         << " (magnetometer, accelerometer: each that many count as one); "
            "the covariance is widened for it\n";
   }
+  if (result.gyro) PrintGyroscope(*result.gyro, out);
   int iterations = 0, solves = 0;
   double seconds = 0.0;
   const auto add = [&](const RefinementResult& stage) {
@@ -161,6 +186,7 @@ void PrintRefinement(const CalibrationResult& result,
   };
   if (result.joint) add(*result.joint);
   if (result.ml) add(*result.ml);
+  if (result.gyro) add(*result.gyro);
   out << "loss " << LossName(options.refinement.loss) << " at "
       << options.refinement.loss_scale << " sigma; solver: " << iterations
       << " iterations in " << solves << " solves, " << Format("%.3f s", seconds)

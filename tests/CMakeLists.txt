@@ -7,6 +7,7 @@ fieldcal_add_test(linear_test linear_test.cc)
 fieldcal_add_test(joint_test joint_test.cc)
 fieldcal_add_test(bound_test bound_test.cc)
 fieldcal_add_test(ml_test ml_test.cc)
+fieldcal_add_test(gyro_test gyro_test.cc)
 fieldcal_add_test(degenerate_test degenerate_test.cc)
 # In two shards: under the sanitizers it is the longest test by far.
 fieldcal_add_test(cli_test cli_test.cc LIBS fieldcal::io SHARDS 2)

@@ -250,6 +250,64 @@ TEST(RealData, WalkCalibratesByDefault) {
   EXPECT_TRUE(misfit.covariance_widened);
 }
 
+// Android's own estimate of the gyroscope's bias (gyroscope.txt, columns
+// 4-6 of its first row: the recordings hold it constant).
+Eigen::Vector3d AndroidGyroBias(const std::string& recording) {
+  std::ifstream in(Folder(recording) + "gyroscope.txt");
+  double t, x, y, z;
+  Eigen::Vector3d bias = Eigen::Vector3d::Constant(NAN);
+  in >> t >> x >> y >> z >> bias[0] >> bias[1] >> bias[2];
+  return bias;
+}
+
+// The hand-held recordings with their gyroscope, --method gyro: one phone
+// has one offset between its gyroscope's clock and its magnetometer's,
+// found alike on both days to a fraction of a millisecond, and the
+// gyroscope's bias is Android's own estimate to a few mrad/s (measured:
+// 0.2-10 mrad/s, benchmarks/RESULTS_real.md).
+TEST(RealData, OnePhoneHasOneGyroscopeClockOffset) {
+  std::vector<double> offset, sigma;
+  for (const std::string recording :
+       {"calib_mag_Nexus5_d1", "calib_mag_Nexus5_d2"}) {
+    SCOPED_TRACE(recording);
+    io::InputOptions input;
+    input.mag_path = Folder(recording) + "magnetometer.txt";
+    input.acc_path = Folder(recording) + "accelerometer.txt";
+    input.gyro_path = Folder(recording) + "gyroscope.txt";
+    input.mag_columns = input.acc_columns = input.gyro_columns = "1,2,3";
+    input.time_column = "0";
+    StatusOr<io::Recording> read = io::LoadRecording(input);
+    ASSERT_TRUE(read.ok()) << read.status().message();
+    CalibrationOptions options;
+    options.method = Method::kGyro;
+    options.two_step.field_norm = kLocalFieldNorm;
+    options.two_step.gravity_norm = kLocalGravityNorm;
+    StatusOr<CalibrationResult> result = Calibrate(*read, options);
+    ASSERT_TRUE(result.ok()) << result.status().message();
+    ASSERT_TRUE(result->gyro.has_value());
+    const GyroResult& gyro = *result->gyro;
+    EXPECT_EQ(result->calibration.gauge, Gauge::kAccUpper);
+    // The phone never turns below 0.35 rad/s: the gyroscope's still test
+    // finds nothing, and the accelerometer's alone choose the still samples.
+    EXPECT_FALSE(result->selection.fell_back);
+    EXPECT_NE(result->selection.note.find("never stops turning"),
+              std::string::npos)
+        << result->selection.note;
+    EXPECT_GT(gyro.links, 0.99 * read->mag.cols());
+    offset.push_back(gyro.time_offset);
+    sigma.push_back(gyro.time_offset_stddev);
+    EXPECT_GT(sigma.back(), 0.0);
+    EXPECT_LT(sigma.back(), 0.001);
+    EXPECT_LT((gyro.gyro_bias - AndroidGyroBias(recording)).cwiseAbs().maxCoeff(),
+              0.015);
+  }
+  ASSERT_EQ(offset.size(), 2u);
+  EXPECT_LT(std::abs(offset[0] - offset[1]),
+            4 * std::hypot(sigma[0], sigma[1]));
+  // Tens of milliseconds, not zero: the clocks differ.
+  EXPECT_GT(std::abs(offset[0]), 0.005);
+}
+
 // One survey instrument of data/sap6 (README there) as benchmarks/survey.sh
 // calibrates it: its groups fitted or only scored. Empty on failure.
 CalibrationResult CalibrateSurvey(const std::string& device, bool fit_groups) {

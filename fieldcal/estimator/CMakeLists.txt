@@ -6,6 +6,7 @@ add_library(fieldcal_estimator
   covariance.cc
   derived.cc
   diagnosis.cc
+  gyro.cc
   joint.cc
   joint_cost.cc
   latent_information.cc

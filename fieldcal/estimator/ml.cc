@@ -18,6 +18,7 @@
 #include "fieldcal/estimator/parallel.h"
 #include "fieldcal/estimator/parameters.h"
 #include "fieldcal/estimator/samples.h"
+#include "fieldcal/estimator/sensor_block.h"
 #include "fieldcal/estimator/simulate.h"
 #include "fieldcal/estimator/timing.h"
 #include "fieldcal/residuals/latent_attitude.h"
@@ -42,52 +43,6 @@ constexpr double kLeaveOutScale = 2.0;
 // which matches gravity exactly, two reach the attitude's optimum for the
 // initial calibration to rounding at sigma 0.01.
 constexpr int kAttitudeSteps = 2;
-
-// The calibration blocks of one sensor (LatentSensorParts) gathered into the
-// one parameter block its LatentReadingCost takes (one calibration block per
-// sensor, rather than one per matrix, bias and angle, leaves the Schur
-// eliminator two block products per sample instead of fifteen);
-// the entries of blocks held constant stay constant (SubsetManifold).
-class SensorBlock {
- public:
-  SensorBlock(CalibrationBlocks* blocks, std::vector<BlockIndex> parts) {
-    const std::vector<double*> pointers = blocks->Pointers();
-    const std::vector<int> sizes = blocks->Sizes();
-    std::vector<int> held;
-    for (BlockIndex b : parts) {
-      for (int k = 0; k < sizes[b]; ++k) {
-        if (blocks->constant[b]) held.push_back(static_cast<int>(entries_.size()));
-        entries_.push_back(pointers[b] + k);
-      }
-    }
-    values_.resize(entries_.size());
-    all_held_ = held.size() == entries_.size();
-    if (!held.empty() && !all_held_) {
-      manifold_ = std::make_unique<ceres::SubsetManifold>(
-          static_cast<int>(entries_.size()), held);
-    }
-  }
-
-  // Adds the block, constant when all of it is held, from the blocks' values.
-  double* Add(ceres::Problem* problem) {
-    for (size_t k = 0; k < entries_.size(); ++k) values_[k] = *entries_[k];
-    problem->AddParameterBlock(values_.data(), static_cast<int>(values_.size()),
-                               manifold_.get());
-    if (all_held_) problem->SetParameterBlockConstant(values_.data());
-    return values_.data();
-  }
-
-  // Writes the solved values back into the calibration blocks.
-  void Store() const {
-    for (size_t k = 0; k < entries_.size(); ++k) *entries_[k] = values_[k];
-  }
-
- private:
-  std::vector<double*> entries_;
-  std::vector<double> values_;
-  bool all_held_ = false;
-  std::unique_ptr<ceres::Manifold> manifold_;
-};
 
 // The latent problem: one calibration block per sensor, one attitude block
 // per pose a kept reading sees, one residual block per kept reading.
@@ -195,19 +150,10 @@ class MlProblem {
     solver_options.function_tolerance = 1e-8;
     solver_options.gradient_tolerance = 1e-14;
     solver_options.parameter_tolerance = 1e-12;
-    solver_options.logging_type = ceres::SILENT;
-    ceres::Solver::Summary summary;
-    ceres::Solve(solver_options, problem_.get(), &summary);
-    mag_block_.Store();
-    acc_block_.Store();
-    if (!summary.IsSolutionUsable() ||
-        summary.termination_type != ceres::CONVERGENCE) {
-      return FitFailed("the latent-attitude fit did not converge (" +
-                       summary.message +
-                       "); start it from the joint solution, or use a "
-                       "robust loss");
-    }
-    return static_cast<int>(summary.iterations.size()) - 1;
+    return SolveLatentProblem(solver_options, problem_.get(), mag_block_,
+                              acc_block_, "the latent-attitude fit",
+                              "; start it from the joint solution, or use a "
+                              "robust loss");
   }
 
   // u - u_predicted in raw units: rows 0-2 magnetometer, 3-5 accelerometer.
@@ -390,25 +336,10 @@ bool FullModels(const Calibration& c) {
   return c.mag_model == SensorModel::kFull && c.acc_model == SensorModel::kFull;
 }
 
-// The initial calibration in the form its gauge (full models: moved there,
-// in case it is not) or its restricted models (already in their frame, as
-// the estimators return it) fix.
-Calibration InForm(const Calibration& initial) {
-  return FullModels(initial) ? ToGauge(initial, initial.gauge) : initial;
-}
-
 Status CheckInputs(const Samples3& mag, const Samples3& acc,
                    const Calibration& initial, const MlOptions& options) {
   if (Status s = CheckSamples(mag, acc); !s.ok()) return s;
-  if (!HasInvertibleMatrices(initial)) {
-    return InvalidInput("the initial calibration has a singular matrix");
-  }
-  if (FullModels(initial) && (initial.gauge == Gauge::kMagFrame ||
-                              initial.gauge == Gauge::kAccFrame)) {
-    return InvalidInput(std::string("the initial calibration is in ") +
-                        GaugeName(initial.gauge) +
-                        " but has no restricted sensor model to fix it");
-  }
+  if (Status s = CheckLatentStart(initial); !s.ok()) return s;
   if (Status s = options.Check(static_cast<int>(mag.cols())); !s.ok()) return s;
   if (options.pose != nullptr) {
     if (static_cast<int>(options.pose->size()) != mag.cols()) {
@@ -518,6 +449,23 @@ Status AddCovarianceAndBias(const std::vector<int>& of_sample, int num_poses,
 
 }  // namespace
 
+Status CheckLatentStart(const Calibration& initial) {
+  if (!HasInvertibleMatrices(initial)) {
+    return InvalidInput("the initial calibration has a singular matrix");
+  }
+  if (FullModels(initial) && (initial.gauge == Gauge::kMagFrame ||
+                              initial.gauge == Gauge::kAccFrame)) {
+    return InvalidInput(std::string("the initial calibration is in ") +
+                        GaugeName(initial.gauge) +
+                        " but has no restricted sensor model to fix it");
+  }
+  return Status::Ok();
+}
+
+Calibration LatentStart(const Calibration& initial) {
+  return FullModels(initial) ? ToGauge(initial, initial.gauge) : initial;
+}
+
 StatusOr<MlResult> CalibrateMl(const Samples3& mag, const Samples3& acc,
                                const Calibration& initial,
                                const MlOptions& options) {
@@ -526,7 +474,7 @@ StatusOr<MlResult> CalibrateMl(const Samples3& mag, const Samples3& acc,
   const int n = static_cast<int>(mag.cols());
   std::vector<int> of_sample;
   const int num_poses = PosesOf(n, options, &of_sample);
-  const Calibration in_gauge = InForm(initial);
+  const Calibration in_gauge = LatentStart(initial);
   StatusOr<ReadingUse> allowed = AllowedReadings(n, options);
   if (!allowed.ok()) return allowed.status();
   // Noise levels to start from: given, or StartingNoise's over the allowed

@@ -69,6 +69,15 @@ struct MlResult : RefinementResult {
   std::array<double, 2> correlation{1.0, 1.0};
 };
 
+/// InvalidInput unless `initial` can start a latent-attitude fit: invertible
+/// matrices, and full models in a rotation gauge or restricted models in
+/// the frame they fix.
+Status CheckLatentStart(const Calibration& initial);
+/// `initial` in the form its gauge (full models: moved there, in case it is
+/// not) or its restricted models (already in their frame, as the estimators
+/// return it) fix.
+Calibration LatentStart(const Calibration& initial);
+
 /// Refines `initial` (in practice the joint solution) with attitudes
 /// initialised by TRIAD from it. Its gauge and sensor models are kept: full
 /// models in any rotation gauge, or restricted models in the frame they fix

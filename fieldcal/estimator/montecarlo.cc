@@ -113,12 +113,16 @@ Estimate EstimateOf(const CalibrationResult& result, Method method) {
   } else if (method == Method::kMl) {
     estimate.calibration = result.ml->calibration;
     estimate.uncertainty = result.ml->uncertainty;
+  } else if (method == Method::kGyro) {
+    estimate.calibration = result.gyro->calibration;
+    estimate.uncertainty = result.gyro->uncertainty;
   } else if (!InChain(method)) {
     estimate.calibration = result.calibration;
   }
   // The diagnosis, and so what calibrate withholds, is the chain's last
   // estimate's.
-  if (method == Method::kMl || (method == Method::kJoint && !result.ml)) {
+  if (method == Method::kMl || method == Method::kGyro ||
+      (method == Method::kJoint && !result.ml)) {
     estimate.without_sigma = result.NamesWithoutSigma();
   }
   return estimate;

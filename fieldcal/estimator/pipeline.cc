@@ -158,15 +158,55 @@ void SetGroups(const Recording& recording, const CalibrationOptions& options,
   joint->group = FitGroups(recording, result.selection.fit);
 }
 
+// The gyroscope-aided fit from the joint, with the joint's noise levels
+// where they were estimated.
+Status RefineWithGyroscope(const Recording& recording,
+                           const CalibrationOptions& options,
+                           CalibrationResult* result) {
+  StageTimer timer("gyro", &result->timings);
+  const SelectedSamples& fit = result->selection.fit;
+  const InertialStream& inertial = recording.inertial;
+  if (inertial.gyro.size() == 0 || inertial.time.size() == 0 ||
+      recording.time.size() == 0) {
+    return InvalidInput(
+        "--method gyro needs a gyroscope (--gyro_input or --gyro_columns) "
+        "and the readings' times (--time_column)");
+  }
+  Eigen::VectorXd time(fit.source.size());
+  for (size_t i = 0; i < fit.source.size(); ++i) {
+    time[i] = recording.time[fit.source[i]];
+  }
+  GyroOptions gyro = RefinementFor<GyroOptions>(options, *result, true);
+  gyro.gyro_noise = options.gyro_noise;
+  gyro.estimate_time_offset = options.estimate_time_offset;
+  if (!(gyro.gyro_noise > 0)) {
+    StatusOr<double> noise = GyroNoise(inertial.gyro);
+    if (!noise.ok()) return noise.status();
+    gyro.gyro_noise = *noise;
+  }
+  if (!(gyro.mag_noise > 0)) gyro.mag_noise = result->joint->mag_noise;
+  if (!(gyro.acc_noise > 0)) gyro.acc_noise = result->joint->acc_noise;
+  StatusOr<GyroResult> fitted =
+      CalibrateGyroAided(fit.mag, fit.acc, time, {inertial.time, inertial.gyro},
+                         result->joint->calibration, gyro);
+  if (!fitted.ok()) return fitted.status();
+  fitted->noise_estimated = result->joint->noise_estimated;
+  result->gyro = std::move(*fitted);
+  result->calibration = result->gyro->calibration;
+  return Status::Ok();
+}
+
 Status Refine(const Recording& recording, const CalibrationOptions& options,
               CalibrationResult* result) {
   const SelectedSamples& fit = result->selection.fit;
   const bool ml = options.method == Method::kMl;
+  const bool latent = ml || options.method == Method::kGyro;
   {
     // After a model choice too: its candidates' covariances leave out the
     // residuals' correlation (JointOptions::widen_for_correlation).
     StageTimer timer("joint", &result->timings);
-    JointOptions joint = RefinementFor<JointOptions>(options, *result, !ml);
+    JointOptions joint =
+        RefinementFor<JointOptions>(options, *result, !latent);
     joint.prior = options.prior;
     SetGroups(recording, options, *result, &joint);
     StatusOr<JointResult> fitted =
@@ -175,6 +215,9 @@ Status Refine(const Recording& recording, const CalibrationOptions& options,
     result->joint = std::move(*fitted);
   }
   result->calibration = result->joint->calibration;
+  if (options.method == Method::kGyro) {
+    return RefineWithGyroscope(recording, options, result);
+  }
   if (!ml) return Status::Ok();
   StageTimer timer("ml", &result->timings);
   StatusOr<MlResult> fitted =
@@ -655,13 +698,15 @@ const char* MethodName(Method method) {
       return "joint";
     case Method::kMl:
       return "ml";
+    case Method::kGyro:
+      return "gyro";
   }
   return "unknown";
 }
 
 bool ParseMethod(const std::string& name, Method* method) {
   for (Method m : {Method::kNone, Method::kSeparate, Method::kTwoStep,
-                   Method::kJoint, Method::kMl}) {
+                   Method::kJoint, Method::kMl, Method::kGyro}) {
     if (name == MethodName(m)) {
       *method = m;
       return true;
@@ -685,14 +730,18 @@ Status CalibrationOptions::Check() const {
     return InvalidInput("the frame gauges follow from restricted models; "
                         "choose mag_upper, acc_upper or mag_symmetric");
   }
-  const bool refined = method == Method::kJoint || method == Method::kMl;
+  const bool refined = method == Method::kJoint || method == Method::kMl ||
+                       method == Method::kGyro;
   if (!refined && (restricted() || prior)) {
     return InvalidInput("restricted or auto models and priors need "
-                        "--method joint or ml");
+                        "--method joint, ml or gyro");
   }
-  if (method == Method::kMl && prior) {
-    return InvalidInput("--method ml does not take a --prior yet "
-                        "(--method joint does)");
+  if ((method == Method::kMl || method == Method::kGyro) && prior) {
+    return InvalidInput(std::string("--method ") + MethodName(method) +
+                        " does not take a --prior yet (--method joint does)");
+  }
+  if (!(gyro_noise >= 0.0) || !std::isfinite(gyro_noise)) {
+    return InvalidInput("--gyro_noise must be positive (0: estimated)");
   }
   if (choosing() && prior) {
     return InvalidInput("--prior decides the weak parameters itself: give "
@@ -754,6 +803,7 @@ void CalibrationOptions::SetSurveyDefaults(bool gauge_given,
 }
 
 const RefinementResult* CalibrationResult::refinement() const {
+  if (gyro) return &*gyro;
   if (ml) return &*ml;
   if (joint) return &*joint;
   return nullptr;

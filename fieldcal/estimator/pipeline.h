@@ -23,6 +23,7 @@
 #include "fieldcal/estimator/diagnosis.h"
 #include "fieldcal/estimator/joint.h"
 #include "fieldcal/estimator/linear.h"
+#include "fieldcal/estimator/gyro.h"
 #include "fieldcal/estimator/ml.h"
 #include "fieldcal/estimator/models.h"
 #include "fieldcal/estimator/recording.h"
@@ -40,9 +41,10 @@ enum class Method {
   kTwoStep,   ///< the robust two-step (linear.h)
   kJoint,     ///< the joint refinement from the two-step
   kMl,        ///< the latent-attitude ML from the joint
+  kGyro,      ///< the gyroscope-aided latent-attitude fit from the joint
 };
 const char* MethodName(Method method);
-/// "none", "separate", "two_step", "joint", "ml"; false if unknown.
+/// "none", "separate", "two_step", "joint", "ml", "gyro"; false if unknown.
 bool ParseMethod(const std::string& name, Method* method);
 
 struct CalibrationOptions {
@@ -75,6 +77,11 @@ struct CalibrationOptions {
   /// accelerometer's frame (gauge acc_upper or a restricted accelerometer),
   /// and whether the groups are fitted (joint) or only scored.
   SurveyOptions survey;
+  /// --method gyro: the white noise of one gyroscope reading, rad/s per
+  /// axis (0: estimated, GyroNoise).
+  double gyro_noise = 0.0;
+  /// --method gyro: GyroOptions::estimate_time_offset.
+  bool estimate_time_offset = true;
 
   bool choosing() const { return choice.choose_mag || choice.choose_acc; }
   /// Whether a sensor's model is restricted or chosen.
@@ -114,8 +121,9 @@ struct CalibrationResult {
   /// The two-step in the models' frame: the joint's start (and the result of
   /// two_step).
   Calibration start;
-  std::optional<JointResult> joint;  ///< joint and ml
+  std::optional<JointResult> joint;  ///< joint, ml and gyro
   std::optional<MlResult> ml;        ///< ml
+  std::optional<GyroResult> gyro;    ///< gyro
   /// Recording samples the loss treated as outliers, and where they lie;
   /// the robust start's left-out readings likewise.
   std::vector<int> rejected;
@@ -143,7 +151,8 @@ struct CalibrationResult {
   /// Why the full models did not fit, when the models were chosen instead
   /// (CalibrationOptions::choose_when_full_fails); empty otherwise.
   std::string full_models_failed;
-  /// The estimate's refinement (the ML's or the joint's); null for two_step
+  /// The estimate's refinement (the gyroscope-aided fit's, the ML's or the
+  /// joint's); null for two_step
   /// and the baselines.
   const RefinementResult* refinement() const;
   /// Its covariance; null when there is none.

@@ -75,6 +75,7 @@ nlohmann::json SolverToJson(const CalibrationResult& result) {
   };
   if (result.joint) out["joint"] = stage(*result.joint);
   if (result.ml) out["ml"] = stage(*result.ml);
+  if (result.gyro) out["gyro"] = stage(*result.gyro);
   return out;
 }
 
@@ -205,7 +206,20 @@ nlohmann::json ResultToJson(const CalibrationResult& result,
                       {{"magnetometer", result.ml->correlation[0]},
                        {"accelerometer", result.ml->correlation[1]}}}};
   }
-  if (result.joint && !result.ml) {
+  if (result.gyro) {
+    const GyroResult& g = *result.gyro;
+    const Eigen::Vector3d sigma = g.gyro_bias_covariance.diagonal().cwiseSqrt();
+    out["gyroscope"] = {
+        {"bias", {g.gyro_bias[0], g.gyro_bias[1], g.gyro_bias[2]}},
+        {"bias_stddev", {sigma[0], sigma[1], sigma[2]}},
+        {"units", "rad/s, in the accelerometer's frame"},
+        {"noise", g.gyro_noise},
+        {"time_offset_s", g.time_offset},
+        {"time_offset_stddev_s", g.time_offset_stddev},
+        {"links", g.links},
+        {"link_scale", g.link_scale}};
+  }
+  if (result.joint && result.refinement() == &*result.joint) {
     const ResidualMisfit& m = result.joint->misfit;
     out["misfit"] = {{"field_norm", m.spread[0]},
                      {"gravity_norm", m.spread[1]},

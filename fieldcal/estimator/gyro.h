@@ -1,0 +1,114 @@
+// The gyroscope-aided estimator (docs/DESIGN.md §4, "With the gyroscope"):
+// the latent-attitude
+// model of ml.h with one attitude per sample, consecutive attitudes tied by
+// the rotation the gyroscope measures between them,
+//
+//   r_i = Log(dR_i(b_g)^T R_{i-1}^T R_i) / sigma_i,
+//   dR_i(b_g) = prod_k Exp((w_k - b_g) dt_k),  sigma_i^2 = s_g^2 sum_k dt_k^2,
+//
+// (with the gyroscope's time offset, GyroOptions::estimate_time_offset),
+// over the gyroscope readings w_k between the samples' times, each held for
+// dt_k (R: sensor -> world, so R(t + dt) = R(t) Exp(w dt); s_g the readings'
+// white noise per axis, b_g the gyroscope's constant bias, estimated). The
+// magnetometer's residual enters on every sample it is used on, the
+// accelerometer's on the still ones only (acc_used): there it reads
+// gravity, elsewhere gravity plus a motion the model does not know. The
+// attitudes of moving samples are then held by the gyroscope and the field,
+// so a still pose's gravity direction reaches the magnetometer readings
+// around it. The gyroscope is taken to share the accelerometer's chip and
+// axes: the fit runs in the gauge acc_upper, whose calibrated frame is the
+// accelerometer's (the gyroscope's scale and misalignment are not
+// estimated).
+#pragma once
+
+#include <vector>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+#include "fieldcal/estimator/calibration.h"
+#include "fieldcal/estimator/refinement.h"
+#include "fieldcal/estimator/status.h"
+
+namespace fieldcal {
+
+/// The gyroscope's readings between consecutive samples: those of interval
+/// i (from sample i - 1 to sample i) are rate.col(k), each held for dt[k],
+/// for k in [first[i], first[i + 1]); interval 0 is empty. An interval the
+/// readings do not cover (a gap in the stream) is empty too.
+struct GyroIntervals {
+  std::vector<int> first;  ///< samples + 1 entries
+  Samples3 rate;           ///< raw readings, rad/s
+  Eigen::VectorXd dt;      ///< seconds
+  int Size(int i) const { return first[i + 1] - first[i]; }
+};
+
+/// A gyroscope's readings at their own times.
+struct GyroReadings {
+  Eigen::VectorXd time;  ///< seconds, increasing
+  Samples3 rate;         ///< raw, rad/s
+};
+
+/// Each gyroscope reading held from its time until the next reading's (the
+/// sample-and-hold of simulate.h), cut at the sample times. A reading more
+/// than five median reading periods before the next holds for one median
+/// period: the rest is a gap. Times in seconds, both increasing.
+StatusOr<GyroIntervals> IntegrationIntervals(const Eigen::VectorXd& sample_time,
+                                             const Eigen::VectorXd& gyro_time,
+                                             const Samples3& gyro);
+
+/// The white noise of a gyroscope's readings (rad/s per axis) from their
+/// second differences, w_k+1 - 2 w_k + w_k-1, which have variance 6 s_g^2
+/// for white noise and cancel a rate that changes linearly: per axis the
+/// median absolute deviation's sigma, the largest of the three. The motion's
+/// jerk adds to it (hand-held motion at 200 Hz: some 0.005 rad/s), so where
+/// the motion is fast it bounds the noise from above.
+StatusOr<double> GyroNoise(const Samples3& readings);
+
+/// RefinementOptions as they apply here: loss, loss_scale, mag_used and
+/// acc_used as for the ML (ml.h); mag_noise and acc_noise as given, else the
+/// start's (InitialNoise); max_noise_iterations unused; correct_bias unused
+/// (the attitudes of consecutive samples are not free of each other, and the
+/// incidental-parameter bias the ML subtracts has no closed form here).
+struct GyroOptions : RefinementOptions {
+  /// White noise of one gyroscope reading, rad/s per axis (GyroNoise).
+  double gyro_noise = 0.0;
+  /// Whether the time offset of the gyroscope's clock is estimated (else 0):
+  /// phones' sensor clocks differ by milliseconds to tens of them, at
+  /// hand-held rates degrees.
+  bool estimate_time_offset = true;
+};
+
+/// RefinementResult, with the covariance of the calibration's free
+/// parameters with the attitudes and the gyroscope bias eliminated.
+struct GyroResult : RefinementResult {
+  Eigen::Vector3d gyro_bias = Eigen::Vector3d::Zero();  ///< rad/s
+  Eigen::Matrix3d gyro_bias_covariance = Eigen::Matrix3d::Zero();
+  double gyro_noise = 0.0;  ///< s_g used, rad/s
+  /// Seconds to add to the gyroscope's stamps to put them on the samples'
+  /// clock (as --acc_time_offset does to the accelerometer's), and its one
+  /// sigma (0 where it was not estimated).
+  double time_offset = 0.0;
+  double time_offset_stddev = 0.0;
+  /// The factor the links' sigma was widened by: the root of their chi-square
+  /// per residual where it exceeded 1 (a gyroscope the model describes
+  /// less well than its noise: scale, misalignment, time offset), else 1.
+  double link_scale = 1.0;
+  int links = 0;  ///< intervals with a gyroscope link
+  /// R (sensor -> world) per sample, in the frame of `calibration`.
+  std::vector<Eigen::Quaterniond> attitudes;
+};
+
+/// Refines `initial` (in practice the joint solution; full models, moved to
+/// acc_upper, or a restricted accelerometer, in its frame) with the
+/// gyroscope; InvalidInput for a restricted magnetometer with a full
+/// accelerometer (its frame is the magnetometer's).
+/// `sample_time`: each sample's time (seconds). The attitudes start from
+/// TRIAD at the still samples, carried by the gyroscope to the moving ones.
+StatusOr<GyroResult> CalibrateGyroAided(const Samples3& mag, const Samples3& acc,
+                                        const Eigen::VectorXd& sample_time,
+                                        const GyroReadings& gyro,
+                                        const Calibration& initial,
+                                        const GyroOptions& options);
+
+}  // namespace fieldcal
