@@ -27,6 +27,7 @@ namespace {
 
 constexpr int kAttitudeSize = 4;  // quaternion (x, y, z, w)
 constexpr int kGyroStateSize = 4;  // bias (3), time offset
+// A reading held longer than this many median periods is followed by a gap.
 constexpr double kGapPeriods = 5.0;
 // Second differences below which the gyroscope's noise is not estimated.
 constexpr int kMinNoiseDifferences = 30;
