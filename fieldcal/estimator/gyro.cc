@@ -154,8 +154,7 @@ class GyroProblem {
         mag_sensor_(LatentSensorOf(blocks_, true, initial.field_norm,
                                    noise.mag_sigma)),
         acc_sensor_(LatentSensorOf(blocks_, false, initial.gravity_norm,
-                                   noise.acc_sigma)),
-        gyro_noise_(options.gyro_noise) {
+                                   noise.acc_sigma)) {
     const Eigen::Vector3d bias = StillMeanRate(gyro, use.acc);
     state_ << bias, 0.0;
     if (!options.estimate_time_offset) {
@@ -203,7 +202,7 @@ class GyroProblem {
       }
       if (i == 0 || gyro_.Size(i) == 0) continue;
       const double sigma =
-          gyro_noise_ * link_scale *
+          options_.gyro_noise * link_scale *
           gyro_.dt.segment(gyro_.first[i], gyro_.Size(i)).norm();
       link_blocks_.push_back(problem_->AddResidualBlock(
           new ceres::AutoDiffCostFunction<GyroLinkCost, 3, kAttitudeSize,
@@ -298,7 +297,6 @@ class GyroProblem {
   std::unique_ptr<ceres::LossFunction> loss_;
   LatentSensor mag_sensor_;
   LatentSensor acc_sensor_;
-  double gyro_noise_;
   Eigen::Vector4d state_;  // the gyroscope's bias (rad/s), time offset (s)
   std::unique_ptr<ceres::Manifold> offset_held_;
   std::vector<Eigen::Quaterniond> attitudes_;

@@ -166,12 +166,6 @@ Status RefineWithGyroscope(const Recording& recording,
   StageTimer timer("gyro", &result->timings);
   const SelectedSamples& fit = result->selection.fit;
   const InertialStream& inertial = recording.inertial;
-  if (inertial.gyro.size() == 0 || inertial.time.size() == 0 ||
-      recording.time.size() == 0) {
-    return InvalidInput(
-        "--method gyro needs a gyroscope (--gyro_input or --gyro_columns) "
-        "and the readings' times (--time_column)");
-  }
   Eigen::VectorXd time(fit.source.size());
   for (size_t i = 0; i < fit.source.size(); ++i) {
     time[i] = recording.time[fit.source[i]];
@@ -870,6 +864,13 @@ StatusOr<CalibrationResult> Calibrate(const Recording& recording,
                           "); a group is two or more shots pointed in one "
                           "direction");
     }
+  }
+  if (options.method == Method::kGyro &&
+      (recording.inertial.gyro.size() == 0 ||
+       recording.inertial.time.size() == 0 || recording.time.size() == 0)) {
+    return InvalidInput(
+        "--method gyro needs a gyroscope (--gyro_input or --gyro_columns) "
+        "and the readings' times (--time_column)");
   }
   CalibrationResult result;
   result.method = options.method;
