@@ -2,6 +2,7 @@
 
 #include <cmath>
 
+#include "fieldcal/estimator/gyro.h"
 #include "fieldcal/estimator/parallel.h"
 #include "fieldcal/io/calibration_file.h"
 
@@ -41,6 +42,10 @@ DEFINE_bool(estimate_time_offset, true, "--method gyro: estimate the time "
             "to add to the gyroscope's stamps to put them on the "
             "magnetometer's clock (phones' sensor clocks differ by "
             "milliseconds to tens of them)");
+DEFINE_double(gyro_bias_walk, fieldcal::kGyroBiasWalk, "--method gyro: the "
+              "random walk of the gyroscope's bias, rad/s per root second, "
+              "its bias then estimated once a second (0: a constant bias; "
+              "the default is a consumer MEMS gyroscope's upper end)");
 DEFINE_string(gauge, "mag_upper", "How the common rotation is fixed: "
               "mag_upper, acc_upper or mag_symmetric");
 DEFINE_double(field_norm, 1.0, "Magnitude of the field in output units "
@@ -364,6 +369,7 @@ Status EstimationFromFlags(CalibrationOptions* o) {
   }
   o->gyro_noise = FLAGS_gyro_noise;
   o->estimate_time_offset = FLAGS_estimate_time_offset;
+  o->gyro_bias_walk = FLAGS_gyro_bias_walk;
   if (!ParseGauge(FLAGS_gauge, &o->two_step.gauge)) {
     return InvalidInput("unknown --gauge '" + FLAGS_gauge +
                         "' (mag_upper, acc_upper, mag_symmetric)");

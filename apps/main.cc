@@ -65,7 +65,7 @@ const std::vector<std::string>& CalibrateFlags() {
               "rejected_output", "num_threads", "model", "mag_model",
               "acc_model", "alignment", "timings", "mag_calibration",
               "acc_calibration", "prior", "robust_init", "gyro_noise",
-              "estimate_time_offset"}),
+              "estimate_time_offset", "gyro_bias_walk"}),
       SelectionFlagNames());
   return kFlags;
 }

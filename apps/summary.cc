@@ -112,11 +112,17 @@ void PrintResiduals(const CalibrationResult& result, std::ostream& out) {
 // The gyroscope-aided fit's gyroscope: its bias, its noise and its links.
 void PrintGyroscope(const GyroResult& gyro, std::ostream& out) {
   const Eigen::Vector3d sigma = gyro.gyro_bias_covariance.diagonal().cwiseSqrt();
-  out << "gyroscope: bias";
+  out << (gyro.bias_track.size() > 1 ? "gyroscope: mean bias" : "gyroscope: bias");
   for (int k = 0; k < 3; ++k) {
     out << Format(" %.5f", gyro.gyro_bias[k]) << Format(" +- %.5f", sigma[k]);
   }
-  out << " rad/s; noise " << Format("%.4g", gyro.gyro_noise) << " rad/s; "
+  out << " rad/s";
+  if (gyro.bias_track.size() > 1) {
+    out << Format(" (walking by %.3g rad/s per root second, ", gyro.bias_walk)
+        << gyro.bias_track.size()
+        << Format(" knots %.3g s apart)", gyro.knot_spacing);
+  }
+  out << "; noise " << Format("%.4g", gyro.gyro_noise) << " rad/s; "
       << gyro.links << " links between consecutive samples";
   if (gyro.time_offset_stddev > 0) {
     out << Format("; time offset %+.2f", 1e3 * gyro.time_offset)

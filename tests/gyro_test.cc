@@ -1,16 +1,19 @@
 // The gyroscope-aided estimator (estimator/gyro.h): the readings cut at the
-// sample times, a simulated hand-held recording's calibration, gyroscope
+// sample times, the link's derivatives and its first-order clock offset, a simulated hand-held recording's calibration, gyroscope
 // bias and clock offset recovered within their sigmas, and its refusals.
 #include <cmath>
 #include <random>
 #include <string>
 
+#include <ceres/gradient_checker.h>
+#include <ceres/manifold.h>
 #include <gtest/gtest.h>
 
 #include "fieldcal/estimator/gyro.h"
 #include "fieldcal/estimator/montecarlo.h"
 #include "fieldcal/estimator/pipeline.h"
 #include "fieldcal/estimator/simulate.h"
+#include "fieldcal/residuals/gyro_link.h"
 #include "testing.h"
 
 namespace fieldcal {
@@ -67,6 +70,77 @@ TEST(IntegrationIntervals, RefusesTimesThatDoNotIncrease) {
             StatusCode::kInvalidInput);
 }
 
+// Readings every 5 ms of the rate (sin 3t, cos 2t, t / 2) rad/s over 1 s.
+GyroReadings SmoothRate() {
+  GyroReadings gyro;
+  gyro.time = Eigen::VectorXd::LinSpaced(201, 0.0, 1.0);
+  gyro.rate.resize(3, 201);
+  for (Eigen::Index k = 0; k < 201; ++k) {
+    const double t = gyro.time[k];
+    gyro.rate.col(k) << std::sin(3 * t), std::cos(2 * t), 0.5 * t;
+  }
+  return gyro;
+}
+
+// The link of samples at `sample_time` over their interval 1, unit sigma.
+GyroLinkCost LinkOf(const Eigen::VectorXd& sample_time, const GyroReadings& gyro,
+                    double shift) {
+  StatusOr<GyroIntervals> cut = IntegrationIntervals(
+      sample_time, (gyro.time.array() + shift).matrix(), gyro.rate);
+  EXPECT_TRUE(cut.ok()) << cut.status().message();
+  return GyroLinkCost(cut->rate.middleCols(cut->first[1], cut->Size(1)),
+                      cut->dt.segment(cut->first[1], cut->Size(1)), 1.0);
+}
+
+TEST(GyroLinkCost, AutodiffAgreesWithNumericDerivatives) {
+  Eigen::VectorXd sample_time(2);
+  sample_time << 0.3013, 0.3213;
+  ceres::AutoDiffCostFunction<GyroLinkCost, 3, 4, 4, 3, 1> cost(
+      new GyroLinkCost(LinkOf(sample_time, SmoothRate(), 0.0)));
+  const Eigen::Quaterniond from =
+      Eigen::Quaterniond(0.9, 0.1, -0.3, 0.2).normalized();
+  const Eigen::Quaterniond to =
+      (from * Eigen::Quaterniond(1.0, 0.004, 0.011, 0.002)).normalized();
+  const Eigen::Vector3d bias(0.01, -0.02, 0.005);
+  const double offset = 0.007;
+  const double* parameters[] = {from.coeffs().data(), to.coeffs().data(),
+                                bias.data(), &offset};
+  ceres::EigenQuaternionManifold quaternion;
+  const std::vector<const ceres::Manifold*> manifolds = {&quaternion,
+                                                         &quaternion, nullptr,
+                                                         nullptr};
+  ceres::GradientChecker checker(&cost, &manifolds, ceres::NumericDiffOptions());
+  ceres::GradientChecker::ProbeResults results;
+  checker.Probe(parameters, 1e-6, &results);
+  EXPECT_TRUE(results.return_value) << results.error_log;
+}
+
+// Shifting the gyroscope's stamps by d and cutting again is, to first order
+// in d, the link of the unshifted cut with offset d. Over 20 ms whose rate
+// changes by some 0.05 rad/s, a 12 ms shift (more than two reading periods)
+// moves the rotation by about (w_a - w_b) d = 5e-4 rad; the first order
+// leaves under a twentieth of that.
+TEST(GyroLinkCost, TimeOffsetIsTheShiftedCutToFirstOrder) {
+  Eigen::VectorXd sample_time(2);
+  sample_time << 0.3013, 0.3213;
+  constexpr double kShift = 0.012;
+  const GyroReadings gyro = SmoothRate();
+  const GyroLinkCost unshifted = LinkOf(sample_time, gyro, 0.0);
+  const GyroLinkCost shifted = LinkOf(sample_time, gyro, kShift);
+  const Eigen::Quaterniond identity = Eigen::Quaterniond::Identity();
+  const Eigen::Vector3d bias = Eigen::Vector3d::Zero();
+  const auto link = [&](const GyroLinkCost& cost, double offset) {
+    Eigen::Vector3d r;
+    cost(identity.coeffs().data(), identity.coeffs().data(), bias.data(),
+         &offset, r.data());
+    return r;
+  };
+  const Eigen::Vector3d exact = link(shifted, 0.0);
+  const double unmodelled = (link(unshifted, 0.0) - exact).norm();
+  EXPECT_GT(unmodelled, 3e-4);
+  EXPECT_LT((link(unshifted, kShift) - exact).norm(), 0.05 * unmodelled);
+}
+
 TEST(GyroNoise, IsTheWhiteNoiseOfReadingsOfASmoothRate) {
   std::mt19937_64 rng(3);
   std::normal_distribution<double> normal;
@@ -101,6 +175,9 @@ TEST(GyroAided, RecoversTheCalibrationTheBiasAndTheClockOffset) {
   ASSERT_TRUE(result->gyro.has_value());
   const GyroResult& gyro = *result->gyro;
   EXPECT_GT(gyro.links, 2900);
+  // The simulated bias walks; by default it is estimated once a second.
+  EXPECT_EQ(gyro.bias_track.size(), 60u);
+  EXPECT_EQ(gyro.bias_walk, kGyroBiasWalk);
   EXPECT_NEAR(gyro.time_offset, kOffset, 4 * gyro.time_offset_stddev);
   EXPECT_LT(gyro.time_offset_stddev, 0.002);
   const Eigen::Vector3d bias_error = gyro.gyro_bias - sim.mean_gyro_bias;

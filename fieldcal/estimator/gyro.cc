@@ -20,13 +20,17 @@
 #include "fieldcal/estimator/samples.h"
 #include "fieldcal/estimator/sensor_block.h"
 #include "fieldcal/estimator/timing.h"
+#include "fieldcal/residuals/gyro_link.h"
 #include "fieldcal/residuals/latent_attitude.h"
 
 namespace fieldcal {
 namespace {
 
 constexpr int kAttitudeSize = 4;  // quaternion (x, y, z, w)
-constexpr int kGyroStateSize = 4;  // bias (3), time offset
+// The bias's knots (GyroOptions::bias_walk): their spacing (seconds) and
+// how many at most.
+constexpr double kKnotSpacing = 1.0;
+constexpr int kMaxKnots = 200;
 // A reading held longer than this many median periods is followed by a gap.
 constexpr double kGapPeriods = 5.0;
 // Second differences below which the gyroscope's noise is not estimated.
@@ -36,53 +40,29 @@ constexpr int kMinNoiseDifferences = 30;
 constexpr int kOffsetPasses = 4;
 constexpr double kOffsetSettled = 1e-4;
 
-// Exp(phi) as a quaternion, for autodiff.
-template <typename T>
-Eigen::Quaternion<T> RotationExp(const Eigen::Matrix<T, 3, 1>& phi) {
-  T q[4];  // w, x, y, z
-  ceres::AngleAxisToQuaternion(phi.data(), q);
-  return Eigen::Quaternion<T>(q[0], q[1], q[2], q[3]);
-}
-
-// The link of two consecutive attitudes (gyro.h) over one interval's
-// readings; parameters: the earlier attitude, the later one, and the
-// gyroscope's state (bias, then the time offset d to add to its stamps to
-// put them on the samples' clock: the interval [a, b] of the samples' clock
-// is [a - d, b - d] of the gyroscope's, whose rotation is, to first order in
-// d,
-// Exp((w_a - b_g) d) dR Exp(-(w_b - b_g) d) with w_a, w_b the readings at
-// the interval's ends).
-struct GyroLinkCost {
-  GyroLinkCost(const GyroIntervals& gyro, int interval, double sigma)
-      : rate(gyro.rate.middleCols(gyro.first[interval], gyro.Size(interval))),
-        dt(gyro.dt.segment(gyro.first[interval], gyro.Size(interval))),
-        inverse_sigma(1.0 / sigma) {}
-
-  template <typename T>
-  bool operator()(const T* from, const T* to, const T* state,
-                  T* residual) const {
-    const Eigen::Map<const Eigen::Quaternion<T>> R_from(from), R_to(to);
-    const Eigen::Map<const Eigen::Matrix<T, 3, 1>> b(state);
-    const T offset = state[3];
-    const auto corrected = [&](Eigen::Index k) -> Eigen::Matrix<T, 3, 1> {
-      return rate.col(k).template cast<T>() - b;
-    };
-    Eigen::Quaternion<T> delta = RotationExp<T>(corrected(0) * offset);
-    for (Eigen::Index k = 0; k < rate.cols(); ++k) {
-      delta = delta * RotationExp<T>(corrected(k) * T(dt[k]));
-    }
-    delta = delta * RotationExp<T>(corrected(rate.cols() - 1) * -offset);
-    const Eigen::Quaternion<T> e = delta.conjugate() * R_from.conjugate() * R_to;
-    const T q[4] = {e.w(), e.x(), e.y(), e.z()};
-    ceres::QuaternionToAngleAxis(q, residual);
-    for (int k = 0; k < 3; ++k) residual[k] *= T(inverse_sigma);
-    return true;
-  }
-
-  Samples3 rate;
-  Eigen::VectorXd dt;
-  double inverse_sigma;
+// The bias's knots (GyroOptions::bias_walk) and each interval's.
+struct BiasKnots {
+  int count = 1;
+  double spacing = 0.0;
+  std::vector<int> of_interval;  // per sample i, the knot of interval i
 };
+
+BiasKnots KnotsOf(const Eigen::VectorXd& sample_time, double bias_walk) {
+  const Eigen::Index n = sample_time.size();
+  BiasKnots knots;
+  knots.of_interval.assign(n, 0);
+  const double duration = sample_time[n - 1] - sample_time[0];
+  if (!(bias_walk > 0.0) || !(duration > 0.0)) return knots;
+  knots.spacing = std::max(kKnotSpacing, duration / kMaxKnots);
+  knots.count = std::max(1, static_cast<int>(std::ceil(duration / knots.spacing)));
+  for (Eigen::Index i = 1; i < n; ++i) {
+    const double middle =
+        0.5 * (sample_time[i - 1] + sample_time[i]) - sample_time[0];
+    knots.of_interval[i] = std::min(
+        knots.count - 1, static_cast<int>(std::floor(middle / knots.spacing)));
+  }
+  return knots;
+}
 
 // The rotation the gyroscope measures over interval i with bias b.
 Eigen::Quaterniond MeasuredRotation(const GyroIntervals& gyro, int i,
@@ -138,12 +118,13 @@ Eigen::Vector3d StillMeanRate(const GyroIntervals& gyro,
 class GyroProblem {
  public:
   GyroProblem(const Samples3& mag, const Samples3& acc,
-              const GyroIntervals& gyro, const Calibration& initial,
-              const ReadingUse& use, const NoiseModel& noise,
-              const GyroOptions& options)
+              const GyroIntervals& gyro, const BiasKnots& knots,
+              const Calibration& initial, const ReadingUse& use,
+              const NoiseModel& noise, const GyroOptions& options)
       : mag_(mag),
         acc_(acc),
         gyro_(gyro),
+        knots_(knots),
         like_(initial),
         use_(use),
         options_(options),
@@ -156,11 +137,7 @@ class GyroProblem {
         acc_sensor_(LatentSensorOf(blocks_, false, initial.gravity_norm,
                                    noise.acc_sigma)) {
     const Eigen::Vector3d bias = StillMeanRate(gyro, use.acc);
-    state_ << bias, 0.0;
-    if (!options.estimate_time_offset) {
-      offset_held_ = std::make_unique<ceres::SubsetManifold>(
-          kGyroStateSize, std::vector<int>{3});
-    }
+    bias_.assign(knots.count, bias);
     attitudes_ = StartingAttitudes(initial, mag, acc, use.acc, gyro, bias);
   }
 
@@ -168,9 +145,23 @@ class GyroProblem {
   const std::vector<Eigen::Quaterniond>& attitudes() const {
     return attitudes_;
   }
-  Eigen::Vector3d bias() const { return state_.head<3>(); }
-  double time_offset() const { return state_[3]; }
+  const std::vector<Eigen::Vector3d>& bias_track() const { return bias_; }
+  double time_offset() const { return time_offset_; }
   int links() const { return static_cast<int>(link_blocks_.size()); }
+  // The size of the gyroscope's state: the knots' biases, the time offset.
+  int state_size() const {
+    return 3 * knots_.count + (options_.estimate_time_offset ? 1 : 0);
+  }
+
+  // Each knot's weight in the bias averaged over the linked time.
+  Eigen::VectorXd KnotWeights() const {
+    Eigen::VectorXd time = Eigen::VectorXd::Zero(knots_.count);
+    for (int i = 1; i < static_cast<int>(attitudes_.size()); ++i) {
+      time[knots_.of_interval[i]] +=
+          gyro_.dt.segment(gyro_.first[i], gyro_.Size(i)).sum();
+    }
+    return time / std::max(time.sum(), 1e-300);
+  }
 
   // The problem with the links' sigma s_g * scale * sqrt(sum dt^2).
   void Build(double link_scale) {
@@ -185,8 +176,18 @@ class GyroProblem {
     }
     mag_values_ = mag_block_.Add(problem_.get());
     acc_values_ = acc_block_.Add(problem_.get());
-    problem_->AddParameterBlock(state_.data(), kGyroStateSize,
-                                offset_held_.get());
+    for (Eigen::Vector3d& b : bias_) problem_->AddParameterBlock(b.data(), 3);
+    problem_->AddParameterBlock(&time_offset_, 1);
+    if (!options_.estimate_time_offset) {
+      problem_->SetParameterBlockConstant(&time_offset_);
+    }
+    const double walk_sigma = options_.bias_walk * std::sqrt(knots_.spacing);
+    for (int k = 1; k < knots_.count; ++k) {
+      problem_->AddResidualBlock(
+          new ceres::AutoDiffCostFunction<BiasWalkCost, 3, 3, 3>(
+              new BiasWalkCost{1.0 / walk_sigma}),
+          nullptr, bias_[k - 1].data(), bias_[k].data());
+    }
     const int n = static_cast<int>(mag_.cols());
     for (int i = 0; i < n; ++i) {
       double* q = attitudes_[i].coeffs().data();
@@ -206,9 +207,12 @@ class GyroProblem {
           gyro_.dt.segment(gyro_.first[i], gyro_.Size(i)).norm();
       link_blocks_.push_back(problem_->AddResidualBlock(
           new ceres::AutoDiffCostFunction<GyroLinkCost, 3, kAttitudeSize,
-                                          kAttitudeSize, kGyroStateSize>(
-              new GyroLinkCost(gyro_, i, sigma)),
-          nullptr, attitudes_[i - 1].coeffs().data(), q, state_.data()));
+                                          kAttitudeSize, 3, 1>(
+              new GyroLinkCost(
+                  gyro_.rate.middleCols(gyro_.first[i], gyro_.Size(i)),
+                  gyro_.dt.segment(gyro_.first[i], gyro_.Size(i)), sigma)),
+          nullptr, attitudes_[i - 1].coeffs().data(), q,
+          bias_[knots_.of_interval[i]].data(), &time_offset_));
     }
   }
 
@@ -235,8 +239,8 @@ class GyroProblem {
 
   // Information J^T J at the solution with the attitudes eliminated (their
   // block is block-tridiagonal: a sparse Cholesky), over the calibration's
-  // free parameters in CalibrationBlocks::Pack() order, then the bias (3)
-  // and, when estimated, the time offset.
+  // free parameters in CalibrationBlocks::Pack() order, then the knots'
+  // biases (3 each) and, when estimated, the time offset (state_size()).
   StatusOr<Eigen::MatrixXd> ReducedInformation() const {
     std::vector<double*> order;
     for (const Eigen::Quaterniond& R : attitudes_) {
@@ -249,7 +253,13 @@ class GyroProblem {
       pack_index.insert(pack_index.end(), block->pack_index().begin(),
                         block->pack_index().end());
     }
-    order.push_back(const_cast<double*>(state_.data()));
+    for (const Eigen::Vector3d& b : bias_) {
+      order.push_back(const_cast<double*>(b.data()));
+    }
+    // A block left out of `order` is held (Problem::Evaluate).
+    if (options_.estimate_time_offset) {
+      order.push_back(const_cast<double*>(&time_offset_));
+    }
     ceres::Problem::EvaluateOptions evaluate;
     evaluate.parameter_blocks = order;
     ceres::CRSMatrix crs;
@@ -276,7 +286,7 @@ class GyroProblem {
     const Eigen::MatrixXd S =
         Eigen::MatrixXd(I.bottomRightCorner(c, c)) -
         I_ac.transpose() * attitude_part.solve(I_ac);
-    // Reorder: calibration parameters in Pack() order, then the bias.
+    // Reorder: calibration parameters in Pack() order, then the state.
     const int p = static_cast<int>(pack_index.size());
     std::vector<int> at(c);
     for (int k = 0; k < p; ++k) at[pack_index[k]] = k;
@@ -288,6 +298,7 @@ class GyroProblem {
   const Samples3& mag_;
   const Samples3& acc_;
   const GyroIntervals& gyro_;
+  const BiasKnots& knots_;
   const Calibration like_;
   const ReadingUse use_;
   const GyroOptions options_;
@@ -297,8 +308,8 @@ class GyroProblem {
   std::unique_ptr<ceres::LossFunction> loss_;
   LatentSensor mag_sensor_;
   LatentSensor acc_sensor_;
-  Eigen::Vector4d state_;  // the gyroscope's bias (rad/s), time offset (s)
-  std::unique_ptr<ceres::Manifold> offset_held_;
+  std::vector<Eigen::Vector3d> bias_;  // per knot, rad/s
+  double time_offset_ = 0.0;           // seconds
   std::vector<Eigen::Quaterniond> attitudes_;
   double* mag_values_ = nullptr;
   double* acc_values_ = nullptr;
@@ -326,6 +337,10 @@ Status CheckInputs(const Samples3& mag, const Samples3& acc,
   }
   if (!(options.gyro_noise > 0.0) || !std::isfinite(options.gyro_noise)) {
     return InvalidInput("the gyroscope's noise must be positive and finite");
+  }
+  if (!(options.bias_walk >= 0.0) || !std::isfinite(options.bias_walk)) {
+    return InvalidInput(
+        "the gyroscope bias's random walk must be finite and not negative");
   }
   return Status::Ok();
 }
@@ -440,6 +455,7 @@ StatusOr<GyroResult> CalibrateGyroAided(const Samples3& mag, const Samples3& acc
   }
   const NoiseModel noise = InitialNoise(mag, acc, in_form, use.mag, use.acc,
                                         options.mag_noise, options.acc_noise);
+  const BiasKnots knots = KnotsOf(sample_time, options.bias_walk);
   GyroResult result;
   // The links' offset is first order (GyroLinkCost): each pass cuts the
   // readings again at the offset found so far and fits what is left.
@@ -452,8 +468,8 @@ StatusOr<GyroResult> CalibrateGyroAided(const Samples3& mag, const Samples3& acc
         sample_time, (gyro.time.array() + shift).matrix(), gyro.rate);
     if (!cut.ok()) return cut.status();
     intervals = std::make_unique<GyroIntervals>(std::move(*cut));
-    problem = std::make_unique<GyroProblem>(mag, acc, *intervals, pass_start,
-                                            use, noise, options);
+    problem = std::make_unique<GyroProblem>(mag, acc, *intervals, knots,
+                                            pass_start, use, noise, options);
     // Solved with the links at the gyroscope's noise; where they misfit
     // beyond it, once more with their sigma widened by the misfit.
     result.link_scale = 1.0;
@@ -474,7 +490,13 @@ StatusOr<GyroResult> CalibrateGyroAided(const Samples3& mag, const Samples3& acc
   result.solve_seconds = Seconds(start);
   result.calibration = problem->calibration();
   result.attitudes = problem->attitudes();
-  result.gyro_bias = problem->bias();
+  result.bias_track = problem->bias_track();
+  result.knot_spacing = knots.spacing;
+  result.bias_walk = knots.count > 1 ? options.bias_walk : 0.0;
+  const Eigen::VectorXd weights = problem->KnotWeights();
+  for (int k = 0; k < knots.count; ++k) {
+    result.gyro_bias += weights[k] * result.bias_track[k];
+  }
   result.time_offset = shift;
   result.gyro_noise = options.gyro_noise;
   result.links = problem->links();
@@ -491,7 +513,7 @@ StatusOr<GyroResult> CalibrateGyroAided(const Samples3& mag, const Samples3& acc
   // The gyroscope's state g eliminated too: the calibration's information
   // is S's Schur complement, and with C its inverse, C_cg = -C S_cg S_gg^-1
   // and C_gg = S_gg^-1 - S_gg^-1 S_gc C_cg.
-  const Eigen::Index g = options.estimate_time_offset ? 4 : 3;
+  const Eigen::Index g = problem->state_size();
   const Eigen::Index p = S->rows() - g;
   const Eigen::MatrixXd S_cg = S->topRightCorner(p, g);
   const Eigen::LDLT<Eigen::MatrixXd> state_part(S->bottomRightCorner(g, g));
@@ -506,9 +528,14 @@ StatusOr<GyroResult> CalibrateGyroAided(const Samples3& mag, const Samples3& acc
   const Eigen::MatrixXd C_gg =
       state_part.solve(Eigen::MatrixXd::Identity(g, g)) -
       state_part.solve(S_cg.transpose()) * C_cg;
-  result.gyro_bias_covariance = C_gg.topLeftCorner(3, 3);
+  // The averaged bias is W b over the knots' biases b, W = weights^T (x) I.
+  Eigen::MatrixXd W = Eigen::MatrixXd::Zero(3, g);
+  for (int k = 0; k < knots.count; ++k) {
+    W.middleCols(3 * k, 3) = weights[k] * Eigen::Matrix3d::Identity();
+  }
+  result.gyro_bias_covariance = W * C_gg * W.transpose();
   if (options.estimate_time_offset) {
-    result.time_offset_stddev = std::sqrt(C_gg(3, 3));
+    result.time_offset_stddev = std::sqrt(C_gg(g - 1, g - 1));
   }
   result.covariance_seconds = Seconds(covariance_start);
   return result;

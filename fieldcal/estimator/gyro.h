@@ -9,7 +9,8 @@
 // (with the gyroscope's time offset, GyroOptions::estimate_time_offset),
 // over the gyroscope readings w_k between the samples' times, each held for
 // dt_k (R: sensor -> world, so R(t + dt) = R(t) Exp(w dt); s_g the readings'
-// white noise per axis, b_g the gyroscope's constant bias, estimated). The
+// white noise per axis, b_g the gyroscope's bias, estimated: constant, or
+// one value per knot of a random walk, GyroOptions::bias_walk). The
 // magnetometer's residual enters on every sample it is used on, the
 // accelerometer's on the still ones only (acc_used): there it reads
 // gravity, elsewhere gravity plus a motion the model does not know. The
@@ -70,6 +71,12 @@ StatusOr<double> GyroNoise(const Samples3& readings);
 /// start's (InitialNoise); max_noise_iterations unused; correct_bias unused
 /// (the attitudes of consecutive samples are not free of each other, and the
 /// incidental-parameter bias the ML subtracts has no closed form here).
+/// A consumer MEMS gyroscope's rate random walk is some 1e-5 to 1e-4 rad/s
+/// per root second; the default takes the upper end, since a walk assumed
+/// larger than the gyroscope's costs a little precision, and one assumed
+/// smaller a covariance that is too small.
+constexpr double kGyroBiasWalk = 1e-4;
+
 struct GyroOptions : RefinementOptions {
   /// White noise of one gyroscope reading, rad/s per axis (GyroNoise).
   double gyro_noise = 0.0;
@@ -77,13 +84,25 @@ struct GyroOptions : RefinementOptions {
   /// phones' sensor clocks differ by milliseconds to tens of them, at
   /// hand-held rates degrees.
   bool estimate_time_offset = true;
+  /// The bias's random walk, rad/s per root second (0: a constant bias).
+  /// The bias is then one value per knot, knots one second apart (on
+  /// recordings longer than 200 s, 200 knots evenly), the links of an
+  /// interval using the knot of its midpoint, consecutive knots tied by
+  /// b_k+1 - b_k ~ N(0, bias_walk^2 spacing).
+  double bias_walk = kGyroBiasWalk;
 };
 
 /// RefinementResult, with the covariance of the calibration's free
 /// parameters with the attitudes and the gyroscope bias eliminated.
 struct GyroResult : RefinementResult {
-  Eigen::Vector3d gyro_bias = Eigen::Vector3d::Zero();  ///< rad/s
+  /// The bias averaged over the linked time (rad/s), and its covariance.
+  Eigen::Vector3d gyro_bias = Eigen::Vector3d::Zero();
   Eigen::Matrix3d gyro_bias_covariance = Eigen::Matrix3d::Zero();
+  /// The bias at each knot (one, where it is constant), knot_spacing apart
+  /// from the first sample's time, and the walk assumed (rad/s per root s).
+  std::vector<Eigen::Vector3d> bias_track;
+  double knot_spacing = 0.0;
+  double bias_walk = 0.0;
   double gyro_noise = 0.0;  ///< s_g used, rad/s
   /// Seconds to add to the gyroscope's stamps to put them on the samples'
   /// clock (as --acc_time_offset does to the accelerometer's), and its one

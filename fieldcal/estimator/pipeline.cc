@@ -173,6 +173,7 @@ Status RefineWithGyroscope(const Recording& recording,
   GyroOptions gyro = RefinementFor<GyroOptions>(options, *result, true);
   gyro.gyro_noise = options.gyro_noise;
   gyro.estimate_time_offset = options.estimate_time_offset;
+  gyro.bias_walk = options.gyro_bias_walk;
   if (!(gyro.gyro_noise > 0)) {
     StatusOr<double> noise = GyroNoise(inertial.gyro);
     if (!noise.ok()) return noise.status();
@@ -736,6 +737,9 @@ Status CalibrationOptions::Check() const {
   }
   if (!(gyro_noise >= 0.0) || !std::isfinite(gyro_noise)) {
     return InvalidInput("--gyro_noise must be positive (0: estimated)");
+  }
+  if (!(gyro_bias_walk >= 0.0) || !std::isfinite(gyro_bias_walk)) {
+    return InvalidInput("--gyro_bias_walk must be finite and not negative");
   }
   if (choosing() && prior) {
     return InvalidInput("--prior decides the weak parameters itself: give "

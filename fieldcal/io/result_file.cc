@@ -217,7 +217,13 @@ nlohmann::json ResultToJson(const CalibrationResult& result,
         {"time_offset_s", g.time_offset},
         {"time_offset_stddev_s", g.time_offset_stddev},
         {"links", g.links},
-        {"link_scale", g.link_scale}};
+        {"link_scale", g.link_scale},
+        {"bias_walk", g.bias_walk},
+        {"knot_spacing_s", g.knot_spacing},
+        {"bias_track", nlohmann::json::array()}};
+    for (const Eigen::Vector3d& b : g.bias_track) {
+      out["gyroscope"]["bias_track"].push_back({b[0], b[1], b[2]});
+    }
   }
   if (result.joint && result.refinement() == &*result.joint) {
     const ResidualMisfit& m = result.joint->misfit;
