@@ -59,11 +59,11 @@ nlohmann::json TimingsToJson(const std::vector<StageTime>& timings) {
 
 // One row per stage and the total, milliseconds.
 void PrintTimings(const std::vector<StageTime>& timings, std::ostream& out) {
-  out << "stage              wall ms    cpu ms\n";
+  out << "stage                    wall ms    cpu ms\n";
   double wall = 0.0, cpu = 0.0;
   const auto row = [&](const std::string& stage, double w, double c) {
     char line[96];
-    std::snprintf(line, sizeof line, "%-16s %9.2f %9.2f\n", stage.c_str(),
+    std::snprintf(line, sizeof line, "%-22s %9.2f %9.2f\n", stage.c_str(),
                   1e3 * w, 1e3 * c);
     out << line;
   };

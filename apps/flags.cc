@@ -42,6 +42,10 @@ DEFINE_bool(estimate_time_offset, true, "--method gyro: estimate the time "
             "to add to the gyroscope's stamps to put them on the "
             "magnetometer's clock (phones' sensor clocks differ by "
             "milliseconds to tens of them)");
+DEFINE_string(gyro_model, "bias", "--method gyro: bias (the readings less "
+              "the bias are the rate in the accelerometer's axes) or full "
+              "(a matrix too: the gyroscope's scales, non-orthogonality and "
+              "the rotation to the accelerometer's axes)");
 DEFINE_double(gyro_bias_walk, fieldcal::kGyroBiasWalk, "--method gyro: the "
               "random walk of the gyroscope's bias, rad/s per root second, "
               "its bias then estimated once a second (0: a constant bias; "
@@ -370,6 +374,9 @@ Status EstimationFromFlags(CalibrationOptions* o) {
   o->gyro_noise = FLAGS_gyro_noise;
   o->estimate_time_offset = FLAGS_estimate_time_offset;
   o->gyro_bias_walk = FLAGS_gyro_bias_walk;
+  StatusOr<SensorModel> gyro_model = GyroModelFromFlag();
+  if (!gyro_model.ok()) return gyro_model.status();
+  o->gyro_model = *gyro_model;
   if (!ParseGauge(FLAGS_gauge, &o->two_step.gauge)) {
     return InvalidInput("unknown --gauge '" + FLAGS_gauge +
                         "' (mag_upper, acc_upper, mag_symmetric)");
@@ -401,6 +408,16 @@ Status EstimationFromFlags(CalibrationOptions* o) {
 }
 
 }  // namespace
+
+StatusOr<SensorModel> GyroModelFromFlag() {
+  SensorModel model;
+  if (!ParseSensorModel(FLAGS_gyro_model, &model) ||
+      (model != SensorModel::kBias && model != SensorModel::kFull)) {
+    return InvalidInput("unknown --gyro_model '" + FLAGS_gyro_model +
+                        "' (bias, full)");
+  }
+  return model;
+}
 
 Status NoiseFromFlag(const char* name, double flag, double* noise) {
   if (gflags::GetCommandLineFlagInfoOrDie(name).is_default) {

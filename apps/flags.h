@@ -90,6 +90,9 @@ namespace fieldcal::apps {
 /// positive and finite: InvalidInput naming the flag.
 Status NoiseFromFlag(const char* name, double flag, double* noise);
 
+/// --gyro_model: bias or full, else InvalidInput.
+StatusOr<SensorModel> GyroModelFromFlag();
+
 /// The selection flags' names, for the subcommand table.
 const std::vector<std::string>& SelectionFlagNames();
 

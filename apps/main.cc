@@ -65,7 +65,7 @@ const std::vector<std::string>& CalibrateFlags() {
               "rejected_output", "num_threads", "model", "mag_model",
               "acc_model", "alignment", "timings", "mag_calibration",
               "acc_calibration", "prior", "robust_init", "gyro_noise",
-              "estimate_time_offset", "gyro_bias_walk"}),
+              "estimate_time_offset", "gyro_bias_walk", "gyro_model"}),
       SelectionFlagNames());
   return kFlags;
 }
@@ -146,7 +146,7 @@ const std::vector<Subcommand>& Subcommands() {
        RunMonteCarloCommand,
        {"scenario", "samples", "runs", "seed", "methods", "gauge", "loss",
         "loss_scale", "known_noise", "correct_bias", "bound", "num_threads",
-        "output",
+        "gyro_model", "output",
         "markdown"}},
   };
   return kSubcommands;

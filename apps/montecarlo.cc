@@ -77,6 +77,9 @@ StatusOr<std::pair<Scenario, MonteCarloOptions>> OptionsFromFlags() {
   options.method.loss_scale = FLAGS_loss_scale;
   options.method.known_noise = FLAGS_known_noise;
   options.method.correct_bias = FLAGS_correct_bias;
+  StatusOr<SensorModel> gyro_model = GyroModelFromFlag();
+  if (!gyro_model.ok()) return gyro_model.status();
+  options.method.gyro_model = *gyro_model;
   options.compute_bound = FLAGS_bound;
   if (FLAGS_num_threads < 0) {
     return InvalidInput("--num_threads must be >= 0 (0: all cores)");

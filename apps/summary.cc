@@ -129,6 +129,12 @@ void PrintGyroscope(const GyroResult& gyro, std::ostream& out) {
         << Format(" +- %.2f ms (added to its stamps, as --acc_time_offset "
                   "adds to the accelerometer's)",
                   1e3 * gyro.time_offset_stddev);
+    if (gyro.acc_shift != 0) {
+      out << Format("; the accelerometer, on its chip, paired again with "
+                    "its stamps shifted %+.2f ms too, and everything fitted "
+                    "again",
+                    1e3 * gyro.acc_shift);
+    }
   }
   if (gyro.link_scale > 1) {
     out << Format("; their sigma widened %.2f x for their misfit",

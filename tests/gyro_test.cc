@@ -12,6 +12,7 @@
 #include "fieldcal/estimator/gyro.h"
 #include "fieldcal/estimator/montecarlo.h"
 #include "fieldcal/estimator/pipeline.h"
+#include "fieldcal/estimator/samples.h"
 #include "fieldcal/estimator/simulate.h"
 #include "fieldcal/residuals/gyro_link.h"
 #include "testing.h"
@@ -95,7 +96,7 @@ GyroLinkCost LinkOf(const Eigen::VectorXd& sample_time, const GyroReadings& gyro
 TEST(GyroLinkCost, AutodiffAgreesWithNumericDerivatives) {
   Eigen::VectorXd sample_time(2);
   sample_time << 0.3013, 0.3213;
-  ceres::AutoDiffCostFunction<GyroLinkCost, 3, 4, 4, 3, 1> cost(
+  ceres::AutoDiffCostFunction<GyroLinkCost, 3, 4, 4, 3, 1, 9> cost(
       new GyroLinkCost(LinkOf(sample_time, SmoothRate(), 0.0)));
   const Eigen::Quaterniond from =
       Eigen::Quaterniond(0.9, 0.1, -0.3, 0.2).normalized();
@@ -103,12 +104,13 @@ TEST(GyroLinkCost, AutodiffAgreesWithNumericDerivatives) {
       (from * Eigen::Quaterniond(1.0, 0.004, 0.011, 0.002)).normalized();
   const Eigen::Vector3d bias(0.01, -0.02, 0.005);
   const double offset = 0.007;
+  const double matrix[9] = {1.01, 0.003, -0.02, 0.004, 0.98, 0.01,
+                            0.02, -0.01, 1.005};
   const double* parameters[] = {from.coeffs().data(), to.coeffs().data(),
-                                bias.data(), &offset};
+                                bias.data(), &offset, matrix};
   ceres::EigenQuaternionManifold quaternion;
-  const std::vector<const ceres::Manifold*> manifolds = {&quaternion,
-                                                         &quaternion, nullptr,
-                                                         nullptr};
+  const std::vector<const ceres::Manifold*> manifolds = {
+      &quaternion, &quaternion, nullptr, nullptr, nullptr};
   ceres::GradientChecker checker(&cost, &manifolds, ceres::NumericDiffOptions());
   ceres::GradientChecker::ProbeResults results;
   checker.Probe(parameters, 1e-6, &results);
@@ -125,11 +127,11 @@ TEST(GyroLinkCost, TimeOffsetIsTheShiftedCutToFirstOrder) {
   sample_time << 0.3013, 0.3213;
   constexpr double kShift = 0.012;
   const GyroReadings gyro = SmoothRate();
-  const GyroLinkCost unshifted = LinkOf(sample_time, gyro, 0.0);
-  const GyroLinkCost shifted = LinkOf(sample_time, gyro, kShift);
+  const GyroBiasLinkCost unshifted{LinkOf(sample_time, gyro, 0.0)};
+  const GyroBiasLinkCost shifted{LinkOf(sample_time, gyro, kShift)};
   const Eigen::Quaterniond identity = Eigen::Quaterniond::Identity();
   const Eigen::Vector3d bias = Eigen::Vector3d::Zero();
-  const auto link = [&](const GyroLinkCost& cost, double offset) {
+  const auto link = [&](const GyroBiasLinkCost& cost, double offset) {
     Eigen::Vector3d r;
     cost(identity.coeffs().data(), identity.coeffs().data(), bias.data(),
          &offset, r.data());
@@ -156,9 +158,11 @@ TEST(GyroNoise, IsTheWhiteNoiseOfReadingsOfASmoothRate) {
   EXPECT_NEAR(*noise, 0.004, 0.0003);
 }
 
-// A simulated minute of hand-held motion whose gyroscope's stamps are 20 ms
-// early: calibrate --method gyro finds the offset, the gyroscope's bias and
-// the calibration within their sigmas.
+// A simulated minute of hand-held motion whose inertial chip's stamps are
+// 20 ms early, its accelerometer paired with the magnetometer by them (20 ms
+// off, as a loader would): calibrate --method gyro finds the offset, pairs
+// the accelerometer again and finds the gyroscope's bias and the
+// calibration within their sigmas.
 TEST(GyroAided, RecoversTheCalibrationTheBiasAndTheClockOffset) {
   constexpr double kOffset = 0.02;
   SimulationOptions options;
@@ -167,7 +171,12 @@ TEST(GyroAided, RecoversTheCalibrationTheBiasAndTheClockOffset) {
   options.seed = 3;
   const Simulation sim = Simulate(options);
   Recording recording = RecordingOf(sim, /*with_gyro=*/true);
-  recording.inertial.time.array() -= kOffset;
+  InertialStream& inertial = recording.inertial;
+  inertial.time.array() -= kOffset;
+  for (Eigen::Index i = 0; i < recording.acc.cols(); ++i) {
+    recording.acc.col(i) =
+        InterpolateReading(inertial.time, inertial.acc, recording.time[i]);
+  }
   CalibrationOptions calibrate;
   calibrate.method = Method::kGyro;
   StatusOr<CalibrationResult> result = Calibrate(recording, calibrate);
@@ -179,12 +188,45 @@ TEST(GyroAided, RecoversTheCalibrationTheBiasAndTheClockOffset) {
   EXPECT_EQ(gyro.bias_track.size(), 60u);
   EXPECT_EQ(gyro.bias_walk, kGyroBiasWalk);
   EXPECT_NEAR(gyro.time_offset, kOffset, 4 * gyro.time_offset_stddev);
+  EXPECT_NEAR(gyro.acc_shift, kOffset, 0.002);
   EXPECT_LT(gyro.time_offset_stddev, 0.002);
   const Eigen::Vector3d bias_error = gyro.gyro_bias - sim.mean_gyro_bias;
   EXPECT_LT(bias_error.dot(gyro.gyro_bias_covariance.inverse() * bias_error),
             16.27);  // chi-square, 3 degrees of freedom, 99.9 %
   EXPECT_NEAR(gyro.gyro_noise, options.gyro_noise, 0.25 * options.gyro_noise);
   ASSERT_FALSE(gyro.uncertainty.names.empty());
+  const double nees = NeesPerDof(gyro.calibration, sim.truth, gyro.uncertainty);
+  EXPECT_LT(nees * 22, testing::kChiSquare22Quantile999);
+}
+
+// A gyroscope whose scales are 1-2 % off and whose axes are turned 1.5 deg
+// from the accelerometer's: --gyro_model full finds its matrix within its
+// sigmas, and the calibration with it.
+TEST(GyroAided, RecoversTheGyroscopesMatrix) {
+  SimulationOptions options;
+  options.trajectory = Trajectory::kHandheld;
+  options.samples = 1500;
+  options.seed = 3;
+  options.gyro_matrix =
+      Eigen::AngleAxisd(0.026, Eigen::Vector3d(1, -2, 1).normalized())
+          .toRotationMatrix() *
+      Eigen::Vector3d(1.02, 0.99, 1.01).asDiagonal();
+  const Simulation sim = Simulate(options);
+  CalibrationOptions calibrate;
+  calibrate.method = Method::kGyro;
+  calibrate.gyro_model = SensorModel::kFull;
+  StatusOr<CalibrationResult> result =
+      Calibrate(RecordingOf(sim, /*with_gyro=*/true), calibrate);
+  ASSERT_TRUE(result.ok()) << result.status().message();
+  const GyroResult& gyro = *result->gyro;
+  ASSERT_EQ(gyro.gyro_model, SensorModel::kFull);
+  Eigen::Matrix<double, 9, 1> error;
+  for (int e = 0; e < 9; ++e) {
+    error[e] = gyro.gyro_matrix(e / 3, e % 3) - options.gyro_matrix(e / 3, e % 3);
+  }
+  EXPECT_LT(error.dot(gyro.gyro_matrix_covariance.inverse() * error),
+            27.88);  // chi-square, 9 degrees of freedom, 99.9 %
+  EXPECT_LT(gyro.gyro_matrix_covariance.diagonal().cwiseSqrt().maxCoeff(), 0.01);
   const double nees = NeesPerDof(gyro.calibration, sim.truth, gyro.uncertainty);
   EXPECT_LT(nees * 22, testing::kChiSquare22Quantile999);
 }

@@ -298,6 +298,9 @@ TEST(RealData, OnePhoneHasOneGyroscopeClockOffset) {
     sigma.push_back(gyro.time_offset_stddev);
     EXPECT_GT(sigma.back(), 0.0);
     EXPECT_LT(sigma.back(), 0.001);
+    // The accelerometer, on the gyroscope's chip, was paired again at the
+    // offset the first fit found; the second fit finds what little is left.
+    EXPECT_NEAR(gyro.acc_shift, gyro.time_offset, 0.001);
     EXPECT_LT((gyro.gyro_bias - AndroidGyroBias(recording)).cwiseAbs().maxCoeff(),
               0.015);
   }

@@ -146,12 +146,16 @@ class GyroProblem {
     return attitudes_;
   }
   const std::vector<Eigen::Vector3d>& bias_track() const { return bias_; }
+  Eigen::Matrix3d matrix() const { return matrix_; }
   double time_offset() const { return time_offset_; }
   int links() const { return static_cast<int>(link_blocks_.size()); }
-  // The size of the gyroscope's state: the knots' biases, the time offset.
+  // The size of the gyroscope's state: the knots' biases, its matrix, the
+  // time offset (each where estimated, in this order).
   int state_size() const {
-    return 3 * knots_.count + (options_.estimate_time_offset ? 1 : 0);
+    return 3 * knots_.count + (full() ? 9 : 0) +
+           (options_.estimate_time_offset ? 1 : 0);
   }
+  bool full() const { return options_.gyro_model == SensorModel::kFull; }
 
   // Each knot's weight in the bias averaged over the linked time.
   Eigen::VectorXd KnotWeights() const {
@@ -177,6 +181,7 @@ class GyroProblem {
     mag_values_ = mag_block_.Add(problem_.get());
     acc_values_ = acc_block_.Add(problem_.get());
     for (Eigen::Vector3d& b : bias_) problem_->AddParameterBlock(b.data(), 3);
+    if (full()) problem_->AddParameterBlock(matrix_.data(), 9);
     problem_->AddParameterBlock(&time_offset_, 1);
     if (!options_.estimate_time_offset) {
       problem_->SetParameterBlockConstant(&time_offset_);
@@ -205,14 +210,25 @@ class GyroProblem {
       const double sigma =
           options_.gyro_noise * link_scale *
           gyro_.dt.segment(gyro_.first[i], gyro_.Size(i)).norm();
-      link_blocks_.push_back(problem_->AddResidualBlock(
-          new ceres::AutoDiffCostFunction<GyroLinkCost, 3, kAttitudeSize,
-                                          kAttitudeSize, 3, 1>(
-              new GyroLinkCost(
-                  gyro_.rate.middleCols(gyro_.first[i], gyro_.Size(i)),
-                  gyro_.dt.segment(gyro_.first[i], gyro_.Size(i)), sigma)),
-          nullptr, attitudes_[i - 1].coeffs().data(), q,
-          bias_[knots_.of_interval[i]].data(), &time_offset_));
+      GyroLinkCost link(gyro_.rate.middleCols(gyro_.first[i], gyro_.Size(i)),
+                        gyro_.dt.segment(gyro_.first[i], gyro_.Size(i)),
+                        sigma);
+      double* from = attitudes_[i - 1].coeffs().data();
+      double* bias = bias_[knots_.of_interval[i]].data();
+      link_blocks_.push_back(
+          full()
+              ? problem_->AddResidualBlock(
+                    new ceres::AutoDiffCostFunction<GyroLinkCost, 3,
+                                                    kAttitudeSize,
+                                                    kAttitudeSize, 3, 1, 9>(
+                        new GyroLinkCost(std::move(link))),
+                    nullptr, from, q, bias, &time_offset_, matrix_.data())
+              : problem_->AddResidualBlock(
+                    new ceres::AutoDiffCostFunction<GyroBiasLinkCost, 3,
+                                                    kAttitudeSize,
+                                                    kAttitudeSize, 3, 1>(
+                        new GyroBiasLinkCost{std::move(link)}),
+                    nullptr, from, q, bias, &time_offset_));
     }
   }
 
@@ -239,8 +255,8 @@ class GyroProblem {
 
   // Information J^T J at the solution with the attitudes eliminated (their
   // block is block-tridiagonal: a sparse Cholesky), over the calibration's
-  // free parameters in CalibrationBlocks::Pack() order, then the knots'
-  // biases (3 each) and, when estimated, the time offset (state_size()).
+  // free parameters in CalibrationBlocks::Pack() order, then the state
+  // (state_size()).
   StatusOr<Eigen::MatrixXd> ReducedInformation() const {
     std::vector<double*> order;
     for (const Eigen::Quaterniond& R : attitudes_) {
@@ -256,6 +272,7 @@ class GyroProblem {
     for (const Eigen::Vector3d& b : bias_) {
       order.push_back(const_cast<double*>(b.data()));
     }
+    if (full()) order.push_back(const_cast<double*>(matrix_.data()));
     // A block left out of `order` is held (Problem::Evaluate).
     if (options_.estimate_time_offset) {
       order.push_back(const_cast<double*>(&time_offset_));
@@ -309,6 +326,8 @@ class GyroProblem {
   LatentSensor mag_sensor_;
   LatentSensor acc_sensor_;
   std::vector<Eigen::Vector3d> bias_;  // per knot, rad/s
+  Eigen::Matrix<double, 3, 3, Eigen::RowMajor> matrix_ =
+      Eigen::Matrix3d::Identity();     // K_g
   double time_offset_ = 0.0;           // seconds
   std::vector<Eigen::Quaterniond> attitudes_;
   double* mag_values_ = nullptr;
@@ -327,6 +346,7 @@ Status CheckInputs(const Samples3& mag, const Samples3& acc,
   if (sample_time.size() != n) {
     return InvalidInput("the gyroscope-aided fit needs each sample's time");
   }
+
   if (Status s = CheckLatentStart(initial); !s.ok()) return s;
   if (ModelGauge(Gauge::kAccUpper, initial.mag_model, initial.acc_model) ==
       Gauge::kMagFrame) {
@@ -337,6 +357,10 @@ Status CheckInputs(const Samples3& mag, const Samples3& acc,
   }
   if (!(options.gyro_noise > 0.0) || !std::isfinite(options.gyro_noise)) {
     return InvalidInput("the gyroscope's noise must be positive and finite");
+  }
+  if (options.gyro_model != SensorModel::kBias &&
+      options.gyro_model != SensorModel::kFull) {
+    return InvalidInput("the gyroscope's model is bias or full");
   }
   if (!(options.bias_walk >= 0.0) || !std::isfinite(options.bias_walk)) {
     return InvalidInput(
@@ -456,6 +480,7 @@ StatusOr<GyroResult> CalibrateGyroAided(const Samples3& mag, const Samples3& acc
   const NoiseModel noise = InitialNoise(mag, acc, in_form, use.mag, use.acc,
                                         options.mag_noise, options.acc_noise);
   const BiasKnots knots = KnotsOf(sample_time, options.bias_walk);
+
   GyroResult result;
   // The links' offset is first order (GyroLinkCost): each pass cuts the
   // readings again at the offset found so far and fits what is left.
@@ -491,6 +516,8 @@ StatusOr<GyroResult> CalibrateGyroAided(const Samples3& mag, const Samples3& acc
   result.calibration = problem->calibration();
   result.attitudes = problem->attitudes();
   result.bias_track = problem->bias_track();
+  result.gyro_model = options.gyro_model;
+  result.gyro_matrix = problem->matrix();
   result.knot_spacing = knots.spacing;
   result.bias_walk = knots.count > 1 ? options.bias_walk : 0.0;
   const Eigen::VectorXd weights = problem->KnotWeights();
@@ -534,6 +561,9 @@ StatusOr<GyroResult> CalibrateGyroAided(const Samples3& mag, const Samples3& acc
     W.middleCols(3 * k, 3) = weights[k] * Eigen::Matrix3d::Identity();
   }
   result.gyro_bias_covariance = W * C_gg * W.transpose();
+  if (problem->full()) {
+    result.gyro_matrix_covariance = C_gg.block<9, 9>(3 * knots.count, 3 * knots.count);
+  }
   if (options.estimate_time_offset) {
     result.time_offset_stddev = std::sqrt(C_gg(g - 1, g - 1));
   }

@@ -16,10 +16,10 @@
 // gravity, elsewhere gravity plus a motion the model does not know. The
 // attitudes of moving samples are then held by the gyroscope and the field,
 // so a still pose's gravity direction reaches the magnetometer readings
-// around it. The gyroscope is taken to share the accelerometer's chip and
-// axes: the fit runs in the gauge acc_upper, whose calibrated frame is the
-// accelerometer's (the gyroscope's scale and misalignment are not
-// estimated).
+// around it. The gyroscope is taken to share the accelerometer's chip: the
+// fit runs in the gauge acc_upper, whose calibrated frame is the
+// accelerometer's, and the gyroscope's axes are that frame's, or its
+// matrix is estimated (GyroOptions::gyro_model).
 #pragma once
 
 #include <vector>
@@ -90,6 +90,11 @@ struct GyroOptions : RefinementOptions {
   /// interval using the knot of its midpoint, consecutive knots tied by
   /// b_k+1 - b_k ~ N(0, bias_walk^2 spacing).
   double bias_walk = kGyroBiasWalk;
+  /// kBias: the readings less the bias are the rate in the accelerometer's
+  /// frame. kFull: they are mapped to it by a matrix K_g, estimated (9
+  /// parameters: the gyroscope's scales, non-orthogonality and the rotation
+  /// from its axes to the accelerometer's), w = K_g (w_raw - b_g).
+  SensorModel gyro_model = SensorModel::kBias;
 };
 
 /// RefinementResult, with the covariance of the calibration's free
@@ -103,6 +108,12 @@ struct GyroResult : RefinementResult {
   std::vector<Eigen::Vector3d> bias_track;
   double knot_spacing = 0.0;
   double bias_walk = 0.0;
+  /// K_g (the identity where gyro_model is kBias) and the covariance of its
+  /// entries, row by row (zero where not estimated).
+  SensorModel gyro_model = SensorModel::kBias;
+  Eigen::Matrix3d gyro_matrix = Eigen::Matrix3d::Identity();
+  Eigen::Matrix<double, 9, 9> gyro_matrix_covariance =
+      Eigen::Matrix<double, 9, 9>::Zero();
   double gyro_noise = 0.0;  ///< s_g used, rad/s
   /// Seconds to add to the gyroscope's stamps to put them on the samples'
   /// clock (as --acc_time_offset does to the accelerometer's), and its one
@@ -114,6 +125,11 @@ struct GyroResult : RefinementResult {
   /// less well than its noise: scale, misalignment, time offset), else 1.
   double link_scale = 1.0;
   int links = 0;  ///< intervals with a gyroscope link
+  /// Set by the pipeline (Calibrate): the seconds the accelerometer's stamps
+  /// were shifted by before this fit, as the first fit's clock offset said
+  /// (it shares the gyroscope's chip and clock), or 0. Included in
+  /// time_offset.
+  double acc_shift = 0.0;
   /// R (sensor -> world) per sample, in the frame of `calibration`.
   std::vector<Eigen::Quaterniond> attitudes;
 };

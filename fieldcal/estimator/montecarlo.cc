@@ -55,6 +55,20 @@ Scenario HandheldGyro() {
   return s;
 }
 
+// handheld_gyro with a gyroscope whose scales are 1 % off and whose axes
+// are 1 deg from the accelerometer's: what --gyro_model full is for.
+Scenario HandheldGyroMatrix() {
+  Scenario s = HandheldGyro();
+  s.name = "handheld_gyro_matrix";
+  s.description += "; the gyroscope's scales 1.01, 0.99, 1.005 and its axes "
+                   "turned 1 deg (about (1, 1, 1)) from the accelerometer's";
+  s.simulation.gyro_matrix =
+      Eigen::AngleAxisd(M_PI / 180, Eigen::Vector3d::Ones().normalized())
+          .toRotationMatrix() *
+      Eigen::Vector3d(1.01, 0.99, 1.005).asDiagonal();
+  return s;
+}
+
 bool InChain(Method method) {
   return method == Method::kTwoStep || method == Method::kJoint ||
          method == Method::kMl;
@@ -83,6 +97,7 @@ CalibrationOptions PipelineOptions(const Simulation& simulation,
   o.refinement.correct_bias = options.correct_bias;
   o.refinement.num_threads = options.num_threads;
   o.refinement.compute_covariance = options.compute_covariance;
+  o.gyro_model = options.gyro_model;
   o.covariance_of_every_stage =
       std::find(methods.begin(), methods.end(), Method::kJoint) !=
       methods.end();
@@ -284,6 +299,7 @@ const std::vector<Scenario>& Scenarios() {
            }),
       Handheld(),
       HandheldGyro(),
+      HandheldGyroMatrix(),
   };
   return kScenarios;
 }

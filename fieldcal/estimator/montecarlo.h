@@ -67,6 +67,8 @@ struct MethodOptions {
   bool calibrate_defaults = false;
   /// A hand-held simulation's gyroscope readings reach the still test.
   bool with_gyro = false;
+  /// CalibrationOptions::gyro_model of method gyro.
+  SensorModel gyro_model = SensorModel::kBias;
   int num_threads = 1;  ///< the joint's solver threads within one estimate
 };
 

@@ -174,6 +174,7 @@ Status RefineWithGyroscope(const Recording& recording,
   gyro.gyro_noise = options.gyro_noise;
   gyro.estimate_time_offset = options.estimate_time_offset;
   gyro.bias_walk = options.gyro_bias_walk;
+  gyro.gyro_model = options.gyro_model;
   if (!(gyro.gyro_noise > 0)) {
     StatusOr<double> noise = GyroNoise(inertial.gyro);
     if (!noise.ok()) return noise.status();
@@ -847,6 +848,59 @@ std::vector<std::string> CalibrationResult::NamesWithoutSigma() const {
   return names;
 }
 
+namespace {
+
+// Below this the gyroscope's clock offset is not worth pairing the
+// accelerometer again for (seconds; at hand-held rates of 1-3 rad/s,
+// 0.06-0.17 deg).
+constexpr double kRepairOffset = 1e-3;
+
+// Calibrate on a checked recording.
+StatusOr<CalibrationResult> FitRecording(const Recording& recording,
+                                         const CalibrationOptions& options) {
+  CalibrationResult result;
+  result.method = options.method;
+  if (Status s = SelectStill(recording, options, &result); !s.ok()) return s;
+  const SelectedSamples& fit = result.selection.fit;
+  if (options.method == Method::kNone || options.method == Method::kSeparate) {
+    StageTimer timer(MethodName(options.method), &result.timings);
+    StatusOr<Calibration> baseline = options.method == Method::kNone
+                                         ? Uncalibrated(fit, options.two_step)
+                                         : Separate(fit, options.two_step);
+    if (!baseline.ok()) return baseline.status();
+    result.calibration = result.start = result.initialisation.calibration =
+        *baseline;
+    result.initialisation.mag_inlier.assign(fit.mag.cols(), true);
+  } else {
+    if (Status s = Fit(recording, options, &result); !s.ok()) return s;
+  }
+  if (!recording.group.empty()) {
+    if (Status s = MeasureSurvey(recording, options, &result); !s.ok()) {
+      return s;
+    }
+  }
+  LocateRejections(recording, &result);
+  if (options.summarize) Summarize(options, &result);
+  return result;
+}
+
+// The recording with the accelerometer's and the gyroscope's stamps shifted
+// by `shift` seconds and the accelerometer paired with the magnetometer again
+// (linear between its readings; a sample within `shift` of the stream's
+// ends takes the end reading).
+Recording WithInertialShifted(const Recording& recording, double shift) {
+  Recording shifted = recording;
+  InertialStream& inertial = shifted.inertial;
+  inertial.time.array() += shift;
+  for (Eigen::Index i = 0; i < shifted.acc.cols(); ++i) {
+    shifted.acc.col(i) =
+        InterpolateReading(inertial.time, inertial.acc, shifted.time[i]);
+  }
+  return shifted;
+}
+
+}  // namespace
+
 StatusOr<CalibrationResult> Calibrate(const Recording& recording,
                                       const CalibrationOptions& options) {
   if (Status s = options.Check(); !s.ok()) return s;
@@ -876,30 +930,37 @@ StatusOr<CalibrationResult> Calibrate(const Recording& recording,
         "--method gyro needs a gyroscope (--gyro_input or --gyro_columns) "
         "and the readings' times (--time_column)");
   }
-  CalibrationResult result;
-  result.method = options.method;
-  if (Status s = SelectStill(recording, options, &result); !s.ok()) return s;
-  const SelectedSamples& fit = result.selection.fit;
-  if (options.method == Method::kNone || options.method == Method::kSeparate) {
-    StageTimer timer(MethodName(options.method), &result.timings);
-    StatusOr<Calibration> baseline = options.method == Method::kNone
-                                         ? Uncalibrated(fit, options.two_step)
-                                         : Separate(fit, options.two_step);
-    if (!baseline.ok()) return baseline.status();
-    result.calibration = result.start = result.initialisation.calibration =
-        *baseline;
-    result.initialisation.mag_inlier.assign(fit.mag.cols(), true);
-  } else {
-    if (Status s = Fit(recording, options, &result); !s.ok()) return s;
+  if (options.method != Method::kGyro) return FitRecording(recording, options);
+  CalibrationOptions first_fit = options;
+  first_fit.summarize = false;
+  StatusOr<CalibrationResult> result = FitRecording(recording, first_fit);
+  if (!result.ok()) return result;
+  // The accelerometer shares the gyroscope's chip and clock (as
+  // --acc_time_offset takes it): paired again at the gyroscope's offset, the
+  // still test, the start and both fits run again.
+  const double shift = result->gyro->time_offset;
+  const InertialStream& inertial = recording.inertial;
+  if (inertial.acc.cols() == 0 || inertial.acc.cols() != inertial.time.size() ||
+      !(std::abs(shift) >
+        std::max(kRepairOffset, 3 * result->gyro->time_offset_stddev))) {
+    if (options.summarize) Summarize(options, &*result);
+    return result;
   }
-  if (!recording.group.empty()) {
-    if (Status s = MeasureSurvey(recording, options, &result); !s.ok()) {
-      return s;
-    }
+  StatusOr<CalibrationResult> again =
+      FitRecording(WithInertialShifted(recording, shift), options);
+  if (!again.ok()) {
+    return Status(again.status().code(),
+                  "with the accelerometer paired again at the gyroscope's "
+                  "clock offset (" + std::to_string(1e3 * shift) +
+                      " ms): " + again.status().message());
   }
-  LocateRejections(recording, &result);
-  if (options.summarize) Summarize(options, &result);
-  return result;
+  GyroResult& gyro = *again->gyro;
+  gyro.acc_shift = shift;
+  gyro.time_offset += shift;
+  for (StageTime& stage : result->timings) stage.stage += " (first fit)";
+  again->timings.insert(again->timings.begin(), result->timings.begin(),
+                        result->timings.end());
+  return again;
 }
 
 }  // namespace fieldcal

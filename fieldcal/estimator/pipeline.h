@@ -80,9 +80,11 @@ struct CalibrationOptions {
   /// --method gyro: the white noise of one gyroscope reading, rad/s per
   /// axis (0: estimated, GyroNoise).
   double gyro_noise = 0.0;
-  /// --method gyro: GyroOptions::estimate_time_offset and ::bias_walk.
+  /// --method gyro: GyroOptions::estimate_time_offset, ::bias_walk and
+  /// ::gyro_model.
   bool estimate_time_offset = true;
   double gyro_bias_walk = kGyroBiasWalk;
+  SensorModel gyro_model = SensorModel::kBias;
 
   bool choosing() const { return choice.choose_mag || choice.choose_acc; }
   /// Whether a sensor's model is restricted or chosen.

@@ -91,4 +91,21 @@ Samples3 FlaggedColumns(const Samples3& samples,
   return out;
 }
 
+Eigen::Vector3d InterpolateReading(const Eigen::VectorXd& time,
+                                   const Samples3& readings, double t) {
+  CHECK_GT(time.size(), 0);
+  CHECK_EQ(time.size(), readings.cols());
+  const Eigen::Index after =
+      std::upper_bound(time.begin(), time.end(), t) - time.begin();
+  if (after == 0) return readings.col(0);
+  if (after == time.size()) return readings.col(after - 1);
+  double offset = t - time[after - 1], span = time[after] - time[after - 1];
+  if (!std::isfinite(span)) {  // two finite times that far apart: in halves
+    offset = t / 2 - time[after - 1] / 2;
+    span = time[after] / 2 - time[after - 1] / 2;
+  }
+  const double w = offset / span;
+  return (1 - w) * readings.col(after - 1) + w * readings.col(after);
+}
+
 }  // namespace fieldcal

@@ -26,4 +26,9 @@ Status CheckSampleFlags(int num_samples, const std::vector<bool>& mag_used,
 Samples3 FlaggedColumns(const Samples3& samples,
                         const std::vector<bool>& flags);
 
+/// A stream of readings at `time` (increasing, not empty) interpolated
+/// linearly at t; before the first or after the last reading, that reading.
+Eigen::Vector3d InterpolateReading(const Eigen::VectorXd& time,
+                                   const Samples3& readings, double t);
+
 }  // namespace fieldcal

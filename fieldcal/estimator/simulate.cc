@@ -53,10 +53,12 @@ Status SimulationOptions::Check() const {
   if (!(held_fraction > 0 && held_fraction < 1) ||
       !(linear_acceleration >= 0 && linear_acceleration <= 10) ||
       !(gyro_noise >= 0 && gyro_noise <= 10) ||
-      !(gyro_bias >= 0 && gyro_bias <= 10)) {
+      !(gyro_bias >= 0 && gyro_bias <= 10) || !gyro_matrix.allFinite() ||
+      !(std::abs(gyro_matrix.determinant()) > 1e-6)) {
     return InvalidInput("the hand-held motion needs a held fraction within "
-                        "(0, 1) and linear acceleration, gyroscope noise and "
-                        "bias within [0, 10]");
+                        "(0, 1), linear acceleration, gyroscope noise and "
+                        "bias within [0, 10] and an invertible gyroscope "
+                        "matrix");
   }
   for (double f : {disturbance_fraction, motion_fraction}) {
     if (!(f >= 0 && f <= 1)) {
@@ -261,6 +263,7 @@ void SimulateHandheld(const SimulationOptions& o, Simulation* sim,
   Eigen::Vector3d rate = rough_rate;
   Eigen::Vector3d acceleration = o.linear_acceleration * noise();
   Eigen::Vector3d bias = o.gyro_bias * noise();
+  const Eigen::Matrix3d gyro_inverse = o.gyro_matrix.inverse();
   Eigen::Quaterniond q = RandomAttitude(M_PI, rng);
   // The body frame (the truth's gauge) to the accelerometer's.
   const Eigen::Matrix3d to_acc = GaugeRotation(sim->truth, Gauge::kAccUpper);
@@ -279,7 +282,8 @@ void SimulateHandheld(const SimulationOptions& o, Simulation* sim,
     inertial.time[k] = k * dt;
     inertial.acc.col(k) =
         sim->truth.acc.Invert(q.conjugate() * f_w) + o.acc_noise * noise();
-    inertial.gyro.col(k) = to_acc * w + bias + o.gyro_noise * noise();
+    inertial.gyro.col(k) =
+        gyro_inverse * (to_acc * w) + bias + o.gyro_noise * noise();
     sim->mean_gyro_bias += bias / steps;
     if (k % kHandheldInertialPerMag == 0) {
       const int i = k / kHandheldInertialPerMag;

@@ -81,6 +81,9 @@ struct SimulationOptions {
   double linear_acceleration = 0.06;
   double gyro_noise = 0.005;
   double gyro_bias = 0.01;
+  /// The gyroscope's matrix K_g (GyroOptions::gyro_model): its readings
+  /// less the bias are K_g^-1 times the rate in the accelerometer's frame.
+  Eigen::Matrix3d gyro_matrix = Eigen::Matrix3d::Identity();
 
   /// Sample pairs simulated: `samples` and the survey groups' shots.
   int NumSamples() const { return samples + survey_groups * shots_per_group; }

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <functional>
 
+#include "fieldcal/estimator/samples.h"
 #include "fieldcal/io/table.h"
 
 namespace fieldcal::io {
@@ -150,17 +151,7 @@ Status OrderInTime(const InputOptions& options, Table* table,
 
 // The stream's reading at time t, linear between samples; t within its span.
 Eigen::Vector3d Interpolate(const Stream& stream, double t) {
-  const Eigen::VectorXd& time = stream.time;
-  const Eigen::Index after =
-      std::upper_bound(time.begin(), time.end(), t) - time.begin();
-  if (after == time.size()) return stream.xyz.col(after - 1);
-  double offset = t - time[after - 1], span = time[after] - time[after - 1];
-  if (!std::isfinite(span)) {  // two finite times that far apart: in halves
-    offset = t / 2 - time[after - 1] / 2;
-    span = time[after] / 2 - time[after - 1] / 2;
-  }
-  const double w = offset / span;
-  return (1 - w) * stream.xyz.col(after - 1) + w * stream.xyz.col(after);
+  return InterpolateReading(stream.time, stream.xyz, t);
 }
 
 // Both sensors from the same rows.

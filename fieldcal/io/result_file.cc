@@ -216,6 +216,7 @@ nlohmann::json ResultToJson(const CalibrationResult& result,
         {"noise", g.gyro_noise},
         {"time_offset_s", g.time_offset},
         {"time_offset_stddev_s", g.time_offset_stddev},
+        {"acc_shift_s", g.acc_shift},
         {"links", g.links},
         {"link_scale", g.link_scale},
         {"bias_walk", g.bias_walk},
@@ -223,6 +224,19 @@ nlohmann::json ResultToJson(const CalibrationResult& result,
         {"bias_track", nlohmann::json::array()}};
     for (const Eigen::Vector3d& b : g.bias_track) {
       out["gyroscope"]["bias_track"].push_back({b[0], b[1], b[2]});
+    }
+    out["gyroscope"]["model"] = SensorModelName(g.gyro_model);
+    if (g.gyro_model == SensorModel::kFull) {
+      const Eigen::Matrix<double, 9, 1> sd =
+          g.gyro_matrix_covariance.diagonal().cwiseSqrt();
+      out["gyroscope"]["matrix"] = nlohmann::json::array();
+      out["gyroscope"]["matrix_stddev"] = nlohmann::json::array();
+      for (int r = 0; r < 3; ++r) {
+        out["gyroscope"]["matrix"].push_back(
+            {g.gyro_matrix(r, 0), g.gyro_matrix(r, 1), g.gyro_matrix(r, 2)});
+        out["gyroscope"]["matrix_stddev"].push_back(
+            {sd[3 * r], sd[3 * r + 1], sd[3 * r + 2]});
+      }
     }
   }
   if (result.joint && result.refinement() == &*result.joint) {

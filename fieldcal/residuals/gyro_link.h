@@ -3,13 +3,15 @@
 // between them, and the random walk of its bias between two knots.
 //
 //   r = Log(dR(b, d)^T R_from^T R_to) / sigma,
-//   dR(b, d) = Exp((w_a - b) d) prod_k Exp((w_k - b) dt_k) Exp(-(w_b - b) d)
+//   dR(b, d) = Exp(K (w_a - b) d) prod_k Exp(K (w_k - b) dt_k) Exp(-K (w_b - b) d)
 //
 // over the readings w_k of the interval, each held for dt_k (R: sensor ->
 // world). d is the time to add to the gyroscope's stamps to put them on the
 // samples' clock: the interval [a, b] of the samples' clock is [a - d, b - d]
 // of the gyroscope's, whose rotation is dR to first order in d, with w_a,
-// w_b the readings at the interval's ends. Units: w, b in rad/s; dt, d in
+// w_b the readings at the interval's ends. K is the gyroscope's matrix
+// (scale, non-orthogonality and the rotation from its axes to the frame of
+// the attitudes R), or the identity. Units: w, b in rad/s; dt, d in
 // seconds; sigma in radians; r dimensionless (unit variance). Quaternions are
 // stored (x, y, z, w), as ceres::EigenQuaternionManifold expects.
 #pragma once
@@ -31,7 +33,8 @@ Eigen::Quaternion<T> RotationExp(const Eigen::Matrix<T, 3, 1>& phi) {
 }
 
 /// The link r above; parameters: the earlier attitude (4), the later one
-/// (4), the gyroscope's bias (3) and the time offset d (1).
+/// (4), the gyroscope's bias (3), the time offset d (1) and K (9, row by
+/// row).
 struct GyroLinkCost {
   /// `rate`: the interval's readings (3 x k, at least one), `dt` each one's
   /// hold (seconds).
@@ -41,12 +44,13 @@ struct GyroLinkCost {
 
   template <typename T>
   bool operator()(const T* from, const T* to, const T* bias,
-                  const T* time_offset, T* residual) const {
+                  const T* time_offset, const T* matrix, T* residual) const {
     const Eigen::Map<const Eigen::Quaternion<T>> R_from(from), R_to(to);
     const Eigen::Map<const Eigen::Matrix<T, 3, 1>> b(bias);
+    const Eigen::Map<const Eigen::Matrix<T, 3, 3, Eigen::RowMajor>> K(matrix);
     const T offset = *time_offset;
     const auto corrected = [&](Eigen::Index k) -> Eigen::Matrix<T, 3, 1> {
-      return rate.col(k).template cast<T>() - b;
+      return K * (rate.col(k).template cast<T>() - b);
     };
     Eigen::Quaternion<T> delta = RotationExp<T>(corrected(0) * offset);
     for (Eigen::Index k = 0; k < rate.cols(); ++k) {
@@ -63,6 +67,17 @@ struct GyroLinkCost {
   Eigen::Matrix<double, 3, Eigen::Dynamic> rate;
   Eigen::VectorXd dt;
   double inverse_sigma;
+};
+
+/// GyroLinkCost with K the identity (no matrix block: a smaller Jet).
+struct GyroBiasLinkCost {
+  template <typename T>
+  bool operator()(const T* from, const T* to, const T* bias,
+                  const T* time_offset, T* residual) const {
+    const T identity[9] = {T(1), T(0), T(0), T(0), T(1), T(0), T(0), T(0), T(1)};
+    return link(from, to, bias, time_offset, identity, residual);
+  }
+  GyroLinkCost link;
 };
 
 /// The bias's random walk between consecutive knots: (b_to - b_from) /

@@ -17,7 +17,8 @@ set(table_fuzzer_sources fieldcal/io/table.cc)
 set(manifest_fuzzer_sources fieldcal/io/manifest.cc)
 set(calibration_file_fuzzer_sources fieldcal/io/calibration_file.cc
     fieldcal/estimator/calibration.cc fieldcal/estimator/parameters.cc)
-set(alignment_fuzzer_sources fieldcal/io/recording.cc fieldcal/io/table.cc)
+set(alignment_fuzzer_sources fieldcal/io/recording.cc fieldcal/io/table.cc
+    fieldcal/estimator/samples.cc)
 set(report_fuzzer_sources apps/report/page.cc fieldcal/plot/svg.cc
     ${calibration_file_fuzzer_sources} ${alignment_fuzzer_sources}
     fieldcal/estimator/compressed_cost.cc
