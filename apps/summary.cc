@@ -112,7 +112,8 @@ void PrintResiduals(const CalibrationResult& result, std::ostream& out) {
 // The gyroscope-aided fit's gyroscope: its bias, its noise and its links.
 void PrintGyroscope(const GyroResult& gyro, std::ostream& out) {
   const Eigen::Vector3d sigma = gyro.gyro_bias_covariance.diagonal().cwiseSqrt();
-  out << (gyro.bias_track.size() > 1 ? "gyroscope: mean bias" : "gyroscope: bias");
+  out << (gyro.bias_track.size() > 1 ? "gyroscope: mean bias"
+                                     : "gyroscope: bias");
   for (int k = 0; k < 3; ++k) {
     out << Format(" %.5f", gyro.gyro_bias[k]) << Format(" +- %.5f", sigma[k]);
   }
@@ -136,6 +137,7 @@ void PrintGyroscope(const GyroResult& gyro, std::ostream& out) {
                     1e3 * gyro.acc_shift);
     }
   }
+  if (!gyro.pairing_note.empty()) out << "; " << gyro.pairing_note;
   if (gyro.link_scale > 1) {
     out << Format("; their sigma widened %.2f x for their misfit",
                   gyro.link_scale);

@@ -54,7 +54,8 @@ BiasKnots KnotsOf(const Eigen::VectorXd& sample_time, double bias_walk) {
   const double duration = sample_time[n - 1] - sample_time[0];
   if (!(bias_walk > 0.0) || !(duration > 0.0)) return knots;
   knots.spacing = std::max(kKnotSpacing, duration / kMaxKnots);
-  knots.count = std::max(1, static_cast<int>(std::ceil(duration / knots.spacing)));
+  knots.count =
+      std::max(1, static_cast<int>(std::ceil(duration / knots.spacing)));
   for (Eigen::Index i = 1; i < n; ++i) {
     const double middle =
         0.5 * (sample_time[i - 1] + sample_time[i]) - sample_time[0];
@@ -346,7 +347,6 @@ Status CheckInputs(const Samples3& mag, const Samples3& acc,
   if (sample_time.size() != n) {
     return InvalidInput("the gyroscope-aided fit needs each sample's time");
   }
-
   if (Status s = CheckLatentStart(initial); !s.ok()) return s;
   if (ModelGauge(Gauge::kAccUpper, initial.mag_model, initial.acc_model) ==
       Gauge::kMagFrame) {
@@ -480,7 +480,6 @@ StatusOr<GyroResult> CalibrateGyroAided(const Samples3& mag, const Samples3& acc
   const NoiseModel noise = InitialNoise(mag, acc, in_form, use.mag, use.acc,
                                         options.mag_noise, options.acc_noise);
   const BiasKnots knots = KnotsOf(sample_time, options.bias_walk);
-
   GyroResult result;
   // The links' offset is first order (GyroLinkCost): each pass cuts the
   // readings again at the offset found so far and fits what is left.
@@ -562,7 +561,8 @@ StatusOr<GyroResult> CalibrateGyroAided(const Samples3& mag, const Samples3& acc
   }
   result.gyro_bias_covariance = W * C_gg * W.transpose();
   if (problem->full()) {
-    result.gyro_matrix_covariance = C_gg.block<9, 9>(3 * knots.count, 3 * knots.count);
+    result.gyro_matrix_covariance =
+        C_gg.block<9, 9>(3 * knots.count, 3 * knots.count);
   }
   if (options.estimate_time_offset) {
     result.time_offset_stddev = std::sqrt(C_gg(g - 1, g - 1));

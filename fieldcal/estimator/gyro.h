@@ -22,6 +22,7 @@
 // matrix is estimated (GyroOptions::gyro_model).
 #pragma once
 
+#include <string>
 #include <vector>
 
 #include <Eigen/Core>
@@ -130,6 +131,9 @@ struct GyroResult : RefinementResult {
   /// (it shares the gyroscope's chip and clock), or 0. Included in
   /// time_offset.
   double acc_shift = 0.0;
+  /// Why the accelerometer was not paired again where the offset called for
+  /// it (the second fit failed; this fit stands), else empty.
+  std::string pairing_note;
   /// R (sensor -> world) per sample, in the frame of `calibration`.
   std::vector<Eigen::Quaterniond> attitudes;
 };

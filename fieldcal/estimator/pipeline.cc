@@ -850,10 +850,11 @@ std::vector<std::string> CalibrationResult::NamesWithoutSigma() const {
 
 namespace {
 
-// Below this the gyroscope's clock offset is not worth pairing the
-// accelerometer again for (seconds; at hand-held rates of 1-3 rad/s,
-// 0.06-0.17 deg).
-constexpr double kRepairOffset = 1e-3;
+// Below this, and below kRepairSigmas of its sigma, the gyroscope's clock
+// offset is not worth pairing the accelerometer again for (seconds; at
+// hand-held rates of 1-3 rad/s, 0.1-0.3 deg).
+constexpr double kRepairOffset = 2e-3;
+constexpr double kRepairSigmas = 4.0;
 
 // Calibrate on a checked recording.
 StatusOr<CalibrationResult> FitRecording(const Recording& recording,
@@ -941,18 +942,21 @@ StatusOr<CalibrationResult> Calibrate(const Recording& recording,
   const double shift = result->gyro->time_offset;
   const InertialStream& inertial = recording.inertial;
   if (inertial.acc.cols() == 0 || inertial.acc.cols() != inertial.time.size() ||
-      !(std::abs(shift) >
-        std::max(kRepairOffset, 3 * result->gyro->time_offset_stddev))) {
+      !(std::abs(shift) > std::max(kRepairOffset, kRepairSigmas *
+                                       result->gyro->time_offset_stddev))) {
     if (options.summarize) Summarize(options, &*result);
     return result;
   }
   StatusOr<CalibrationResult> again =
       FitRecording(WithInertialShifted(recording, shift), options);
   if (!again.ok()) {
-    return Status(again.status().code(),
-                  "with the accelerometer paired again at the gyroscope's "
-                  "clock offset (" + std::to_string(1e3 * shift) +
-                      " ms): " + again.status().message());
+    // The first fit stands, with the reason.
+    if (again.status().code() == StatusCode::kCancelled) return again;
+    result->gyro->pairing_note =
+        "the accelerometer paired again at the gyroscope's clock offset did "
+        "not fit: " + again.status().message();
+    if (options.summarize) Summarize(options, &*result);
+    return result;
   }
   GyroResult& gyro = *again->gyro;
   gyro.acc_shift = shift;
