@@ -94,7 +94,8 @@ const std::vector<Subcommand>& Subcommands() {
        "apply a calibration file to a recording: calibrated vectors, norms "
        "and field-gravity angle per sample",
        RunApply,
-       Concat(kInputFlags, {"calibration", "output", "where", "group_column"})},
+       Concat(kInputFlags, {"calibration", "output", "where", "group_column",
+                            "gyro_columns"})},
       {"export",
        "write a calibration in a firmware's or tool's own format "
        "(ArduPilot, PX4, Adafruit/MotionCal, C header, ROS YAML, MATLAB), "

@@ -1442,6 +1442,71 @@ TEST_F(CliPipeline, SimulateCalibrateApply) {
             "t,mx,my,mz,ax,ay,az,field_norm,gravity_norm,angle_deg");
 }
 
+// A calibration's gyroscope block applied: the gyroscope's readings less its
+// bias, through its matrix, at the time its clock offset says, and the
+// accelerometer paired as the fit paired it (acc_shift_s: the same as
+// --acc_time_offset). The inertial stream is every 5 ms and the pairs every
+// 20 ms at its stamps, so a 5 ms offset takes the reading one before.
+TEST_F(CliPipeline, AppliesTheGyroscopesCalibration) {
+  Succeed({"simulate", "--output", "sim.csv", "--samples", "200"});
+  Succeed({"calibrate", "--input", "sim.csv", "--output", "c.json"});
+  Succeed({"simulate", "--trajectory", "handheld", "--samples", "50",
+           "--seed", "3", "--output", "mag.csv", "--acc_output", "acc.csv"});
+  json calibration = json::parse(ReadFile(dir_ / "c.json"));
+  const Eigen::Vector3d bias(0.01, -0.02, 0.03);
+  Eigen::Matrix3d matrix;
+  matrix << 1.01, 0.002, -0.003, 0.001, 0.99, 0.004, -0.002, 0.003, 1.005;
+  calibration["gyroscope"] = {
+      {"bias", {bias[0], bias[1], bias[2]}},
+      {"model", "full"},
+      {"matrix", {{matrix(0, 0), matrix(0, 1), matrix(0, 2)},
+                  {matrix(1, 0), matrix(1, 1), matrix(1, 2)},
+                  {matrix(2, 0), matrix(2, 1), matrix(2, 2)}}},
+      {"time_offset_s", 0.005},
+      {"acc_shift_s", 0.005}};
+  WriteFile(dir_ / "gyro.json", calibration.dump());
+  calibration["gyroscope"]["acc_shift_s"] = 0.0;
+  calibration["gyroscope"]["time_offset_s"] = 0.0;
+  WriteFile(dir_ / "gyro_unshifted.json", calibration.dump());
+  const std::vector<std::string> apply = {
+      "apply", "--input", "mag.csv", "--acc_input", "acc.csv",
+      "--gyro_input", "acc.csv", "--gyro_columns", "gx,gy,gz",
+      "--time_column", "t"};
+  std::vector<std::string> shifted = apply, offset_flag = apply;
+  shifted.insert(shifted.end(), {"--calibration", "gyro.json", "--output",
+                                 "shifted.csv"});
+  offset_flag.insert(offset_flag.end(),
+                     {"--calibration", "gyro_unshifted.json",
+                      "--acc_time_offset", "0.005", "--output", "flag.csv"});
+  Succeed(shifted);
+  Succeed(offset_flag);
+  const std::vector<std::string> rows = Split(ReadFile(dir_ / "shifted.csv"), '\n');
+  const std::vector<std::string> flag = Split(ReadFile(dir_ / "flag.csv"), '\n');
+  const std::vector<std::string> inertial = Split(ReadFile(dir_ / "acc.csv"), '\n');
+  ASSERT_GE(rows.size(), 40u);
+  EXPECT_EQ(rows[0],
+            "t,mx,my,mz,ax,ay,az,field_norm,gravity_norm,angle_deg,gx,gy,gz");
+  // Rows from the second on (the first pair is before the shifted stream).
+  for (size_t r = 2; r < rows.size() && r + 1 < flag.size(); ++r) {
+    SCOPED_TRACE(rows[r]);
+    const std::vector<std::string> got = Split(rows[r], ',');
+    const std::vector<std::string> want = Split(flag[r - 1], ',');
+    ASSERT_EQ(got.size(), 13u);
+    // --acc_time_offset drops the first pair: its row r - 1 is our row r.
+    for (int k = 4; k <= 6; ++k) {
+      EXPECT_NEAR(std::stod(got[k]), std::stod(want[k]), 1e-9);
+    }
+    const std::vector<std::string> reading =
+        Split(inertial[1 + 4 * (r - 1) - 1], ',');
+    const Eigen::Vector3d w(std::stod(reading[4]), std::stod(reading[5]),
+                            std::stod(reading[6]));
+    const Eigen::Vector3d expected = matrix * (w - bias);
+    for (int k = 0; k < 3; ++k) {
+      EXPECT_NEAR(std::stod(got[10 + k]), expected[k], 1e-9);
+    }
+  }
+}
+
 // A hand-held simulation's two files calibrate as a phone's do; the
 // gyroscope's file (here the accelerometer's own) reaches the still test,
 // which then keeps fewer samples: those turning faster than 0.1 rad/s go.

@@ -885,21 +885,6 @@ StatusOr<CalibrationResult> FitRecording(const Recording& recording,
   return result;
 }
 
-// The recording with the accelerometer's and the gyroscope's stamps shifted
-// by `shift` seconds and the accelerometer paired with the magnetometer again
-// (linear between its readings; a sample within `shift` of the stream's
-// ends takes the end reading).
-Recording WithInertialShifted(const Recording& recording, double shift) {
-  Recording shifted = recording;
-  InertialStream& inertial = shifted.inertial;
-  inertial.time.array() += shift;
-  for (Eigen::Index i = 0; i < shifted.acc.cols(); ++i) {
-    shifted.acc.col(i) =
-        InterpolateReading(inertial.time, inertial.acc, shifted.time[i]);
-  }
-  return shifted;
-}
-
 }  // namespace
 
 StatusOr<CalibrationResult> Calibrate(const Recording& recording,
@@ -947,8 +932,9 @@ StatusOr<CalibrationResult> Calibrate(const Recording& recording,
     if (options.summarize) Summarize(options, &*result);
     return result;
   }
-  StatusOr<CalibrationResult> again =
-      FitRecording(WithInertialShifted(recording, shift), options);
+  Recording shifted = recording;
+  ShiftInertial(shift, &shifted);
+  StatusOr<CalibrationResult> again = FitRecording(shifted, options);
   if (!again.ok()) {
     // The first fit stands, with the reason.
     if (again.status().code() == StatusCode::kCancelled) return again;

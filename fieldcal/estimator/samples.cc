@@ -108,4 +108,15 @@ Eigen::Vector3d InterpolateReading(const Eigen::VectorXd& time,
   return (1 - w) * readings.col(after - 1) + w * readings.col(after);
 }
 
+void ShiftInertial(double shift, Recording* recording) {
+  InertialStream& inertial = recording->inertial;
+  CHECK_EQ(inertial.time.size(), inertial.acc.cols());
+  CHECK_EQ(recording->time.size(), recording->acc.cols());
+  inertial.time.array() += shift;
+  for (Eigen::Index i = 0; i < recording->acc.cols(); ++i) {
+    recording->acc.col(i) =
+        InterpolateReading(inertial.time, inertial.acc, recording->time[i]);
+  }
+}
+
 }  // namespace fieldcal

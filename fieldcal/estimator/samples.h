@@ -5,6 +5,7 @@
 #include <vector>
 
 #include "fieldcal/estimator/calibration.h"
+#include "fieldcal/estimator/recording.h"
 #include "fieldcal/estimator/status.h"
 
 namespace fieldcal {
@@ -30,5 +31,12 @@ Samples3 FlaggedColumns(const Samples3& samples,
 /// linearly at t; before the first or after the last reading, that reading.
 Eigen::Vector3d InterpolateReading(const Eigen::VectorXd& time,
                                    const Samples3& readings, double t);
+
+/// The inertial stream's stamps (the accelerometer's and the gyroscope's)
+/// shifted by `shift` seconds and the pairs' accelerometer readings
+/// interpolated from it again at the pairs' times (a pair within `shift`
+/// of the stream's ends takes the end reading). Needs the stream with times
+/// (CHECK).
+void ShiftInertial(double shift, Recording* recording);
 
 }  // namespace fieldcal

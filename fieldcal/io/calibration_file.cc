@@ -252,6 +252,55 @@ StatusOr<std::optional<SurveyOptions>> SurveyAxisFromJson(
   return std::optional<SurveyOptions>(out);
 }
 
+StatusOr<std::optional<GyroCalibration>> GyroFromJson(
+    const json& root, const std::string& path) {
+  if (!root.is_object() || !root.contains("gyroscope")) {
+    return std::optional<GyroCalibration>();
+  }
+  const json& gyro = root.at("gyroscope");
+  const Status bad = InvalidInput(
+      path + ": 'gyroscope' needs 'bias', three finite numbers; 'model', "
+             "bias or full, with 'matrix', three rows of three, where full; "
+             "and finite 'time_offset_s' and 'acc_shift_s' where given");
+  const auto number = [](const json& v, double* out) {
+    if (!v.is_number()) return false;
+    *out = v.get<double>();
+    return std::isfinite(*out);
+  };
+  const auto numbers = [&](const json& v, double* out) {
+    if (!v.is_array() || v.size() != 3) return false;
+    for (int k = 0; k < 3; ++k) {
+      if (!number(v.at(k), out + k)) return false;
+    }
+    return true;
+  };
+  GyroCalibration out;
+  if (!gyro.is_object() || !gyro.contains("bias") ||
+      !numbers(gyro.at("bias"), out.bias.data())) {
+    return bad;
+  }
+  const std::string model =
+      gyro.contains("model") && gyro.at("model").is_string()
+          ? gyro.at("model").get<std::string>()
+          : "bias";
+  if (model == "full") {
+    const json& matrix = gyro.contains("matrix") ? gyro.at("matrix") : json();
+    if (!matrix.is_array() || matrix.size() != 3) return bad;
+    for (int r = 0; r < 3; ++r) {
+      Eigen::Vector3d row;
+      if (!numbers(matrix.at(r), row.data())) return bad;
+      out.matrix.row(r) = row;
+    }
+  } else if (model != "bias") {
+    return bad;
+  }
+  for (const auto& [key, value] : {std::pair{"time_offset_s", &out.time_offset},
+                                   std::pair{"acc_shift_s", &out.acc_shift}}) {
+    if (gyro.contains(key) && !number(gyro.at(key), value)) return bad;
+  }
+  return std::optional<GyroCalibration>(out);
+}
+
 StatusOr<ParameterPrior> PriorFromJson(const json& root,
                                        const std::string& path,
                                        const Calibration& like) {

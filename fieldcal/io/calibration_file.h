@@ -60,6 +60,24 @@ StatusOr<ParameterPrior> PriorFromJson(const nlohmann::json& json,
 StatusOr<std::optional<SurveyOptions>> SurveyAxisFromJson(
     const nlohmann::json& json, const std::string& path);
 
+/// A file's "gyroscope" block (--method gyro) as `apply` uses it: the
+/// readings less `bias`, mapped by `matrix` (the identity for the bias
+/// model), are the rate in the accelerometer's frame; the gyroscope's stamps
+/// plus `time_offset` are on the magnetometer's clock, and the
+/// accelerometer's were paired with `acc_shift` added (seconds).
+struct GyroCalibration {
+  Eigen::Vector3d bias = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d matrix = Eigen::Matrix3d::Identity();
+  double time_offset = 0.0;
+  double acc_shift = 0.0;
+};
+
+/// The "gyroscope" block of a calibration file (bias, model, matrix where
+/// the model is full, time_offset_s, acc_shift_s; the last two 0 where
+/// absent); nullopt when the file has none. Errors name the file (`path`).
+StatusOr<std::optional<GyroCalibration>> GyroFromJson(
+    const nlohmann::json& json, const std::string& path);
+
 /// Parses a JSON file, with one-line errors.
 StatusOr<nlohmann::json> ReadJsonFile(const std::string& path);
 

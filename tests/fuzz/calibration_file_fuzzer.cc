@@ -3,8 +3,8 @@
 // accepts must keep its promises (finite, both matrices invertible, positive
 // norms): it is moved into every gauge, as the estimators do, and written
 // and read back unchanged; its survey block, where read, holds a unit
-// pointing axis. A crash, a sanitizer report, a CHECK failure or a broken
-// promise aborts.
+// pointing axis, and its gyroscope block finite numbers. A crash, a
+// sanitizer report, a CHECK failure or a broken promise aborts.
 #include <cmath>
 #include <cstdint>
 #include <string>
@@ -59,6 +59,15 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   } else if (*survey) {
     const Eigen::Vector3d& axis = (*survey)->pointing_axis;
     fieldcal::fuzzing::Require(axis.allFinite() && std::abs(axis.norm() - 1.0) < 1e-6);
+  }
+  const auto gyro = GyroFromJson(*json, path);
+  if (!gyro.ok()) {
+    fieldcal::fuzzing::RequireOneLine(gyro.status().message());
+  } else if (*gyro) {
+    fieldcal::fuzzing::Require((*gyro)->bias.allFinite() &&
+                               (*gyro)->matrix.allFinite() &&
+                               std::isfinite((*gyro)->time_offset) &&
+                               std::isfinite((*gyro)->acc_shift));
   }
   return 0;
 }
