@@ -22,8 +22,7 @@ namespace {
 StatusOr<Samples3> ApplyGyroscope(const io::GyroCalibration& gyro,
                                   io::Recording* recording) {
   const InertialStream& inertial = recording->inertial;
-  const bool timed = recording->time.size() > 0 && inertial.time.size() > 0 &&
-                     inertial.acc.cols() == inertial.time.size();
+  const bool timed = HasInertialTimes(*recording);
   if (gyro.acc_shift != 0.0) {
     if (!timed) {
       return InvalidInput(

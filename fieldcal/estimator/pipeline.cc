@@ -925,8 +925,7 @@ StatusOr<CalibrationResult> Calibrate(const Recording& recording,
   // --acc_time_offset takes it): paired again at the gyroscope's offset, the
   // still test, the start and both fits run again.
   const double shift = result->gyro->time_offset;
-  const InertialStream& inertial = recording.inertial;
-  if (inertial.acc.cols() == 0 || inertial.acc.cols() != inertial.time.size() ||
+  if (!HasInertialTimes(recording) ||
       !(std::abs(shift) > std::max(kRepairOffset, kRepairSigmas *
                                        result->gyro->time_offset_stddev))) {
     if (options.summarize) Summarize(options, &*result);

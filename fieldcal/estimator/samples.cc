@@ -108,10 +108,17 @@ Eigen::Vector3d InterpolateReading(const Eigen::VectorXd& time,
   return (1 - w) * readings.col(after - 1) + w * readings.col(after);
 }
 
+bool HasInertialTimes(const Recording& recording) {
+  const InertialStream& inertial = recording.inertial;
+  return recording.time.size() > 0 &&
+         recording.time.size() == recording.acc.cols() &&
+         inertial.time.size() > 0 &&
+         inertial.time.size() == inertial.acc.cols();
+}
+
 void ShiftInertial(double shift, Recording* recording) {
+  CHECK(HasInertialTimes(*recording));
   InertialStream& inertial = recording->inertial;
-  CHECK_EQ(inertial.time.size(), inertial.acc.cols());
-  CHECK_EQ(recording->time.size(), recording->acc.cols());
   inertial.time.array() += shift;
   for (Eigen::Index i = 0; i < recording->acc.cols(); ++i) {
     recording->acc.col(i) =

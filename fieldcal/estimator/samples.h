@@ -32,10 +32,14 @@ Samples3 FlaggedColumns(const Samples3& samples,
 Eigen::Vector3d InterpolateReading(const Eigen::VectorXd& time,
                                    const Samples3& readings, double t);
 
+/// Whether the pairs have times and the inertial stream (the accelerometer
+/// at its own rate) has times too: what ShiftInertial needs.
+bool HasInertialTimes(const Recording& recording);
+
 /// The inertial stream's stamps (the accelerometer's and the gyroscope's)
 /// shifted by `shift` seconds and the pairs' accelerometer readings
 /// interpolated from it again at the pairs' times (a pair within `shift`
-/// of the stream's ends takes the end reading). Needs the stream with times
+/// of the stream's ends takes the end reading). Needs HasInertialTimes
 /// (CHECK).
 void ShiftInertial(double shift, Recording* recording);
 

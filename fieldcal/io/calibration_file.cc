@@ -279,11 +279,12 @@ StatusOr<std::optional<GyroCalibration>> GyroFromJson(
       !numbers(gyro.at("bias"), out.bias.data())) {
     return bad;
   }
-  const std::string model =
-      gyro.contains("model") && gyro.at("model").is_string()
-          ? gyro.at("model").get<std::string>()
-          : "bias";
-  if (model == "full") {
+  SensorModel model = SensorModel::kBias;
+  if (gyro.contains("model") && gyro.at("model").is_string() &&
+      !ParseSensorModel(gyro.at("model").get<std::string>(), &model)) {
+    return bad;
+  }
+  if (model == SensorModel::kFull) {
     const json& matrix = gyro.contains("matrix") ? gyro.at("matrix") : json();
     if (!matrix.is_array() || matrix.size() != 3) return bad;
     for (int r = 0; r < 3; ++r) {
@@ -291,7 +292,7 @@ StatusOr<std::optional<GyroCalibration>> GyroFromJson(
       if (!numbers(matrix.at(r), row.data())) return bad;
       out.matrix.row(r) = row;
     }
-  } else if (model != "bias") {
+  } else if (model != SensorModel::kBias) {
     return bad;
   }
   for (const auto& [key, value] : {std::pair{"time_offset_s", &out.time_offset},
