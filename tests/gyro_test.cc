@@ -231,6 +231,36 @@ TEST(GyroAided, RecoversTheGyroscopesMatrix) {
   EXPECT_LT(nees * 22, testing::kChiSquare22Quantile999);
 }
 
+// The gyroscope's axes are the accelerometer's: a restricted magnetometer
+// with a full accelerometer (which then carries the rotation between the
+// sensors, so its calibrated frame is the magnetometer's) is refused; with
+// both restricted the frames are one, and the fit runs (as where the model
+// choice restricts both).
+TEST(GyroAided, RefusesOnlyAFullAccelerometerInTheMagnetometersFrame) {
+  SimulationOptions options;
+  options.trajectory = Trajectory::kHandheld;
+  options.samples = 1500;
+  options.seed = 3;
+  const Recording recording =
+      RecordingOf(Simulate(options), /*with_gyro=*/true);
+  CalibrationOptions calibrate;
+  calibrate.method = Method::kGyro;
+  calibrate.models.mag_model = SensorModel::kSymmetric;
+  calibrate.models.acc_model = SensorModel::kSymmetric;
+  StatusOr<CalibrationResult> both = Calibrate(recording, calibrate);
+  ASSERT_TRUE(both.ok()) << both.status().message();
+  ASSERT_TRUE(both->gyro.has_value());
+  EXPECT_EQ(both->calibration.acc_model, SensorModel::kSymmetric);
+  EXPECT_GT(both->gyro->links, 1400);
+  calibrate.models.acc_model = SensorModel::kFull;
+  StatusOr<CalibrationResult> one = Calibrate(recording, calibrate);
+  ASSERT_FALSE(one.ok());
+  EXPECT_EQ(one.status().code(), StatusCode::kInvalidInput);
+  EXPECT_NE(one.status().message().find("accelerometer's frame"),
+            std::string::npos)
+      << one.status().message();
+}
+
 TEST(GyroAided, NeedsAGyroscopeWithTimes) {
   SimulationOptions options;
   options.trajectory = Trajectory::kHandheld;

@@ -260,16 +260,18 @@ Eigen::Vector3d AndroidGyroBias(const std::string& recording) {
   return bias;
 }
 
-// The hand-held recordings with their gyroscope, --method gyro: one phone
-// has one offset between its gyroscope's clock and its magnetometer's,
-// found alike on both days to a fraction of a millisecond, and the
-// gyroscope's bias is Android's own estimate to a few mrad/s (measured:
-// 0.2-10 mrad/s, benchmarks/RESULTS_real.md).
+// The hand-held recordings and the walk with their gyroscope, --method gyro:
+// one phone has one offset between its gyroscope's clock and its
+// magnetometer's, found alike on every recording to a fraction of a
+// millisecond, and the gyroscope's bias is Android's own estimate to a few
+// mrad/s (measured: 0.2-10 mrad/s, benchmarks/RESULTS_real.md).
 TEST(RealData, OnePhoneHasOneGyroscopeClockOffset) {
   std::vector<double> offset, sigma;
   for (const std::string recording :
-       {"calib_mag_Nexus5_d1", "calib_mag_Nexus5_d2"}) {
+       {"calib_mag_Nexus5_d1", "calib_mag_Nexus5_d2",
+        "Thibaud_Nexus5_NoDist_AR"}) {
     SCOPED_TRACE(recording);
+    const bool walk = recording == "Thibaud_Nexus5_NoDist_AR";
     io::InputOptions input;
     input.mag_path = Folder(recording) + "magnetometer.txt";
     input.acc_path = Folder(recording) + "accelerometer.txt";
@@ -286,13 +288,24 @@ TEST(RealData, OnePhoneHasOneGyroscopeClockOffset) {
     ASSERT_TRUE(result.ok()) << result.status().message();
     ASSERT_TRUE(result->gyro.has_value());
     const GyroResult& gyro = *result->gyro;
-    EXPECT_EQ(result->calibration.gauge, Gauge::kAccUpper);
-    // The phone never turns below 0.35 rad/s: the gyroscope's still test
-    // finds nothing, and the accelerometer's alone choose the still samples.
-    EXPECT_FALSE(result->selection.fell_back);
-    EXPECT_NE(result->selection.note.find("never stops turning"),
-              std::string::npos)
-        << result->selection.note;
+    if (walk) {
+      // The gyroscope's still test keeps 209 samples seeing 13 % of the
+      // directions, too few for the full models: they are chosen, both
+      // restricted (so the two sensors' frames are one), and the
+      // gyroscope-aided fit starts from them.
+      EXPECT_FALSE(result->full_models_failed.empty());
+      EXPECT_NE(result->calibration.mag_model, SensorModel::kFull);
+      EXPECT_NE(result->calibration.acc_model, SensorModel::kFull);
+    } else {
+      EXPECT_EQ(result->calibration.gauge, Gauge::kAccUpper);
+      // The phone never turns below 0.35 rad/s: the gyroscope's still test
+      // finds nothing, and the accelerometer's alone choose the still
+      // samples.
+      EXPECT_FALSE(result->selection.fell_back);
+      EXPECT_NE(result->selection.note.find("never stops turning"),
+                std::string::npos)
+          << result->selection.note;
+    }
     EXPECT_GT(gyro.links, 0.99 * read->mag.cols());
     offset.push_back(gyro.time_offset);
     sigma.push_back(gyro.time_offset_stddev);
@@ -304,11 +317,16 @@ TEST(RealData, OnePhoneHasOneGyroscopeClockOffset) {
     EXPECT_LT((gyro.gyro_bias - AndroidGyroBias(recording)).cwiseAbs().maxCoeff(),
               0.015);
   }
-  ASSERT_EQ(offset.size(), 2u);
-  EXPECT_LT(std::abs(offset[0] - offset[1]),
-            4 * std::hypot(sigma[0], sigma[1]));
-  // Tens of milliseconds, not zero: the clocks differ.
-  EXPECT_GT(std::abs(offset[0]), 0.005);
+  ASSERT_EQ(offset.size(), 3u);
+  for (int i = 0; i < 3; ++i) {
+    for (int j = i + 1; j < 3; ++j) {
+      EXPECT_LT(std::abs(offset[i] - offset[j]),
+                4 * std::hypot(sigma[i], sigma[j]))
+          << i << " " << j;
+    }
+    // Tens of milliseconds, not zero: the clocks differ.
+    EXPECT_GT(std::abs(offset[i]), 0.005);
+  }
 }
 
 // One survey instrument of data/sap6 (README there) as benchmarks/survey.sh

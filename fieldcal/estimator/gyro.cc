@@ -348,8 +348,11 @@ Status CheckInputs(const Samples3& mag, const Samples3& acc,
     return InvalidInput("the gyroscope-aided fit needs each sample's time");
   }
   if (Status s = CheckLatentStart(initial); !s.ok()) return s;
-  if (ModelGauge(Gauge::kAccUpper, initial.mag_model, initial.acc_model) ==
-      Gauge::kMagFrame) {
+  // A full accelerometer in the magnetometer's frame carries the rotation
+  // between the sensors, which the gyroscope's axes do not follow; with both
+  // models restricted the two frames are one.
+  if (initial.mag_model != SensorModel::kFull &&
+      initial.acc_model == SensorModel::kFull) {
     return InvalidInput(
         "the gyroscope-aided fit works in the accelerometer's frame (the "
         "gyroscope's): restrict the accelerometer's model, not only the "

@@ -933,7 +933,14 @@ StatusOr<CalibrationResult> Calibrate(const Recording& recording,
   }
   Recording shifted = recording;
   ShiftInertial(shift, &shifted);
-  StatusOr<CalibrationResult> again = FitRecording(shifted, options);
+  // Models chosen on the first pairing are kept: the shift moves the
+  // readings by tens of milliseconds, and the choice costs 30 joint fits.
+  CalibrationOptions second_fit = options;
+  if (result->model_choice) {
+    second_fit.models = result->model_choice->models;
+    second_fit.choice.choose_mag = second_fit.choice.choose_acc = false;
+  }
+  StatusOr<CalibrationResult> again = FitRecording(shifted, second_fit);
   if (!again.ok()) {
     // The first fit stands, with the reason.
     if (again.status().code() == StatusCode::kCancelled) return again;
@@ -943,6 +950,8 @@ StatusOr<CalibrationResult> Calibrate(const Recording& recording,
     if (options.summarize) Summarize(options, &*result);
     return result;
   }
+  again->model_choice = std::move(result->model_choice);
+  again->full_models_failed = std::move(result->full_models_failed);
   GyroResult& gyro = *again->gyro;
   gyro.acc_shift = shift;
   gyro.time_offset += shift;
