@@ -125,6 +125,10 @@ void PrintGyroscope(const GyroResult& gyro, std::ostream& out) {
   }
   out << "; noise " << Format("%.4g", gyro.gyro_noise) << " rad/s; "
       << gyro.links << " links between consecutive samples";
+  if (gyro.clipped_readings > 0) {
+    out << " (" << gyro.clipped_readings
+        << " readings at the limit of its range: their intervals unlinked)";
+  }
   if (gyro.time_offset_stddev > 0) {
     out << Format("; time offset %+.2f", 1e3 * gyro.time_offset)
         << Format(" +- %.2f ms (added to its stamps, as --acc_time_offset "

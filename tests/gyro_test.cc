@@ -61,6 +61,28 @@ TEST(IntegrationIntervals, LeavesAGapInTheStreamUnlinked) {
   EXPECT_EQ(intervals->Size(3), 0);  // [1.5, 2.5] starts in it
 }
 
+// A reading at the limit of the gyroscope's range does not give the rate:
+// the intervals it covers are left unlinked, the others kept.
+TEST(IntegrationIntervals, LeavesAClippedReadingsIntervalsUnlinked) {
+  const Eigen::VectorXd sample_time = Eigen::VectorXd::LinSpaced(5, 0.0, 0.4);
+  const Eigen::VectorXd gyro_time = Eigen::VectorXd::LinSpaced(41, 0.0, 0.4);
+  const Samples3 rate = Samples3::Ones(3, 41);
+  std::vector<bool> clipped(41, false);
+  clipped[15] = true;  // t = 0.15 s, in interval 2 (0.1 to 0.2 s)
+  StatusOr<GyroIntervals> all =
+      IntegrationIntervals(sample_time, gyro_time, rate);
+  StatusOr<GyroIntervals> cut =
+      IntegrationIntervals(sample_time, gyro_time, rate, clipped);
+  ASSERT_TRUE(all.ok() && cut.ok()) << cut.status().message();
+  for (int i = 1; i < 5; ++i) {
+    EXPECT_GT(all->Size(i), 0);
+    EXPECT_EQ(cut->Size(i), i == 2 ? 0 : all->Size(i)) << i;
+  }
+  EXPECT_FALSE(IntegrationIntervals(sample_time, gyro_time, rate,
+                                    std::vector<bool>(40, false))
+                   .ok());
+}
+
 TEST(IntegrationIntervals, RefusesTimesThatDoNotIncrease) {
   Eigen::VectorXd gyro_time(3);
   gyro_time << 0.0, 0.1, 0.1;
@@ -158,6 +180,26 @@ TEST(GyroNoise, IsTheWhiteNoiseOfReadingsOfASmoothRate) {
   EXPECT_NEAR(*noise, 0.004, 0.0003);
 }
 
+// A simulated hand-held recording of `samples` with its gyroscope (seed 3).
+SimulationOptions Handheld(int samples) {
+  SimulationOptions options;
+  options.trajectory = Trajectory::kHandheld;
+  options.samples = samples;
+  options.seed = 3;
+  return options;
+}
+
+// The gyroscope's mean bias and the calibration within their sigmas
+// (chi-square at 99.9 %: 3 and 22 degrees of freedom).
+void ExpectWithinSigmas(const Simulation& sim, const GyroResult& gyro) {
+  const Eigen::Vector3d bias_error = gyro.gyro_bias - sim.mean_gyro_bias;
+  EXPECT_LT(bias_error.dot(gyro.gyro_bias_covariance.inverse() * bias_error),
+            16.27);
+  ASSERT_FALSE(gyro.uncertainty.names.empty());
+  const double nees = NeesPerDof(gyro.calibration, sim.truth, gyro.uncertainty);
+  EXPECT_LT(nees * 22, testing::kChiSquare22Quantile999);
+}
+
 // A simulated minute of hand-held motion whose inertial chip's stamps are
 // 20 ms early, its accelerometer paired with the magnetometer by them (20 ms
 // off, as a loader would): calibrate --method gyro finds the offset, pairs
@@ -165,10 +207,7 @@ TEST(GyroNoise, IsTheWhiteNoiseOfReadingsOfASmoothRate) {
 // calibration within their sigmas.
 TEST(GyroAided, RecoversTheCalibrationTheBiasAndTheClockOffset) {
   constexpr double kOffset = 0.02;
-  SimulationOptions options;
-  options.trajectory = Trajectory::kHandheld;
-  options.samples = 3000;
-  options.seed = 3;
+  SimulationOptions options = Handheld(3000);
   const Simulation sim = Simulate(options);
   Recording recording = RecordingOf(sim, /*with_gyro=*/true);
   InertialStream& inertial = recording.inertial;
@@ -190,23 +229,42 @@ TEST(GyroAided, RecoversTheCalibrationTheBiasAndTheClockOffset) {
   EXPECT_NEAR(gyro.time_offset, kOffset, 4 * gyro.time_offset_stddev);
   EXPECT_NEAR(gyro.acc_shift, kOffset, 0.002);
   EXPECT_LT(gyro.time_offset_stddev, 0.002);
-  const Eigen::Vector3d bias_error = gyro.gyro_bias - sim.mean_gyro_bias;
-  EXPECT_LT(bias_error.dot(gyro.gyro_bias_covariance.inverse() * bias_error),
-            16.27);  // chi-square, 3 degrees of freedom, 99.9 %
   EXPECT_NEAR(gyro.gyro_noise, options.gyro_noise, 0.25 * options.gyro_noise);
-  ASSERT_FALSE(gyro.uncertainty.names.empty());
-  const double nees = NeesPerDof(gyro.calibration, sim.truth, gyro.uncertainty);
-  EXPECT_LT(nees * 22, testing::kChiSquare22Quantile999);
+  ExpectWithinSigmas(sim, gyro);
+}
+
+// The simulated gyroscope clipped at 1 rad/s (3 % of its readings, in
+// bursts): the still test finds the clipped readings, their intervals are
+// left unlinked, and the bias and the calibration are still found within
+// their sigmas (with every link, the bias was 20 of them off). Runs of
+// linked samples between the bursts without a still sample turn freely
+// about the field, which the covariance's elimination must take.
+TEST(GyroAided, AGyroscopeAtItsRangeLimitLeavesThoseIntervalsUnlinked) {
+  constexpr double kRange = 1.0;
+  SimulationOptions options = Handheld(3000);
+  const Simulation sim = Simulate(options);
+  Recording recording = RecordingOf(sim, /*with_gyro=*/true);
+  Samples3& gyro_readings = recording.inertial.gyro;
+  gyro_readings = gyro_readings.cwiseMax(-kRange).cwiseMin(kRange);
+  const int clipped =
+      static_cast<int>((gyro_readings.array().abs() >= kRange).colwise().any().count());
+  ASSERT_GT(clipped, 0.01 * gyro_readings.cols());
+  CalibrationOptions calibrate;
+  calibrate.method = Method::kGyro;
+  StatusOr<CalibrationResult> result = Calibrate(recording, calibrate);
+  ASSERT_TRUE(result.ok()) << result.status().message();
+  const GyroResult& gyro = *result->gyro;
+  EXPECT_EQ(gyro.clipped_readings, clipped);
+  EXPECT_LT(gyro.links, 2950);
+  EXPECT_GT(gyro.links, 2000);
+  ExpectWithinSigmas(sim, gyro);
 }
 
 // A gyroscope whose scales are 1-2 % off and whose axes are turned 1.5 deg
 // from the accelerometer's: --gyro_model full finds its matrix within its
 // sigmas, and the calibration with it.
 TEST(GyroAided, RecoversTheGyroscopesMatrix) {
-  SimulationOptions options;
-  options.trajectory = Trajectory::kHandheld;
-  options.samples = 1500;
-  options.seed = 3;
+  SimulationOptions options = Handheld(1500);
   options.gyro_matrix =
       Eigen::AngleAxisd(0.026, Eigen::Vector3d(1, -2, 1).normalized())
           .toRotationMatrix() *
@@ -237,10 +295,7 @@ TEST(GyroAided, RecoversTheGyroscopesMatrix) {
 // both restricted the frames are one, and the fit runs (as where the model
 // choice restricts both).
 TEST(GyroAided, RefusesOnlyAFullAccelerometerInTheMagnetometersFrame) {
-  SimulationOptions options;
-  options.trajectory = Trajectory::kHandheld;
-  options.samples = 1500;
-  options.seed = 3;
+  SimulationOptions options = Handheld(1500);
   const Recording recording =
       RecordingOf(Simulate(options), /*with_gyro=*/true);
   CalibrationOptions calibrate;

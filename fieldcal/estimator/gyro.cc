@@ -33,6 +33,9 @@ constexpr double kKnotSpacing = 1.0;
 constexpr int kMaxKnots = 200;
 // A reading held longer than this many median periods is followed by a gap.
 constexpr double kGapPeriods = 5.0;
+// The attitudes' ridge relative to their largest information
+// (GyroProblem::ReducedInformation).
+constexpr double kAttitudeRidge = 1e-12;
 // Second differences below which the gyroscope's noise is not estimated.
 constexpr int kMinNoiseDifferences = 30;
 // Passes of the time offset's first-order fit (CalibrateGyroAided), and
@@ -293,7 +296,14 @@ class GyroProblem {
     const Eigen::SparseMatrix<double> I = J.transpose() * J;
     const int a = 3 * static_cast<int>(attitudes_.size());
     const int c = crs.num_cols - a;
-    const Eigen::SparseMatrix<double> I_aa = I.topLeftCorner(a, a);
+    // A run of linked samples without a still one (between clipped or
+    // missing readings) turns freely about the field: a direction no
+    // residual sees, on which I_ac has no component. A ridge far below the
+    // attitudes' information defines the factorisation there and leaves the
+    // Schur complement as the pseudo-inverse's.
+    Eigen::SparseMatrix<double> I_aa = I.topLeftCorner(a, a);
+    const double ridge = kAttitudeRidge * I_aa.diagonal().maxCoeff();
+    for (int k = 0; k < a; ++k) I_aa.coeffRef(k, k) += ridge;
     const Eigen::MatrixXd I_ac = I.topRightCorner(a, c);
     Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> attitude_part(I_aa);
     if (attitude_part.info() != Eigen::Success) {
@@ -396,11 +406,12 @@ StatusOr<double> GyroNoise(const Samples3& readings) {
   return std::max(sigma, 1e-12);
 }
 
-StatusOr<GyroIntervals> IntegrationIntervals(const Eigen::VectorXd& sample_time,
-                                             const Eigen::VectorXd& gyro_time,
-                                             const Samples3& gyro) {
+StatusOr<GyroIntervals> IntegrationIntervals(
+    const Eigen::VectorXd& sample_time, const Eigen::VectorXd& gyro_time,
+    const Samples3& gyro, const std::vector<bool>& clipped) {
   const Eigen::Index m = gyro_time.size();
-  if (m < 2 || gyro.cols() != m) {
+  if (m < 2 || gyro.cols() != m ||
+      (!clipped.empty() && clipped.size() != static_cast<size_t>(m))) {
     return InvalidInput("the gyroscope needs two readings or more, with times");
   }
   if (!gyro.allFinite() || !gyro_time.allFinite() ||
@@ -433,6 +444,7 @@ StatusOr<GyroIntervals> IntegrationIntervals(const Eigen::VectorXd& sample_time,
     out.first[i] = static_cast<int>(dt.size());
     while (k < m && end(k) <= from) ++k;
     double covered = 0.0;
+    bool any_clipped = false;
     const size_t start = dt.size();
     for (Eigen::Index j = k; j < m && gyro_time[j] < to; ++j) {
       const double piece =
@@ -441,9 +453,10 @@ StatusOr<GyroIntervals> IntegrationIntervals(const Eigen::VectorXd& sample_time,
       dt.push_back(piece);
       reading.push_back(j);
       covered += piece;
+      any_clipped = any_clipped || (!clipped.empty() && clipped[j]);
     }
-    // A gap: the interval has no link.
-    if (covered < (to - from) * (1.0 - 1e-9)) {
+    // A gap or a rate beyond the range: the interval has no link.
+    if (any_clipped || covered < (to - from) * (1.0 - 1e-9)) {
       dt.resize(start);
       reading.resize(start);
     }
@@ -491,8 +504,9 @@ StatusOr<GyroResult> CalibrateGyroAided(const Samples3& mag, const Samples3& acc
   std::unique_ptr<GyroIntervals> intervals;
   std::unique_ptr<GyroProblem> problem;
   for (int pass = 0; pass < kOffsetPasses; ++pass) {
-    StatusOr<GyroIntervals> cut = IntegrationIntervals(
-        sample_time, (gyro.time.array() + shift).matrix(), gyro.rate);
+    StatusOr<GyroIntervals> cut =
+        IntegrationIntervals(sample_time, (gyro.time.array() + shift).matrix(),
+                             gyro.rate, gyro.clipped);
     if (!cut.ok()) return cut.status();
     intervals = std::make_unique<GyroIntervals>(std::move(*cut));
     problem = std::make_unique<GyroProblem>(mag, acc, *intervals, knots,
@@ -529,6 +543,8 @@ StatusOr<GyroResult> CalibrateGyroAided(const Samples3& mag, const Samples3& acc
   result.time_offset = shift;
   result.gyro_noise = options.gyro_noise;
   result.links = problem->links();
+  result.clipped_readings = static_cast<int>(
+      std::count(gyro.clipped.begin(), gyro.clipped.end(), true));
   result.mag_noise = noise.mag_sigma;
   result.acc_noise = noise.acc_sigma;
   result.noise_estimated = !(options.mag_noise > 0 && options.acc_noise > 0);

@@ -49,15 +49,20 @@ struct GyroIntervals {
 struct GyroReadings {
   Eigen::VectorXd time;  ///< seconds, increasing
   Samples3 rate;         ///< raw, rad/s
+  /// Per reading: at the limit of its range, so the rate is not known (empty:
+  /// none; DetectSaturation).
+  std::vector<bool> clipped;
 };
 
 /// Each gyroscope reading held from its time until the next reading's (the
 /// sample-and-hold of simulate.h), cut at the sample times. A reading more
 /// than five median reading periods before the next holds for one median
-/// period: the rest is a gap. Times in seconds, both increasing.
-StatusOr<GyroIntervals> IntegrationIntervals(const Eigen::VectorXd& sample_time,
-                                             const Eigen::VectorXd& gyro_time,
-                                             const Samples3& gyro);
+/// period: the rest is a gap. An interval with a gap or a `clipped` reading
+/// (per reading; empty: none) is left empty. Times in seconds, both
+/// increasing.
+StatusOr<GyroIntervals> IntegrationIntervals(
+    const Eigen::VectorXd& sample_time, const Eigen::VectorXd& gyro_time,
+    const Samples3& gyro, const std::vector<bool>& clipped = {});
 
 /// The white noise of a gyroscope's readings (rad/s per axis) from their
 /// second differences, w_k+1 - 2 w_k + w_k-1, which have variance 6 s_g^2
@@ -126,6 +131,9 @@ struct GyroResult : RefinementResult {
   /// less well than its noise: scale, misalignment, time offset), else 1.
   double link_scale = 1.0;
   int links = 0;  ///< intervals with a gyroscope link
+  /// Gyroscope readings at the limit of their range (GyroReadings::clipped):
+  /// their intervals have no link.
+  int clipped_readings = 0;
   /// Set by the pipeline (Calibrate): the seconds the accelerometer's stamps
   /// were shifted by before this fit, as the first fit's clock offset said
   /// (it shares the gyroscope's chip and clock), or 0. Included in

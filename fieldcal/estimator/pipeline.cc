@@ -183,7 +183,9 @@ Status RefineWithGyroscope(const Recording& recording,
   if (!(gyro.mag_noise > 0)) gyro.mag_noise = result->joint->mag_noise;
   if (!(gyro.acc_noise > 0)) gyro.acc_noise = result->joint->acc_noise;
   StatusOr<GyroResult> fitted =
-      CalibrateGyroAided(fit.mag, fit.acc, time, {inertial.time, inertial.gyro},
+      CalibrateGyroAided(fit.mag, fit.acc, time,
+                         {inertial.time, inertial.gyro,
+                          result->selection.gyro_saturated},
                          result->joint->calibration, gyro);
   if (!fitted.ok()) return fitted.status();
   fitted->noise_estimated = result->joint->noise_estimated;

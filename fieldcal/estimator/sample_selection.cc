@@ -57,6 +57,9 @@ void DetectClipped(const Recording& recording, const InertialStream& stream,
     s->acc_saturated =
         AtRecording(DetectSaturation(stream.acc, saturation).saturated,
                     stream, recording);
+    if (stream.gyro.cols() > 0) {
+      s->gyro_saturated = DetectSaturation(stream.gyro, saturation).saturated;
+    }
   }
   for (int i = 0; i < n; ++i) {
     s->num_saturated += s->mag_saturated[i] || s->acc_saturated[i];
