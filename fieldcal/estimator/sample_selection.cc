@@ -44,7 +44,8 @@ int Count(const std::vector<bool>& flags) {
   return static_cast<int>(std::count(flags.begin(), flags.end(), true));
 }
 
-// Clipped readings of both sensors, per recording sample.
+// Clipped readings of both sensors, per recording sample, and of the
+// gyroscope, per reading.
 void DetectClipped(const Recording& recording, const InertialStream& stream,
                    int min_repeats, SampleSelection* s) {
   const int n = static_cast<int>(recording.mag.cols());
@@ -57,8 +58,9 @@ void DetectClipped(const Recording& recording, const InertialStream& stream,
     s->acc_saturated =
         AtRecording(DetectSaturation(stream.acc, saturation).saturated,
                     stream, recording);
-    if (stream.gyro.cols() > 0) {
-      s->gyro_saturated = DetectSaturation(stream.gyro, saturation).saturated;
+    const Samples3& gyro = recording.inertial.gyro;
+    if (gyro.cols() > 0) {
+      s->gyro_saturated = DetectSaturation(gyro, saturation).saturated;
     }
   }
   for (int i = 0; i < n; ++i) {

@@ -42,7 +42,7 @@ struct SampleSelection {
   std::vector<bool> still;  ///< still and not clipped
   std::vector<bool> mag_saturated;
   std::vector<bool> acc_saturated;
-  /// Per reading of the inertial stream's gyroscope (empty without one).
+  /// Per reading of recording.inertial.gyro (empty without one).
   std::vector<bool> gyro_saturated;
   std::vector<StaticInterval> intervals;  ///< on the recording's samples
   int num_still = 0;
