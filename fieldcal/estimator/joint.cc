@@ -9,7 +9,6 @@
 #include <Eigen/Cholesky>
 #include <ceres/dynamic_autodiff_cost_function.h>
 
-#include "fieldcal/estimator/compressed_cost.h"
 #include "fieldcal/estimator/joint_cost.h"
 #include "fieldcal/estimator/linear.h"
 #include "fieldcal/estimator/parameters.h"
@@ -98,26 +97,14 @@ class JointProblem {
     problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
     group_costs_.clear();
     problem_ = std::make_unique<ceres::Problem>(problem_options);
+    AddSampleBatches(mag_, acc_, &blocks_, noise, loss_.get(), &use_,
+                     options_.correct_bias ? &offsets_ : nullptr,
+                     problem_.get());
     const std::vector<double*> pointers = blocks_.Pointers();
-    const std::vector<int> sizes = blocks_.Sizes();
-    for (size_t b = 0; b < pointers.size(); ++b) {
-      problem_->AddParameterBlock(pointers[b], sizes[b]);
-      if (blocks_.constant[b]) problem_->SetParameterBlockConstant(pointers[b]);
-    }
-    const int n = static_cast<int>(mag_.cols());
-    for (int begin = 0; begin < n; begin += kSamplesPerBatch) {
-      const int end = std::min(n, begin + kSamplesPerBatch);
-      problem_->AddResidualBlock(
-          new CompressedCost(std::make_unique<SampleBatchCost>(
-              mag_, acc_, begin, end, blocks_.mag_form, blocks_.acc_form,
-              noise, loss_.get(), &use_,
-              options_.correct_bias ? &offsets_ : nullptr)),
-          nullptr, pointers);
-    }
     if (prior_) {
       auto* cost = new ceres::DynamicAutoDiffCostFunction<
           GaussianPriorResidual, 4>(new GaussianPriorResidual(*prior_));
-      for (int size : sizes) cost->AddParameterBlock(size);
+      for (int size : blocks_.Sizes()) cost->AddParameterBlock(size);
       cost->SetNumResiduals(prior_->size());
       problem_->AddResidualBlock(cost, nullptr, pointers);
     }

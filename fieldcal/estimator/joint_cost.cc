@@ -2,7 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <memory>
 
+#include "fieldcal/estimator/compressed_cost.h"
 #include "fieldcal/estimator/robust.h"
 #include "fieldcal/residuals/dot_product.h"
 #include "fieldcal/residuals/metric.h"
@@ -326,6 +328,27 @@ bool SampleBatchCost::Evaluate(double const* const* parameters,
     if (!std::isfinite(residuals[j])) return false;
   }
   return true;
+}
+
+void AddSampleBatches(const Samples3& mag, const Samples3& acc,
+                      CalibrationBlocks* blocks, const NoiseModel& noise,
+                      const ceres::LossFunction* loss, const ReadingUse* use,
+                      const Eigen::Matrix<double, 3, Eigen::Dynamic>* offsets,
+                      ceres::Problem* problem) {
+  const std::vector<double*> pointers = blocks->Pointers();
+  const std::vector<int> sizes = blocks->Sizes();
+  for (size_t b = 0; b < pointers.size(); ++b) {
+    problem->AddParameterBlock(pointers[b], sizes[b]);
+    if (blocks->constant[b]) problem->SetParameterBlockConstant(pointers[b]);
+  }
+  const int n = static_cast<int>(mag.cols());
+  for (int begin = 0; begin < n; begin += kSamplesPerBatch) {
+    problem->AddResidualBlock(
+        new CompressedCost(std::make_unique<SampleBatchCost>(
+            mag, acc, begin, std::min(n, begin + kSamplesPerBatch),
+            blocks->mag_form, blocks->acc_form, noise, loss, use, offsets)),
+        nullptr, pointers);
+  }
 }
 
 Eigen::Matrix<double, 3, Eigen::Dynamic> NormalizedResiduals(

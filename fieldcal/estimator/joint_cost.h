@@ -99,6 +99,16 @@ class SampleBatchCost : public ceres::CostFunction {
   }
 };
 
+/// Adds `blocks`' parameter blocks to `problem` (held ones constant) and the
+/// samples' residuals in batches of kSamplesPerBatch, each a CompressedCost
+/// of a SampleBatchCost with these arguments (which must outlive the
+/// problem; the problem must not own loss functions).
+void AddSampleBatches(const Samples3& mag, const Samples3& acc,
+                      CalibrationBlocks* blocks, const NoiseModel& noise,
+                      const ceres::LossFunction* loss, const ReadingUse* use,
+                      const Eigen::Matrix<double, 3, Eigen::Dynamic>* offsets,
+                      ceres::Problem* problem);
+
 /// The normalised residuals (no loss) of every sample, 3 x N, rows as in
 /// ResidualFamily.
 Eigen::Matrix<double, 3, Eigen::Dynamic> NormalizedResiduals(

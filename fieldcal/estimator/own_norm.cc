@@ -9,6 +9,7 @@
 #include <ceres/ceres.h>
 
 #include "fieldcal/estimator/covariance.h"
+#include "fieldcal/estimator/joint_cost.h"
 #include "fieldcal/estimator/linear.h"
 #include "fieldcal/estimator/parameters.h"
 #include "fieldcal/estimator/robust.h"
@@ -18,80 +19,129 @@
 namespace fieldcal {
 namespace {
 
-// The joint's norm residual of one reading u for K = U upper triangular (6)
-// and b at raw noise sigma, less `offset`, its second-order offset (held
-// within a solve, as the joint holds it).
-struct OwnNormResidual {
-  template <typename T>
-  bool operator()(const T* upper, const T* bias, T* residual) const {
-    const Eigen::Matrix<T, 3, 3> U = ExpandMatrix(MatrixForm::kUpper, upper);
-    const Eigen::Matrix<T, 3, 1> b(bias[0], bias[1], bias[2]);
-    const Eigen::Matrix<T, 3, 1> v = U * (reading.cast<T>() - b);
-    T metric[6];
-    SensorMetric(U, metric);
-    VectorNormResidual(norm, sigma)(v.data(), metric, residual);
-    residual[0] -= T(offset);
-    return true;
-  }
-  Eigen::Vector3d reading;
-  double norm;
-  double sigma;
-  double offset;
-};
+// A sensor fitted by its own norm is the joint's problem with the sensor's
+// readings in the magnetometer's place, K upper triangular, and every other
+// block held: the joint's norm residual, batches, loss and covariance.
+// Parameters p = (K00 K01 K02 K11 K12 K22 b0 b1 b2), OwnNormParameters'.
+using OwnParameters = Eigen::Matrix<double, 9, 1>;
 
-// The residual of reading `u` with its offset at (upper, bias), or none
-// (`offset` false: the joint's RefinementOptions::correct_bias off).
-OwnNormResidual ResidualAt(const Eigen::Vector3d& u, const double* upper,
-                           const double* bias, double norm, double sigma,
-                           bool offset) {
-  const Eigen::Matrix3d U = ExpandMatrix(MatrixForm::kUpper, upper);
-  const Eigen::Vector3d v = U * (u - Eigen::Vector3d(bias[0], bias[1], bias[2]));
-  double metric[6];
-  SensorMetric(U, metric);
-  return {u, norm, sigma,
-          offset ? VectorNormOffset(v.data(), metric, sigma) : 0.0};
+Calibration AsMagnetometer(const OwnParameters& p, double norm) {
+  Calibration c;
+  c.mag.K = ExpandMatrix(MatrixForm::kUpper, p.data());
+  c.mag.b = p.tail<3>();
+  c.field_norm = norm;
+  return c;
 }
 
+NoiseModel OwnNoise(double norm, double sigma) {
+  NoiseModel noise;
+  noise.mag_sigma = sigma;
+  noise.field_norm = norm;
+  return noise;
+}
 
-// The readings' normalised residuals under (upper, bias) at `sigma`, each
-// less its offset (`offsets`), or not: at sigma = 1 and without offsets
-// those are in raw units, what the noise is estimated from.
-Eigen::VectorXd Residuals(const Samples3& kept, const double* upper,
-                          const double* bias, double norm, double sigma,
-                          bool offsets) {
-  Eigen::VectorXd r(kept.cols());
+// Each reading's normalised norm residual under p at raw noise `sigma`
+// (row 0, NormalizedResiduals' kFieldNorm row) and its second-order offset
+// (row 1, ResidualOffsets').
+Eigen::Matrix<double, 2, Eigen::Dynamic> NormResiduals(const Samples3& kept,
+                                                       const OwnParameters& p,
+                                                       double norm,
+                                                       double sigma) {
+  const SensorCalibration sensor = AsMagnetometer(p, norm).mag;
+  double metric[kMetricSize];
+  SensorMetric(Eigen::Matrix3d(sensor.K), metric);
+  const VectorNormResidual residual(norm, sigma);
+  Eigen::Matrix<double, 2, Eigen::Dynamic> r(2, kept.cols());
   for (int i = 0; i < kept.cols(); ++i) {
-    ResidualAt(kept.col(i), upper, bias, norm, sigma, offsets)(upper, bias,
-                                                                &r[i]);
+    const Eigen::Vector3d v = sensor.Apply(Eigen::Vector3d(kept.col(i)));
+    residual(v.data(), metric, &r(0, i));
+    r(1, i) = VectorNormOffset(v.data(), metric, sigma);
   }
   return r;
 }
 
-// One robust solve of the nine parameters at noise `sigma`; false if the
-// solver fails (or, when `converge`, does not converge). `loss` (null:
-// squares) is shared by the readings and outlives `problem`.
-bool Solve(const Samples3& kept, double norm, double sigma,
-           const RefinementOptions& options, bool converge,
-           ceres::LossFunction* loss, double* upper, double* bias,
-           ceres::Problem* problem) {
-  for (int i = 0; i < kept.cols(); ++i) {
-    problem->AddResidualBlock(
-        new ceres::AutoDiffCostFunction<OwnNormResidual, 1, 6, 3>(
-            new OwnNormResidual(ResidualAt(kept.col(i), upper, bias, norm,
-                                           sigma, options.correct_bias))),
-        loss, upper, bias);
-  }
-  ceres::Solver::Options solver;
-  // Nine parameters: dense normal equations (the sparse default would order
-  // a nine-column matrix at every iteration).
-  solver.linear_solver_type = ceres::DENSE_NORMAL_CHOLESKY;
-  solver.max_num_iterations = options.max_iterations;
-  solver.num_threads = options.num_threads;
-  ceres::Solver::Summary summary;
-  ceres::Solve(solver, problem, &summary);
-  return summary.IsSolutionUsable() &&
-         (!converge || summary.termination_type == ceres::CONVERGENCE);
+// The residuals, each less its offset when `offsets` (the joint's
+// RefinementOptions::correct_bias): at sigma = 1 and without offsets they
+// are in raw units, what the noise is estimated from.
+Eigen::VectorXd Residuals(const Samples3& kept, const OwnParameters& p,
+                          double norm, double sigma, bool offsets) {
+  const Eigen::Matrix<double, 2, Eigen::Dynamic> r =
+      NormResiduals(kept, p, norm, sigma);
+  if (!offsets) return r.row(0).transpose();
+  return (r.row(0) - r.row(1)).transpose();
 }
+
+class OwnNormProblem {
+ public:
+  // `loss` (null: squares) must outlive the problem.
+  OwnNormProblem(const Samples3& kept, double norm,
+                 const RefinementOptions& options,
+                 const ceres::LossFunction* loss, const OwnParameters& start)
+      : kept_(kept), norm_(norm), options_(options), loss_(loss) {
+    use_.acc.assign(kept.cols(), false);
+    blocks_.mag_form = MatrixForm::kUpper;
+    blocks_.acc_form = MatrixForm::kSphere;
+    blocks_.constant = {false, false, true, true, true};
+    blocks_.acc_matrix[0] = 1.0;
+    std::copy_n(start.data(), 6, blocks_.mag_matrix.begin());
+    std::copy_n(start.data() + 6, 3, blocks_.mag_bias.begin());
+  }
+
+  OwnParameters parameters() const {
+    OwnParameters p;
+    std::copy_n(blocks_.mag_matrix.begin(), 6, p.data());
+    std::copy_n(blocks_.mag_bias.begin(), 3, p.data() + 6);
+    return p;
+  }
+
+  // One solve at raw noise `sigma` from the current parameters, the offsets
+  // held at their values there; false if the solver fails (or, when
+  // `converge`, does not converge).
+  bool Solve(double sigma, bool converge) {
+    const NoiseModel noise = OwnNoise(norm_, sigma);
+    offsets_ = Eigen::Matrix<double, 3, Eigen::Dynamic>::Zero(3, kept_.cols());
+    if (options_.correct_bias) {
+      offsets_.row(kFieldNorm) =
+          NormResiduals(kept_, parameters(), norm_, sigma).row(1);
+    }
+    problem_ = std::make_unique<ceres::Problem>();
+    AddSampleBatches(kept_, kept_, &blocks_, noise, loss_, &use_, &offsets_,
+                     problem_.get());
+    ceres::Solver::Options solver;
+    // Nine parameters: dense normal equations.
+    solver.linear_solver_type = ceres::DENSE_NORMAL_CHOLESKY;
+    solver.max_num_iterations = options_.max_iterations;
+    solver.logging_type = ceres::SILENT;
+    if (converge) {  // to the minimum, as the joint's solve
+      solver.function_tolerance = 1e-12;
+      solver.gradient_tolerance = 1e-14;
+      solver.parameter_tolerance = 1e-12;
+    }
+    ceres::Solver::Summary summary;
+    ceres::Solve(solver, problem_.get(), &summary);
+    return summary.IsSolutionUsable() &&
+           (!converge || summary.termination_type == ceres::CONVERGENCE);
+  }
+
+  // The covariance of p at the last solve's noise level, or Degenerate.
+  StatusOr<Eigen::MatrixXd> Covariance() {
+    StatusOr<Uncertainty> u = CovarianceFromInformation(
+        Information(problem_.get(), &blocks_, options_.num_threads),
+        blocks_.Names());
+    if (!u.ok()) return u.status();
+    return u->covariance;
+  }
+
+ private:
+  const Samples3& kept_;
+  const double norm_;
+  const RefinementOptions options_;
+  const ceres::LossFunction* loss_;
+  ReadingUse use_;  // the readings' norm residuals only
+  CalibrationBlocks blocks_;
+  Eigen::Matrix<double, 3, Eigen::Dynamic> offsets_;
+  std::unique_ptr<ceres::Problem> problem_;
+};
 
 }  // namespace
 
@@ -111,12 +161,9 @@ NormPull OwnNormFit::PullOf(const SensorCalibration& other) const {
   const std::unique_ptr<ceres::LossFunction> loss =
       MakeLoss(options.loss, options.loss_scale);
   const auto cost = [&](const SensorCalibration& s) {
-    const Eigen::Matrix<double, 9, 1> p = OwnNormParameters(s);
-    const double* upper = p.data();
-    const double* bias = p.data() + 6;
     double sum = 0.0;
-    for (double r :
-         Residuals(kept, upper, bias, norm, sigma, options.correct_bias)) {
+    for (double r : Residuals(kept, OwnNormParameters(s), norm, sigma,
+                              options.correct_bias)) {
       double rho[3] = {r * r, 1.0, 0.0};
       if (loss) loss->Evaluate(r * r, rho);
       sum += rho[0];
@@ -149,49 +196,40 @@ StatusOr<OwnNormFit> FitOwnNorm(const Samples3& raw,
   fit.options = options;
   StatusOr<SensorCalibration> start = FitEllipsoid(fit.kept, norm);
   if (!start.ok()) return start.status();
-  Eigen::Matrix<double, 9, 1> p = OwnNormParameters(*start);
-  double* upper = p.data();
-  double* bias = p.data() + 6;
-  // Solved twice: the noise from the start's residuals, then from the
-  // first solution's; the first solve, from
-  // the algebraic fit at its larger noise, need only come close.
   const std::unique_ptr<ceres::LossFunction> loss =
       MakeLoss(options.loss, options.loss_scale);
-  ceres::Problem::Options shared_loss;
-  shared_loss.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
-  std::unique_ptr<ceres::Problem> problem;
+  OwnNormProblem problem(fit.kept, norm, options, loss.get(),
+                         OwnNormParameters(*start));
+  // Solved twice: the noise from the start's residuals, then from the
+  // first solution's; the first solve, from the algebraic fit at its larger
+  // noise, need only come close.
   double sigma = 1.0;
   for (int pass = 0; pass < 2; ++pass) {
     sigma = std::max(
-        MadSigma(Residuals(fit.kept, upper, bias, norm, 1.0, false)),
+        MadSigma(Residuals(fit.kept, problem.parameters(), norm, 1.0, false)),
         1e-12 * norm);
-    problem = std::make_unique<ceres::Problem>(shared_loss);
-    if (!Solve(fit.kept, norm, sigma, options, pass == 1, loss.get(), upper,
-               bias, problem.get())) {
+    if (!problem.Solve(sigma, pass == 1)) {
       return FitFailed("the fit of a sensor to its own norm did not converge");
     }
   }
-  ceres::Covariance covariance{ceres::Covariance::Options()};
-  if (!covariance.Compute({{upper, upper}, {upper, bias}, {bias, bias}},
-                          problem.get())) {
+  StatusOr<Eigen::MatrixXd> normalised = problem.Covariance();
+  if (!normalised.ok()) {
     return Degenerate(
         "the readings' directions do not determine the sensor by its own "
         "norm");
   }
-  Eigen::Matrix<double, 9, 9, Eigen::RowMajor> normalised;
-  covariance.GetCovarianceMatrix({upper, bias}, normalised.data());
-  fit.sensor.K = ExpandMatrix(MatrixForm::kUpper, upper);
-  fit.sensor.b = Eigen::Vector3d(bias[0], bias[1], bias[2]);
+  const OwnParameters p = problem.parameters();
+  fit.sensor = AsMagnetometer(p, norm).mag;
   // The residuals were normalised at sigma; they spread by `spread`.
   const Eigen::VectorXd residuals =
-      Residuals(fit.kept, upper, bias, norm, sigma, options.correct_bias);
+      Residuals(fit.kept, p, norm, sigma, options.correct_bias);
   const double spread = MadSigma(residuals);
   // In sample order, with the readings not used as gaps.
   Eigen::VectorXd in_order = Eigen::VectorXd::Constant(raw.cols(), NAN);
   for (size_t j = 0; j < columns.size(); ++j) {
     in_order[columns[j]] = residuals[j] / spread;
   }
-  fit.covariance = normalised * spread * spread *
+  fit.covariance = *normalised * spread * spread *
                    CorrelationTime(in_order, options.loss_scale);
   fit.sigma = sigma;
   return fit;
