@@ -477,6 +477,21 @@ std::vector<CliCase> Cases() {
        Calibrate("mag.csv", {"--acc_input", "acc_late.csv"}),
        kBadInput,
        {"--time_column"}},
+      // A dead gyroscope (its readings constant) would call every sample
+      // still; with --method gyro it would link nothing.
+      {"CalibrateDeadGyroscope",
+       Calibrate("mag.csv", {"--acc_input", "good.csv", "--time_column", "t",
+                             "--gyro_input", "constant_acc.csv",
+                             "--gyro_columns", "ax,ay,az"}),
+       kBadInput,
+       {"gyroscope's readings never change"}},
+      {"CalibrateGyroMethodDeadGyroscope",
+       Calibrate("mag.csv", {"--acc_input", "good.csv", "--time_column", "t",
+                             "--gyro_input", "constant_acc.csv",
+                             "--gyro_columns", "ax,ay,az", "--method", "gyro",
+                             "--gyro_noise", "0.01"}),
+       kBadInput,
+       {"gyroscope's readings never change"}},
       // calibrate: survey shots (data/sap6).
       {"CalibrateWhereMatchesNothing",
        Calibrate(kSurveyShots, SurveyFlags("device=XX")),

@@ -180,6 +180,30 @@ TEST(GyroNoise, IsTheWhiteNoiseOfReadingsOfASmoothRate) {
   EXPECT_NEAR(*noise, 0.004, 0.0003);
 }
 
+// Readings quantised to steps of 0.01 rad/s, four times their noise of
+// 0.0025: most second differences are zero, and their RMS gives the noise
+// to within the quantisation's share; readings that never change are
+// refused.
+TEST(GyroNoise, OfQuantisedReadingsIsTheirRmsAndOfConstantOnesRefused) {
+  constexpr double kStep = 0.01;
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> normal;
+  Samples3 readings(3, 20000);
+  for (Eigen::Index k = 0; k < readings.cols(); ++k) {
+    for (int a = 0; a < 3; ++a) {
+      readings(a, k) = kStep * std::round((0.1 + 0.0025 * normal(rng)) / kStep);
+    }
+  }
+  StatusOr<double> noise = GyroNoise(readings);
+  ASSERT_TRUE(noise.ok()) << noise.status().message();
+  EXPECT_GT(*noise, 0.001);
+  EXPECT_LT(*noise, 0.006);
+  readings.setConstant(0.1);
+  noise = GyroNoise(readings);
+  ASSERT_FALSE(noise.ok());
+  EXPECT_EQ(noise.status().code(), StatusCode::kDegenerate);
+}
+
 // A simulated hand-held recording of `samples` with its gyroscope (seed 3).
 SimulationOptions Handheld(int samples) {
   SimulationOptions options;
@@ -314,6 +338,23 @@ TEST(GyroAided, RefusesOnlyAFullAccelerometerInTheMagnetometersFrame) {
   EXPECT_NE(one.status().message().find("accelerometer's frame"),
             std::string::npos)
       << one.status().message();
+}
+
+// The gyroscope's stream an hour after the samples: no interval has a
+// reading, so nothing links the attitudes.
+TEST(GyroAided, RefusesAGyroscopeThatLinksNoSamples) {
+  const Simulation sim = Simulate(Handheld(500));
+  GyroOptions options;
+  options.gyro_noise = 0.01;
+  const GyroReadings late{(sim.inertial.time.array() + 3600.0).matrix(),
+                          sim.inertial.gyro, {}};
+  StatusOr<GyroResult> result = CalibrateGyroAided(
+      sim.mag, sim.acc, sim.time, late, sim.truth, options);
+  ASSERT_FALSE(result.ok());
+  EXPECT_EQ(result.status().code(), StatusCode::kDegenerate);
+  EXPECT_NE(result.status().message().find("no gyroscope reading falls"),
+            std::string::npos)
+      << result.status().message();
 }
 
 TEST(GyroAided, NeedsAGyroscopeWithTimes) {

@@ -172,6 +172,22 @@ TEST(DetectStatic, RefusesBadInput) {
       StatusCode::kInvalidInput);
 }
 
+// A gyroscope whose readings never change (dead, or a column of zeros)
+// would call every sample still: refused, whatever its constant.
+TEST(DetectStatic, RefusesAGyroscopeThatNeverChanges) {
+  const Recording r = MakeRecording(6);
+  for (const Eigen::Vector3d& rate :
+       {Eigen::Vector3d::Zero().eval(), Eigen::Vector3d(0.01, 0, -0.02)}) {
+    const Samples3 dead = rate.replicate(1, r.acc.cols());
+    const StatusOr<StaticDetection> d =
+        DetectStatic(r.acc, r.time, &dead, HeldPoses());
+    ASSERT_FALSE(d.ok());
+    EXPECT_EQ(d.status().code(), StatusCode::kInvalidInput);
+    EXPECT_NE(d.status().message().find("never change"), std::string::npos)
+        << d.status().message();
+  }
+}
+
 TEST(IntervalsFromFlags, DropsShortRuns) {
   const std::vector<bool> flags = {1, 1, 0, 1, 1, 1, 0, 0, 1};
   const std::vector<StaticInterval> runs = IntervalsFromFlags(flags, 2);

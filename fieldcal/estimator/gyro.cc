@@ -403,7 +403,18 @@ StatusOr<double> GyroNoise(const Samples3& readings) {
         (axis.array() - Median(axis)).abs().matrix();
     sigma = std::max(sigma, kMadToSigma * Median(deviation) / std::sqrt(6.0));
   }
-  return std::max(sigma, 1e-12);
+  // A quantised gyroscope repeats its readings, so that most second
+  // differences can be zero: then their RMS measures the noise.
+  if (sigma == 0.0) {
+    sigma = std::sqrt(second.rowwise().squaredNorm().maxCoeff() /
+                      (6.0 * second.cols()));
+  }
+  if (!(sigma > 0.0)) {
+    return Degenerate(
+        "the gyroscope's readings never change: a dead or disconnected "
+        "gyroscope cannot link the samples");
+  }
+  return sigma;
 }
 
 StatusOr<GyroIntervals> IntegrationIntervals(
@@ -516,6 +527,11 @@ StatusOr<GyroResult> CalibrateGyroAided(const Samples3& mag, const Samples3& acc
     result.link_scale = 1.0;
     for (int round = 0; round < 2; ++round) {
       problem->Build(result.link_scale);
+      if (problem->links() == 0) {
+        return Degenerate(
+            "no gyroscope reading falls between two samples: the "
+            "gyroscope's times do not cover the recording's");
+      }
       StatusOr<int> iterations = problem->Solve();
       if (!iterations.ok()) return iterations.status();
       result.iterations += *iterations;

@@ -69,7 +69,9 @@ StatusOr<GyroIntervals> IntegrationIntervals(
 /// for white noise and cancel a rate that changes linearly: per axis the
 /// median absolute deviation's sigma, the largest of the three. The motion's
 /// jerk adds to it (hand-held motion at 200 Hz: some 0.005 rad/s), so where
-/// the motion is fast it bounds the noise from above.
+/// the motion is fast it bounds the noise from above. Where that median is
+/// zero (quantised readings that mostly repeat) their RMS; Degenerate where
+/// the readings never change.
 StatusOr<double> GyroNoise(const Samples3& readings);
 
 /// RefinementOptions as they apply here: loss, loss_scale, mag_used and

@@ -92,6 +92,12 @@ Status CheckOptions(const Samples3& acc, const Eigen::VectorXd& time,
         "static detection: readings contain NaN or infinite "
         "values");
   }
+  if (gyro != nullptr && gyro->cols() > 1 &&
+      (gyro->colwise() - gyro->col(0)).cwiseAbs().maxCoeff() == 0.0) {
+    return InvalidInput(
+        "the gyroscope's readings never change: a dead or disconnected "
+        "gyroscope cannot tell motion from stillness (leave it out)");
+  }
   if (time.size() != 0 && !(o.window_seconds > 0)) {
     return InvalidInput("the static window must be positive (seconds)");
   }
