@@ -17,7 +17,10 @@ fieldcal_add_test(selection_test selection_test.cc)
 fieldcal_add_test(diagnosis_test diagnosis_test.cc)
 fieldcal_add_test(report_test report_test.cc LIBS fieldcal_report)
 fieldcal_add_test(attitude_test attitude_test.cc)
-fieldcal_add_test(real_data_test real_data_test.cc LIBS fieldcal::io)
+# In two shards too: under the sanitizers its gyroscope tests are the
+# longest after cli_test's shards. GoogleTest deals the cases out in file
+# order, so the two gyroscope tests, one after the other, fall in two shards.
+fieldcal_add_test(real_data_test real_data_test.cc LIBS fieldcal::io SHARDS 2)
 fieldcal_add_test(export_test export_test.cc LIBS fieldcal::io)
 fieldcal_add_test(survey_test survey_test.cc)
 
@@ -39,7 +42,8 @@ endif()
 
 # The longest tests under the sanitizers (cli_test's shards, the real
 # recordings) start first under ctest -j, whatever ctest has timed before.
-set_tests_properties(cli_test_0 cli_test_1 real_data_test PROPERTIES COST 100)
+set_tests_properties(cli_test_0 cli_test_1 real_data_test_0 real_data_test_1
+                     PROPERTIES COST 100)
 
 option(FIELDCAL_BUILD_FUZZERS "Build the libFuzzer targets (clang only)" OFF)
 if(FIELDCAL_BUILD_FUZZERS)

@@ -30,14 +30,20 @@ std::string Folder(const std::string& recording) {
 }
 
 // The tool's default calibration of one recording (as README command 1),
-// or with --model auto.
+// or with --model auto, or with its gyroscope (--gyro_input: the still test
+// then asks it too).
 CalibrationResult CalibrateDefault(const std::string& recording,
-                                   io::Recording* read, bool auto_models = false) {
+                                   io::Recording* read, bool auto_models = false,
+                                   bool with_gyro = false) {
   io::InputOptions input;
   input.mag_path = Folder(recording) + "magnetometer.txt";
   input.acc_path = Folder(recording) + "accelerometer.txt";
   input.mag_columns = input.acc_columns = "1,2,3";
   input.time_column = "0";
+  if (with_gyro) {
+    input.gyro_path = Folder(recording) + "gyroscope.txt";
+    input.gyro_columns = "1,2,3";
+  }
   StatusOr<io::Recording> loaded = io::LoadRecording(input);
   EXPECT_TRUE(loaded.ok()) << loaded.status().message();
   if (!loaded.ok()) return CalibrationResult();
@@ -352,6 +358,38 @@ CalibrationResult CalibrateSurvey(const std::string& device, bool fit_groups) {
   EXPECT_TRUE(result.ok() && result->survey)
       << device << ": " << result.status().message();
   return result.ok() && result->survey ? *result : CalibrationResult();
+}
+
+// With the gyroscope the still test keeps fewer of the phone's faces (d1:
+// 17 still intervals seeing 32 % of the directions, against 45 and 57 %), so
+// the full models creep beyond the solver's iterations and the models are
+// chosen; the refinement of the chosen pair starts from its fit, and
+// converges. The accelerometer is still the factory-calibrated one, its
+// bias within 0.02 m/s^2 of the calibration without the gyroscope.
+TEST(RealData, DisturbedMagnetometerWithTheGyroscopeCalibrates) {
+  for (const char* recording : {"calib_acc_Nexus5_d1", "calib_acc_Nexus5_d2"}) {
+    SCOPED_TRACE(recording);
+    io::Recording read;
+    const CalibrationResult without = CalibrateDefault(recording, &read);
+    const CalibrationResult with =
+        CalibrateDefault(recording, &read, /*auto_models=*/false,
+                         /*with_gyro=*/true);
+    ASSERT_FALSE(with.derived.empty());
+    EXPECT_EQ(with.diagnosis.verdict, Verdict::kPoor);
+    int scales = 0;
+    for (const DerivedQuantity& q : with.derived) {
+      if (q.name.rfind("acc.scale_", 0) != 0) continue;
+      EXPECT_NEAR(q.value, 1.0, 0.015) << q.name;
+      ++scales;
+    }
+    EXPECT_EQ(scales, 3);
+    EXPECT_LT((with.calibration.acc.b - without.calibration.acc.b)
+                  .cwiseAbs()
+                  .maxCoeff(),
+              0.02)
+        << with.calibration.acc.b.transpose() << " against "
+        << without.calibration.acc.b.transpose();
+  }
 }
 
 // Every instrument: a laser mounted within a few degrees of the

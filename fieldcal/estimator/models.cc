@@ -154,6 +154,7 @@ ModelCandidate FitCandidate(const Samples3& mag, const Samples3& acc,
     return c;
   }
   c.fitted = true;
+  c.calibration = fit->calibration;
   c.parameters = static_cast<int>(fit->uncertainty.names.size());
   c.residuals = fit->residuals;
   c.cost = fit->cost;

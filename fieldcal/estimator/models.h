@@ -83,6 +83,9 @@ struct ModelCandidate {
   double mag_pull = NAN;
   double acc_pull = NAN;
   std::string note;  ///< why not tried, fitted or determined; "" otherwise
+  /// The fit at the reference noise (when fitted): where the refinement of
+  /// the chosen pair starts.
+  Calibration calibration;
 };
 
 struct ModelChoice {

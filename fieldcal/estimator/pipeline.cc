@@ -194,6 +194,15 @@ Status RefineWithGyroscope(const Recording& recording,
   return Status::Ok();
 }
 
+// Where the joint starts: the chosen pair's fit where the models were
+// chosen (it differs from the joint by the noise levels only: the choice's
+// reference there, estimated here), else the start.
+const Calibration& JointStart(const CalibrationResult& result) {
+  if (!result.model_choice) return result.start;
+  const ModelChoice& choice = *result.model_choice;
+  return choice.candidates[choice.chosen].calibration;
+}
+
 Status Refine(const Recording& recording, const CalibrationOptions& options,
               CalibrationResult* result) {
   const SelectedSamples& fit = result->selection.fit;
@@ -208,7 +217,7 @@ Status Refine(const Recording& recording, const CalibrationOptions& options,
     joint.prior = options.prior;
     SetGroups(recording, options, *result, &joint);
     StatusOr<JointResult> fitted =
-        CalibrateJoint(fit.mag, fit.acc, result->start, joint);
+        CalibrateJoint(fit.mag, fit.acc, JointStart(*result), joint);
     if (!fitted.ok()) return fitted.status();
     result->joint = std::move(*fitted);
   }
@@ -605,7 +614,7 @@ double HeldOutSpread(const Recording& recording,
     if (!joint.group.empty()) joint.group[i] = -1;
   }
   StatusOr<JointResult> held =
-      CalibrateJoint(fit.mag, fit.acc, result.start, joint);
+      CalibrateJoint(fit.mag, fit.acc, JointStart(result), joint);
   if (!held.ok()) return NAN;
   StatusOr<AxisTilt> tilt =
       TiltOf(&*held, held->calibration, fit, members, options.survey);
