@@ -185,9 +185,13 @@ class JointProblem {
     ceres::Solve(solver_options, problem_.get(), &summary);
     if (!summary.IsSolutionUsable() ||
         summary.termination_type != ceres::CONVERGENCE) {
-      return FitFailed("the joint fit did not converge (" +
-                       summary.message + "); try --method two_step to see "
-                       "the linear solution, or a robust --loss");
+      // With a robust loss already, what is left is fewer parameters.
+      const char* hint = options_.loss == LossType::kNone
+                             ? "a robust --loss"
+                             : "fewer parameters (--model auto)";
+      return FitFailed("the joint fit did not converge (" + summary.message +
+                       "); try " + hint +
+                       ", or --method two_step to see the linear solution");
     }
     return static_cast<int>(summary.iterations.size()) - 1;
   }
