@@ -25,12 +25,8 @@ namespace {
 // Parameters p = (K00 K01 K02 K11 K12 K22 b0 b1 b2), OwnNormParameters'.
 using OwnParameters = Eigen::Matrix<double, 9, 1>;
 
-Calibration AsMagnetometer(const OwnParameters& p, double norm) {
-  Calibration c;
-  c.mag.K = ExpandMatrix(MatrixForm::kUpper, p.data());
-  c.mag.b = p.tail<3>();
-  c.field_norm = norm;
-  return c;
+SensorCalibration SensorOf(const OwnParameters& p) {
+  return {ExpandMatrix(MatrixForm::kUpper, p.data()), p.tail<3>()};
 }
 
 NoiseModel OwnNoise(double norm, double sigma) {
@@ -41,13 +37,16 @@ NoiseModel OwnNoise(double norm, double sigma) {
 }
 
 // Each reading's normalised norm residual under p at raw noise `sigma`
-// (row 0, NormalizedResiduals' kFieldNorm row) and its second-order offset
-// (row 1, ResidualOffsets').
+// (row 0, NormalizedResiduals' kFieldNorm row) and, when `offsets` (the
+// joint's RefinementOptions::correct_bias), its second-order offset (row 1,
+// ResidualOffsets'; else 0). At sigma = 1 and without offsets the residuals
+// are in raw units, what the noise is estimated from.
 Eigen::Matrix<double, 2, Eigen::Dynamic> NormResiduals(const Samples3& kept,
                                                        const OwnParameters& p,
                                                        double norm,
-                                                       double sigma) {
-  const SensorCalibration sensor = AsMagnetometer(p, norm).mag;
+                                                       double sigma,
+                                                       bool offsets) {
+  const SensorCalibration sensor = SensorOf(p);
   double metric[kMetricSize];
   SensorMetric(Eigen::Matrix3d(sensor.K), metric);
   const VectorNormResidual residual(norm, sigma);
@@ -55,19 +54,16 @@ Eigen::Matrix<double, 2, Eigen::Dynamic> NormResiduals(const Samples3& kept,
   for (int i = 0; i < kept.cols(); ++i) {
     const Eigen::Vector3d v = sensor.Apply(Eigen::Vector3d(kept.col(i)));
     residual(v.data(), metric, &r(0, i));
-    r(1, i) = VectorNormOffset(v.data(), metric, sigma);
+    r(1, i) = offsets ? VectorNormOffset(v.data(), metric, sigma) : 0.0;
   }
   return r;
 }
 
-// The residuals, each less its offset when `offsets` (the joint's
-// RefinementOptions::correct_bias): at sigma = 1 and without offsets they
-// are in raw units, what the noise is estimated from.
+// The residuals the fit fits: each less its offset (row 0 - row 1).
 Eigen::VectorXd Residuals(const Samples3& kept, const OwnParameters& p,
                           double norm, double sigma, bool offsets) {
   const Eigen::Matrix<double, 2, Eigen::Dynamic> r =
-      NormResiduals(kept, p, norm, sigma);
-  if (!offsets) return r.row(0).transpose();
+      NormResiduals(kept, p, norm, sigma, offsets);
   return (r.row(0) - r.row(1)).transpose();
 }
 
@@ -100,10 +96,9 @@ class OwnNormProblem {
   bool Solve(double sigma, bool converge) {
     const NoiseModel noise = OwnNoise(norm_, sigma);
     offsets_ = Eigen::Matrix<double, 3, Eigen::Dynamic>::Zero(3, kept_.cols());
-    if (options_.correct_bias) {
-      offsets_.row(kFieldNorm) =
-          NormResiduals(kept_, parameters(), norm_, sigma).row(1);
-    }
+    offsets_.row(kFieldNorm) =
+        NormResiduals(kept_, parameters(), norm_, sigma, options_.correct_bias)
+            .row(1);
     problem_ = std::make_unique<ceres::Problem>();
     AddSampleBatches(kept_, kept_, &blocks_, noise, loss_, &use_, &offsets_,
                      problem_.get());
@@ -219,7 +214,7 @@ StatusOr<OwnNormFit> FitOwnNorm(const Samples3& raw,
         "norm");
   }
   const OwnParameters p = problem.parameters();
-  fit.sensor = AsMagnetometer(p, norm).mag;
+  fit.sensor = SensorOf(p);
   // The residuals were normalised at sigma; they spread by `spread`.
   const Eigen::VectorXd residuals =
       Residuals(fit.kept, p, norm, sigma, options.correct_bias);
