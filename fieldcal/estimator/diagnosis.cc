@@ -364,7 +364,8 @@ Diagnosis Diagnose(const Samples3& mag, const Samples3& acc,
                    const Calibration& calibration,
                    const Uncertainty* uncertainty, int num_rejected,
                    const DiagnosisOptions& options,
-                   const std::vector<bool>& mag_used) {
+                   const std::vector<bool>& mag_used,
+                   std::optional<OwnNormFit>* acc_own_norm) {
   CHECK_EQ(mag.cols(), acc.cols());
   CHECK(acc_used.empty() || acc_used.size() == size_t(mag.cols()));
   const Samples3 v_m = calibration.mag.Apply(mag);
@@ -383,8 +384,9 @@ Diagnosis Diagnose(const Samples3& mag, const Samples3& acc,
   d.outlier_fraction = d.samples > 0 ? double(num_rejected) / d.samples : 0.0;
   d.mag_pull = MeasureNormPull(mag, mag_used, calibration.mag,
                                calibration.field_norm, options.norm_fit);
-  d.acc_pull = MeasureNormPull(acc, acc_used, calibration.acc,
-                               calibration.gravity_norm, options.norm_fit);
+  d.acc_pull =
+      MeasureNormPull(acc, acc_used, calibration.acc, calibration.gravity_norm,
+                      options.norm_fit, acc_own_norm);
 
   for (const auto& [sensor, pull] :
        {std::pair{"magnetometer", d.mag_pull}, {"accelerometer", d.acc_pull}}) {
@@ -471,11 +473,12 @@ Diagnosis DiagnoseFit(const SampleSelection& selection,
                       const std::vector<bool>& mag_used,
                       const Calibration& calibration,
                       const Uncertainty* uncertainty, int num_rejected,
-                      const DiagnosisOptions& options) {
+                      const DiagnosisOptions& options,
+                      std::optional<OwnNormFit>* acc_own_norm) {
   const SelectedSamples& fit = selection.fit;
   Diagnosis diagnosis =
       Diagnose(fit.mag, fit.acc, fit.acc_used, calibration, uncertainty,
-               num_rejected, options, mag_used);
+               num_rejected, options, mag_used, acc_own_norm);
   if (selection.fell_back) {
     diagnosis.AddConcern(Verdict::kUsable, selection.note,
                          "hold the board still for a second in a dozen or "

@@ -169,12 +169,15 @@ std::vector<ParameterDetermination> RankParameters(
 /// of the readings the calibration was fitted to. `uncertainty` may be null
 /// (no covariance: the parameter criterion is skipped). `num_rejected`:
 /// samples the fit did not trust (left out or rejected by the robust loss).
+/// `acc_own_norm` (may be null) carries the accelerometer's own-norm fit on
+/// these readings (MeasureNormPull's `own`).
 Diagnosis Diagnose(const Samples3& mag, const Samples3& acc,
                    const std::vector<bool>& acc_used,
                    const Calibration& calibration,
                    const Uncertainty* uncertainty, int num_rejected,
                    const DiagnosisOptions& options,
-                   const std::vector<bool>& mag_used = {});
+                   const std::vector<bool>& mag_used = {},
+                   std::optional<OwnNormFit>* acc_own_norm = nullptr);
 
 /// Diagnose() on a selection's fit columns and the magnetometer readings the
 /// fit used (`mag_used`, empty: all), with a concern added when the
@@ -183,6 +186,7 @@ Diagnosis DiagnoseFit(const SampleSelection& selection,
                       const std::vector<bool>& mag_used,
                       const Calibration& calibration,
                       const Uncertainty* uncertainty, int num_rejected,
-                      const DiagnosisOptions& options);
+                      const DiagnosisOptions& options,
+                      std::optional<OwnNormFit>* acc_own_norm = nullptr);
 
 }  // namespace fieldcal

@@ -267,6 +267,7 @@ NormPull MeasureNormPull(const Samples3& raw, const std::vector<bool>& used,
                          std::optional<OwnNormFit>* own) {
   const NormPull algebraic = NormPullReference(raw, used, norm).Of(sensor);
   if (!algebraic.significant) return algebraic;
+  if (own != nullptr && *own) return (*own)->PullOf(sensor);
   StatusOr<OwnNormFit> fit = FitOwnNorm(raw, used, norm, options);
   if (!fit.ok()) return algebraic;
   const NormPull pull = fit->PullOf(sensor);

@@ -90,8 +90,10 @@ StatusOr<OwnNormFit> FitOwnNorm(const Samples3& raw,
 
 /// The norm pull of `sensor` on the columns of `raw` flagged used: against
 /// the ellipsoid fit (NormPullReference) where that is within chance, else
-/// against FitOwnNorm's with `options`, which then fills `own` (when not
-/// null). Where the own fit fails the ellipsoid's pull is kept.
+/// against FitOwnNorm's with `options`. `own` (may be null) carries that
+/// fit between pulls on the same readings, norm and options: one it holds
+/// is used, one made is put in it. Where the own fit fails the ellipsoid's
+/// pull is kept.
 NormPull MeasureNormPull(const Samples3& raw, const std::vector<bool>& used,
                          const SensorCalibration& sensor, double norm,
                          const RefinementOptions& options,

@@ -325,28 +325,26 @@ void Decouple(const CalibrationOptions& options, CalibrationResult* result) {
     return;
   }
   StageTimer timer("decoupling", &result->timings);
-  std::optional<OwnNormFit> own;
+  std::optional<OwnNormFit>& own_acc = result->acc_own_norm;
   const NormPull acc_pull =
       MeasureNormPull(fit.acc, fit.acc_used, coupled.acc, coupled.gravity_norm,
-                      options.refinement, &own);
-  if (!acc_pull.significant || !own) return;
+                      options.refinement, &own_acc);
+  if (!acc_pull.significant || !own_acc) return;
   std::optional<OwnNormFit> own_mag;  // filled where the ellipsoid's pull
                                       // was beyond chance
   const NormPull mag_pull =
       MeasureNormPull(fit.mag, {}, coupled.mag, coupled.field_norm,
                       options.refinement, &own_mag);
   const bool magnetometer_held = mag_pull.statistic < acc_pull.statistic;
-  if (magnetometer_held) {
-    if (!own_mag) {
-      StatusOr<OwnNormFit> fitted = FitOwnNorm(fit.mag, {}, coupled.field_norm,
-                                               options.refinement);
-      if (!fitted.ok()) return;
-      own_mag = std::move(*fitted);
-    }
-    own = std::move(own_mag);
+  if (magnetometer_held && !own_mag) {
+    StatusOr<OwnNormFit> fitted =
+        FitOwnNorm(fit.mag, {}, coupled.field_norm, options.refinement);
+    if (!fitted.ok()) return;
+    own_mag = std::move(*fitted);
   }
+  const OwnNormFit& own = magnetometer_held ? *own_mag : *own_acc;
   StatusOr<JointResult> held = RefitWithSensorHeld(
-      options, *result, coupled, magnetometer_held, own->sensor, nullptr);
+      options, *result, coupled, magnetometer_held, own.sensor, nullptr);
   if (!held.ok() || held->uncertainty.names.empty()) return;
   // The refit's free parameters of the held sensor's nine.
   const auto rest = [&](const Eigen::VectorXd& p) {
@@ -360,15 +358,15 @@ void Decouple(const CalibrationOptions& options, CalibrationResult* result) {
                                                   NAN);
   };
   const Eigen::MatrixXd G = NumericJacobian(
-      rest, OwnNormParameters(own->sensor),
-      own->covariance.diagonal().cwiseSqrt());
+      rest, OwnNormParameters(own.sensor),
+      own.covariance.diagonal().cwiseSqrt());
   if (!G.allFinite()) return;
   // Both in the layout of the held sensor's upper gauge with full models.
   Calibration c = held->calibration;
   c.mag_model = c.acc_model = SensorModel::kFull;
   c.gauge = magnetometer_held ? Gauge::kMagUpper : Gauge::kAccUpper;
   held->uncertainty = CombineCovariance(
-      own->covariance, G, held->uncertainty, magnetometer_held ? "mag." : "acc.",
+      own.covariance, G, held->uncertainty, magnetometer_held ? "mag." : "acc.",
       CalibrationBlocks::FromCalibration(c).Names());
   held->calibration = c;
   result->joint = std::move(*held);
@@ -530,7 +528,7 @@ void Summarize(const CalibrationOptions& options, CalibrationResult* result) {
       result->selection, start.robust ? start.mag_inlier : std::vector<bool>(),
       result->calibration, result->uncertainty(),
       static_cast<int>(result->rejected.size()) + result->num_init_rejected,
-      diagnosis);
+      diagnosis, &result->acc_own_norm);
   if (result->decoupling && !result->decoupling->magnetometer_held) {
     char statistic[32];
     std::snprintf(statistic, sizeof statistic, "%.3g",

@@ -25,6 +25,7 @@
 #include "fieldcal/estimator/linear.h"
 #include "fieldcal/estimator/gyro.h"
 #include "fieldcal/estimator/ml.h"
+#include "fieldcal/estimator/own_norm.h"
 #include "fieldcal/estimator/models.h"
 #include "fieldcal/estimator/recording.h"
 #include "fieldcal/estimator/sample_ranges.h"
@@ -148,6 +149,10 @@ struct CalibrationResult {
   /// dot products and one sensor was taken from its own norm and held, the
   /// rest refitted (docs/DESIGN.md §3).
   std::optional<Decoupling> decoupling;
+  /// The accelerometer's own-norm fit on the fit's still samples, where the
+  /// decoupling made one; the diagnosis's norm pull is measured against it
+  /// rather than fitting it again.
+  std::optional<OwnNormFit> acc_own_norm;
   /// A recording with survey groups: each shot's azimuth and inclination,
   /// each group's spread.
   std::optional<Survey> survey;
