@@ -1967,12 +1967,10 @@ TEST_F(CliPipeline, FullModelsThatFailAreFollowedByTheModelChoice) {
   EXPECT_FALSE(fs::exists(dir_ / "n.json"));
 }
 
-// The thread count changes no byte of a calibration file where the sums are
-// the library's: over fixed chunks combined in order (estimator/parallel.h).
-// The joint's Levenberg-Marquardt solve hands its threads to Ceres, whose
-// cost sum follows the threads: on the real recording that moves the joint
-// estimate, and the ML started from it, in their last digits, so those two
-// are compared there within a relative tolerance.
+// The thread count changes no byte of a calibration file: the library's
+// sums are over fixed chunks combined in order (estimator/parallel.h), and
+// the joint's solve evaluates its batches on the threads but sums them on
+// one, in Ceres's order (CompressedCostPreparer).
 TEST_F(CliPipeline, ThreadCountChangesNoEstimate) {
   for (const std::string method : {"two_step", "joint", "ml"}) {
     for (const std::string threads : {"1", "2"}) {

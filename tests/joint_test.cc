@@ -125,6 +125,69 @@ TEST(CompressedCost, KeepsCostGradientAndNormalEquations) {
   }
 }
 
+// Asked for some blocks' Jacobians only (the solver asks none of a held
+// block), the batch is compressed over those columns, and kept for them: the
+// covariance may ask again for those blocks or fewer, not for others.
+TEST(CompressedCost, CompressesTheBlocksAskedFor) {
+  constexpr double kTolerance = 1e-10;
+  const Simulation sim = Simulate(Sim().Samples(40));
+  CalibrationBlocks blocks = PerturbedBlocks(sim.truth, 0.01, 7);
+  const std::vector<double*> x = blocks.Pointers();
+  const std::vector<int> sizes = blocks.Sizes();
+  const auto make = [&] {
+    return std::make_unique<SampleBatchCost>(sim.mag, sim.acc, 0, 40,
+                                             blocks.mag_form, blocks.acc_form,
+                                             kBatchNoise, nullptr, nullptr,
+                                             nullptr);
+  };
+  const std::unique_ptr<SampleBatchCost> batch = make();
+  const CompressedCost compressed(make());
+  Eigen::VectorXd r;
+  const Eigen::MatrixXd J = StackedJacobian(*batch, x, sizes, &r);
+  using RowMajor =
+      Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  const int rows = compressed.num_residuals();
+  // The magnetometer's two blocks, J's first columns.
+  const int mag_columns = sizes[kMagMatrix] + sizes[kMagBias];
+  const auto evaluate = [&](bool again, const std::vector<int>& asked,
+                            Eigen::VectorXd* residuals, Eigen::MatrixXd* C) {
+    std::vector<RowMajor> jacobians(sizes.size());
+    std::vector<double*> pointers(sizes.size(), nullptr);
+    for (int b : asked) {
+      jacobians[b].resize(rows, sizes[b]);
+      pointers[b] = jacobians[b].data();
+    }
+    residuals->resize(rows);
+    const bool done =
+        again ? compressed.EvaluateAgain(x.data(), residuals->data(),
+                                         pointers.data())
+              : compressed.Evaluate(x.data(), residuals->data(),
+                                    pointers.data());
+    C->resize(rows, 0);
+    for (int b : asked) {
+      C->conservativeResize(Eigen::NoChange, C->cols() + sizes[b]);
+      C->rightCols(sizes[b]) = jacobians[b];
+    }
+    return done;
+  };
+  Eigen::VectorXd z;
+  Eigen::MatrixXd C;
+  ASSERT_TRUE(evaluate(false, {kMagMatrix, kMagBias}, &z, &C));
+  const Eigen::MatrixXd J_mag = J.leftCols(mag_columns);
+  EXPECT_NEAR(z.squaredNorm(), r.squaredNorm(), kTolerance * r.squaredNorm());
+  EXPECT_LT((C.transpose() * z - J_mag.transpose() * r).norm(),
+            kTolerance * (J_mag.transpose() * r).norm());
+  EXPECT_LT((C.transpose() * C - J_mag.transpose() * J_mag).norm(),
+            kTolerance * (J_mag.transpose() * J_mag).norm());
+  // Kept: the bias alone again, its columns of the same compression.
+  ASSERT_TRUE(evaluate(true, {kMagBias}, &z, &C));
+  const Eigen::MatrixXd J_bias = J.middleCols(sizes[kMagMatrix], 3);
+  EXPECT_LT((C.transpose() * C - J_bias.transpose() * J_bias).norm(),
+            kTolerance * (J_bias.transpose() * J_bias).norm());
+  // Not kept: a block that was not compressed.
+  EXPECT_FALSE(evaluate(true, {kMagBias, kAngle}, &z, &C));
+}
+
 // At the truth, each normalised residual has unit variance: the Sampson
 // normalisation is the residual's own first-order standard deviation.
 TEST(SampleBatchCost, NormalisedResidualsHaveUnitVariance) {

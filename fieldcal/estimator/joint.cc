@@ -9,6 +9,7 @@
 #include <Eigen/Cholesky>
 #include <ceres/dynamic_autodiff_cost_function.h>
 
+#include "fieldcal/estimator/compressed_cost.h"
 #include "fieldcal/estimator/joint_cost.h"
 #include "fieldcal/estimator/linear.h"
 #include "fieldcal/estimator/parameters.h"
@@ -95,8 +96,10 @@ class JointProblem {
     }
     ceres::Problem::Options problem_options;
     problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+    problem_options.evaluation_callback = &preparer_;
     group_costs_.clear();
     problem_ = std::make_unique<ceres::Problem>(problem_options);
+    preparer_.Attach(problem_.get());
     AddSampleBatches(mag_, acc_, &blocks_, noise, loss_.get(), &use_,
                      options_.correct_bias ? &offsets_ : nullptr,
                      problem_.get());
@@ -175,7 +178,8 @@ class JointProblem {
     solver_options.max_num_iterations = options_.max_iterations;
     // One thread: Ceres sums the cost and gradient over its threads in an
     // order that varies, which moved the estimate's last digits with the
-    // thread count; the covariance after the solve uses the threads.
+    // thread count. The batches are evaluated on the threads before
+    // (preparer_), and the covariance after the solve uses them.
     solver_options.num_threads = 1;
     solver_options.function_tolerance = 1e-12;
     solver_options.gradient_tolerance = 1e-14;
@@ -205,6 +209,7 @@ class JointProblem {
   const ReadingUse use_;
   std::unique_ptr<ceres::LossFunction> loss_;
   std::unique_ptr<GaussianPriorResidual> prior_;
+  CompressedCostPreparer preparer_{options_.num_threads};  // outlives problem_
   std::unique_ptr<ceres::Problem> problem_;
   Eigen::Matrix<double, 3, Eigen::Dynamic> offsets_;  // ResidualOffsets
   std::vector<const ceres::CostFunction*> group_costs_;  // owned by problem_

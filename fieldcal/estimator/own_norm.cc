@@ -8,6 +8,7 @@
 #include <Eigen/QR>
 #include <ceres/ceres.h>
 
+#include "fieldcal/estimator/compressed_cost.h"
 #include "fieldcal/estimator/covariance.h"
 #include "fieldcal/estimator/joint_cost.h"
 #include "fieldcal/estimator/linear.h"
@@ -99,12 +100,16 @@ class OwnNormProblem {
     offsets_.row(kFieldNorm) =
         NormResiduals(kept_, parameters(), norm_, sigma, options_.correct_bias)
             .row(1);
-    problem_ = std::make_unique<ceres::Problem>();
+    ceres::Problem::Options problem_options;
+    problem_options.evaluation_callback = &preparer_;
+    problem_ = std::make_unique<ceres::Problem>(problem_options);
+    preparer_.Attach(problem_.get());
     AddSampleBatches(kept_, kept_, &blocks_, noise, loss_, &use_, &offsets_,
                      problem_.get());
     ceres::Solver::Options solver;
     // Nine parameters: dense normal equations.
     solver.linear_solver_type = ceres::DENSE_NORMAL_CHOLESKY;
+    solver.num_threads = 1;  // the batches on preparer_'s, as the joint's
     solver.max_num_iterations = options_.max_iterations;
     solver.logging_type = ceres::SILENT;
     if (converge) {  // to the minimum, as the joint's solve
@@ -135,6 +140,7 @@ class OwnNormProblem {
   ReadingUse use_;  // the readings' norm residuals only
   CalibrationBlocks blocks_;
   Eigen::Matrix<double, 3, Eigen::Dynamic> offsets_;
+  CompressedCostPreparer preparer_{options_.num_threads};  // outlives problem_
   std::unique_ptr<ceres::Problem> problem_;
 };
 
