@@ -279,5 +279,30 @@ TEST(Decoupling, HandHeldMotionHoldsTheMagnetometerAtItsOwnNorm) {
   EXPECT_LT(e.dot(C.ldlt().solve(e)), 21.7) << e.transpose();  // 1 %
 }
 
+// Over a part of the sphere (tilts within 30 deg) and with 2 % of the
+// samples disturbed, the ellipsoid fit is far from the minimum of the norm
+// residuals: against it the joint's magnetometer fits better than the best
+// fit would (a pull of -844). A negative pull is no chi-square, so there the
+// pull is measured against the own-norm fit too: 2.0, within chance.
+TEST(Diagnose, NormPullIsMeasuredAgainstAMinimum) {
+  const Simulation sim = Simulate(testing::Sim()
+                                      .Samples(3000)
+                                      .StaticPoses(60)
+                                      .TiltLimit(30.0)
+                                      .Outliers(0.02, 0.0)
+                                      .Seed(3));
+  StatusOr<CalibrationResult> result =
+      testing::CalibrateUnitNorms(RecordingOf(sim));
+  ASSERT_TRUE(result.ok()) << result.status().message();
+  ASSERT_FALSE(result->initialisation.robust);
+  EXPECT_LT(NormPullReference(result->selection.fit.mag, {}, 1.0)
+                .Of(result->calibration.mag)
+                .statistic,
+            -kNormPullThreshold);
+  const NormPull& pull = result->diagnosis.mag_pull;
+  EXPECT_GE(pull.statistic, 0.0);
+  EXPECT_FALSE(pull.significant) << pull.statistic;
+}
+
 }  // namespace
 }  // namespace fieldcal

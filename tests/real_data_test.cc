@@ -247,6 +247,9 @@ TEST(RealData, WalkCalibratesByDefault) {
   EXPECT_EQ(result.num_init_rejected, 0);
   EXPECT_LE(result.diagnosis.consistency.field_norm_spread, 0.02);
   EXPECT_NE(result.diagnosis.verdict, Verdict::kPoor);
+  // A chi-square statistic, so not negative: the ellipsoid fit, -96.7
+  // against the magnetometer here, is not the minimum the pull needs.
+  EXPECT_GE(result.diagnosis.mag_pull.statistic, 0.0);
   // The phone is never still: the walk's bounce, and the field changing
   // along the way, move consecutive residuals together, and the covariance
   // is widened for it.

@@ -272,7 +272,7 @@ NormPull MeasureNormPull(const Samples3& raw, const std::vector<bool>& used,
                          const RefinementOptions& options,
                          std::optional<OwnNormFit>* own) {
   const NormPull algebraic = NormPullReference(raw, used, norm).Of(sensor);
-  if (!algebraic.significant) return algebraic;
+  if (!algebraic.significant && !(algebraic.statistic < 0)) return algebraic;
   if (own != nullptr && *own) return (*own)->PullOf(sensor);
   StatusOr<OwnNormFit> fit = FitOwnNorm(raw, used, norm, options);
   if (!fit.ok()) return algebraic;

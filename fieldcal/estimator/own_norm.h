@@ -89,8 +89,10 @@ StatusOr<OwnNormFit> FitOwnNorm(const Samples3& raw,
                                 const RefinementOptions& options);
 
 /// The norm pull of `sensor` on the columns of `raw` flagged used: against
-/// the ellipsoid fit (NormPullReference) where that is within chance, else
-/// against FitOwnNorm's with `options`. `own` (may be null) carries that
+/// the ellipsoid fit (NormPullReference) where that is within chance and
+/// not negative, else against FitOwnNorm's with `options` (a negative pull
+/// shows the ellipsoid far from the norm residuals' minimum: over part of
+/// the sphere, with disturbed readings). `own` (may be null) carries that
 /// fit between pulls on the same readings, norm and options: one it holds
 /// is used, one made is put in it. Where the own fit fails the ellipsoid's
 /// pull is kept.
