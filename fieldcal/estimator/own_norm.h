@@ -36,7 +36,7 @@ struct NormPull {
 /// number of calibrations of those readings. Cheap, but the ellipsoid fit's
 /// O(sigma²) bias, which the joint corrects, grows the statistic with
 /// N sigma²: differences between calibrations are right at any N, a single
-/// pull only where it is within chance.
+/// pull only where it is within chance and not negative.
 class NormPullReference {
  public:
   NormPullReference(const Samples3& raw, const std::vector<bool>& used,

@@ -330,8 +330,7 @@ void Decouple(const CalibrationOptions& options, CalibrationResult* result) {
       MeasureNormPull(fit.acc, fit.acc_used, coupled.acc, coupled.gravity_norm,
                       options.refinement, &own_acc);
   if (!acc_pull.significant || !own_acc) return;
-  std::optional<OwnNormFit> own_mag;  // filled where the ellipsoid's pull
-                                      // was beyond chance
+  std::optional<OwnNormFit> own_mag;  // filled where the pull needed it
   const NormPull mag_pull =
       MeasureNormPull(fit.mag, {}, coupled.mag, coupled.field_norm,
                       options.refinement, &own_mag);
