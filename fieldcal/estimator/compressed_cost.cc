@@ -27,12 +27,6 @@ CompressedCost::CompressedCost(std::unique_ptr<ceres::CostFunction> cost)
 
 namespace {
 
-std::vector<bool> AskedBlocks(int blocks, double** jacobians) {
-  std::vector<bool> asked(blocks, false);
-  for (int b = 0; b < blocks; ++b) asked[b] = jacobians[b] != nullptr;
-  return asked;
-}
-
 // Whether `stored` holds the values of `parameters` (blocks of `sizes`).
 bool SameValues(double const* const* parameters,
                 const std::vector<int32_t>& sizes,
@@ -58,6 +52,12 @@ std::vector<double> Flatten(double const* const* parameters,
 
 }  // namespace
 
+std::vector<bool> CompressedCost::AskedBlocks(double** jacobians) const {
+  std::vector<bool> asked(parameter_block_sizes().size());
+  for (size_t b = 0; b < asked.size(); ++b) asked[b] = jacobians[b] != nullptr;
+  return asked;
+}
+
 bool CompressedCost::Evaluate(double const* const* parameters,
                               double* residuals, double** jacobians) const {
   if (jacobians == nullptr) {
@@ -66,10 +66,7 @@ bool CompressedCost::Evaluate(double const* const* parameters,
     residuals[0] = last_norm_;
     return true;
   }
-  if (!Prepare(parameters,
-               AskedBlocks(parameter_block_sizes().size(), jacobians))) {
-    return false;
-  }
+  if (!Prepare(parameters, AskedBlocks(jacobians))) return false;
   Write(residuals, jacobians);
   return true;
 }
@@ -77,10 +74,7 @@ bool CompressedCost::Evaluate(double const* const* parameters,
 bool CompressedCost::EvaluateAgain(double const* const* parameters,
                                    double* residuals,
                                    double** jacobians) const {
-  if (!Holds(parameters,
-             AskedBlocks(parameter_block_sizes().size(), jacobians))) {
-    return false;
-  }
+  if (!Holds(parameters, AskedBlocks(jacobians))) return false;
   Write(residuals, jacobians);
   return true;
 }
@@ -98,15 +92,16 @@ bool CompressedCost::Prepare(double const* const* parameters,
                              const std::vector<bool>& jacobian_blocks) const {
   const int rows = cost_->num_residuals();
   const std::vector<int32_t>& sizes = parameter_block_sizes();
-  Eigen::VectorXd r(rows);
   if (jacobian_blocks.empty()) {
     if (SameValues(parameters, sizes, last_cost_parameters_)) return true;
+    Eigen::VectorXd r(rows);
     if (!cost_->Evaluate(parameters, r.data(), nullptr)) return false;
     last_norm_ = r.norm();
     last_cost_parameters_ = Flatten(parameters, sizes);
     return true;
   }
   if (Holds(parameters, jacobian_blocks)) return true;
+  Eigen::VectorXd r(rows);
   // Only the blocks asked for (the solver asks none of a held block): the
   // compression's cost grows with the square of its columns.
   std::vector<RowMajorMatrix> blocks(sizes.size());

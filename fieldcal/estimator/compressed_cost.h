@@ -49,6 +49,8 @@ class CompressedCost : public ceres::CostFunction {
  private:
   using RowMajorMatrix =
       Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  /// Per block, whether its Jacobian is asked for (not null).
+  std::vector<bool> AskedBlocks(double** jacobians) const;
   /// Whether the last evaluation with Jacobians was at these parameters
   /// (bitwise) and compressed every block flagged.
   bool Holds(double const* const* parameters,

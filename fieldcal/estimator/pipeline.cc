@@ -528,6 +528,7 @@ void Summarize(const CalibrationOptions& options, CalibrationResult* result) {
       result->calibration, result->uncertainty(),
       static_cast<int>(result->rejected.size()) + result->num_init_rejected,
       diagnosis, &result->acc_own_norm);
+  result->acc_own_norm.reset();
   if (result->decoupling && !result->decoupling->magnetometer_held) {
     char statistic[32];
     std::snprintf(statistic, sizeof statistic, "%.3g",

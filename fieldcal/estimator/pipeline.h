@@ -151,7 +151,8 @@ struct CalibrationResult {
   std::optional<Decoupling> decoupling;
   /// The accelerometer's own-norm fit on the fit's still samples, where the
   /// decoupling made one; the diagnosis's norm pull is measured against it
-  /// rather than fitting it again.
+  /// rather than fitting it again, and the summary then drops it (it holds
+  /// a copy of the readings).
   std::optional<OwnNormFit> acc_own_norm;
   /// A recording with survey groups: each shot's azimuth and inclination,
   /// each group's spread.
